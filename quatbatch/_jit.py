@@ -1,0 +1,60 @@
+"""The one place that decides how quatbatch compiles its kernels.
+
+Every kernel module imports ``jit`` (per-row helpers and serial kernels) and
+``twins`` (a serial kernel plus a ``parallel=True`` copy) from here, so the
+cache switch, the GIL release and the absence of blanket fastmath are set once.
+
+Nothing is compiled here or at import time: Numba compiles lazily on the first
+call for each dtype and then reuses the on-disk cache (``cache=True``) in later
+processes. ``QUATBATCH_DISABLE_CACHE=1`` turns the cache off (useful when
+profiling the compiler or on read-only installs without ``NUMBA_CACHE_DIR``).
+"""
+
+from __future__ import annotations
+
+import os
+import types
+from functools import partial
+from typing import Any, Callable, NamedTuple
+
+import numba
+
+CACHE = os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() in ("", "0", "false", "no")
+
+#: Options shared by every compiled function. ``error_model="numpy"`` makes a
+#: division by zero give inf/NaN like NumPy instead of raising inside a kernel.
+OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"}
+
+#: Rows at which a batch goes to the ``prange`` twin. Measured on the 2-core
+#: development machine with ``benchmarks/threshold.py``: below this the thread
+#: start-up (~3 us on top of ~2 us dispatch) costs more than the work it splits.
+PARALLEL_THRESHOLD = 20_000
+
+jit = partial(numba.njit, **OPTIONS)
+
+
+class Twins(NamedTuple):
+    """A kernel compiled twice: a serial loop and a ``prange`` one."""
+
+    serial: Callable[..., Any]
+    parallel: Callable[..., Any]
+
+    def __call__(self, n: int) -> Callable[..., Any]:
+        """Return the twin suited to a batch of ``n`` rows."""
+        return self.parallel if n >= PARALLEL_THRESHOLD else self.serial
+
+
+def twins(func: Callable[..., Any]) -> Twins:
+    """Compile ``func`` (written with ``numba.prange``) serially and in parallel.
+
+    ``prange`` is a plain ``range`` without ``parallel=True``, so one source
+    serves both. The parallel copy gets its own ``__qualname__`` so that the two
+    never share an entry in Numba's on-disk cache.
+    """
+    clone = types.FunctionType(
+        func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__
+    )
+    clone.__qualname__ = func.__qualname__ + "_parallel"
+    clone.__module__ = func.__module__
+    clone.__doc__ = func.__doc__
+    return Twins(jit(func), jit(parallel=True)(clone))

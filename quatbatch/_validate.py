@@ -1,0 +1,116 @@
+"""Coercion and shape checks shared by every public wrapper.
+
+The wrapper pattern: validate and coerce once (float32 stays float32, other real
+numbers become float64, any layout becomes C-contiguous), flatten the leading
+axes to one batch axis, allocate the output, call one kernel, restore the
+leading shape. Kernels never validate; they report (an index, a count) and the
+functions here turn the report into an error message.
+"""
+
+from __future__ import annotations
+
+from math import prod
+from typing import Any, Sequence
+
+import numpy as np
+
+_CORE_NAMES = {(4,): "(..., 4)", (3,): "(..., 3)", (3, 3): "(..., 3, 3)", (): "(...)"}
+
+
+def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = None) -> np.ndarray:
+    """Return ``x`` as a C-contiguous float32/float64 array whose trailing shape is ``core``.
+
+    ``dtype`` forces a result dtype (used to bring operands to a common one).
+    The input is never modified: a copy is made whenever it is not already a
+    C-contiguous array of the right dtype, and kernels only read their inputs.
+    """
+    arr = x if isinstance(x, np.ndarray) else _asarray(x, name)
+    kind = arr.dtype.kind
+    if dtype is None:
+        if arr.dtype == np.float32 or arr.dtype == np.float64:
+            dtype = arr.dtype
+        elif kind in "iuf":
+            dtype = np.float64
+        else:
+            raise TypeError(
+                f"Expected `{name}` to be an array of real numbers, got dtype {arr.dtype}."
+            )
+    elif kind not in "iuf":
+        raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {arr.dtype}.")
+    nc = len(core)
+    if arr.ndim < nc or arr.shape[arr.ndim - nc :] != core:
+        raise ValueError(
+            f"Expected `{name}` to have shape {_CORE_NAMES[core]}, got {arr.shape}."
+        )
+    return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _asarray(x: Any, name: str) -> np.ndarray:
+    try:
+        return np.asarray(x)
+    except (ValueError, TypeError) as exc:  # ragged nested lists
+        raise ValueError(f"Expected `{name}` to be a rectangular array of numbers: {exc}") from None
+
+
+def same_dtype(*arrays: np.ndarray) -> list[np.ndarray]:
+    """Cast operands to one dtype: float32 only when every one of them is float32."""
+    dtype = np.result_type(*arrays)
+    return [a if a.dtype == dtype else a.astype(dtype) for a in arrays]
+
+
+def broadcast_rows(
+    operands: Sequence[tuple[np.ndarray, int]], names: Sequence[str]
+) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """Broadcast the leading axes of several operands and flatten them to one row axis.
+
+    ``operands`` are ``(array, core_ndim)`` pairs. Returns the broadcast leading
+    shape and, per operand, a 2-D or higher array of shape ``(rows, *core)`` in
+    which ``rows`` is either the full batch or 1 (kernels index a 1-row operand
+    with stride 0, so the common "one rotation, many vectors" case copies
+    nothing). Only operands that need a true broadcast in the middle of their
+    leading shape are materialized.
+    """
+    leads = [a.shape[: a.ndim - c] for a, c in operands]
+    try:
+        shape = np.broadcast_shapes(*leads)
+    except ValueError:
+        described = ", ".join(
+            f"`{n}` {a.shape}" for n, (a, _) in zip(names, operands)
+        )
+        raise ValueError(f"Leading shapes do not broadcast: {described}.") from None
+    n = prod(shape)
+    flat = []
+    for (a, c), lead in zip(operands, leads):
+        core = a.shape[a.ndim - c :]
+        if lead == shape:
+            flat.append(a.reshape((n,) + core))
+        elif prod(lead) == 1:
+            flat.append(a.reshape((1,) + core))
+        else:
+            flat.append(np.ascontiguousarray(np.broadcast_to(a, shape + core)).reshape((n,) + core))
+    return shape, flat
+
+
+def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
+    """Normalize an axis over the leading (batch) axes of an array with ``ndim`` of them."""
+    if isinstance(axis, (bool, np.bool_)) or not isinstance(axis, (int, np.integer)):
+        raise TypeError(f"Expected `{name}` to be an integer, got {type(axis).__name__}.")
+    if not -ndim <= axis < ndim:
+        raise ValueError(
+            f"`{name}`={axis} is out of range for an array with {ndim} leading axes."
+        )
+    return int(axis) % ndim
+
+
+def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion is needed") -> None:
+    """Raise the error for the first zero-norm quaternion of ``q`` (shape ``(..., 4)``).
+
+    Called only after a kernel reported zero norms, so the extra pass is paid
+    on the error path alone.
+    """
+    zero = ~np.any(q != 0, axis=-1)
+    flat = np.flatnonzero(zero)
+    at = ""
+    if q.ndim > 1 and flat.size:
+        at = f" at index {tuple(int(i) for i in np.unravel_index(flat[0], zero.shape))}"
+    raise ValueError(f"`{name}` has a zero-norm quaternion{at}: {why}.")

@@ -1,0 +1,300 @@
+"""Quaternion algebra: construction, norms, products, inverses, rotating vectors.
+
+Quaternions are the last axis of a float array, scalar first ``(w, x, y, z)``.
+Every function accepts any leading shape, keeps float32 as float32 (other real
+input becomes float64) and never modifies its inputs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+from ._validate import broadcast_rows, float_array, raise_zero_norm, same_dtype
+from .kernels import algebra as k
+
+__all__ = [
+    "identity",
+    "random",
+    "norm",
+    "normalize",
+    "conjugate",
+    "inverse",
+    "multiply",
+    "rotate",
+    "canonicalize",
+]
+
+
+def _float_dtype(dtype: DTypeLike) -> np.dtype:
+    dt = np.dtype(dtype)
+    if dt not in (np.float32, np.float64):
+        raise TypeError(f"Expected `dtype` to be float32 or float64, got {dt}.")
+    return dt
+
+
+def identity(shape: int | tuple[int, ...] = (), dtype: DTypeLike = np.float64) -> NDArray[np.floating]:
+    """Identity quaternions ``(1, 0, 0, 0)``.
+
+    Parameters
+    ----------
+    shape : int or tuple of int, default ()
+        Leading shape; the result has shape ``(*shape, 4)``.
+    dtype : float32 or float64, default float64
+
+    Returns
+    -------
+    ndarray, shape (*shape, 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.identity()
+    array([1., 0., 0., 0.])
+    >>> qb.identity(2, dtype="float32")
+    array([[1., 0., 0., 0.],
+           [1., 0., 0., 0.]], dtype=float32)
+    """
+    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+    out = np.zeros(shape + (4,), dtype=_float_dtype(dtype))
+    out[..., 0] = 1.0
+    return out
+
+
+def random(n: int, *, rng: Any = None, dtype: DTypeLike = np.float64) -> NDArray[np.floating]:
+    """Unit quaternions uniformly distributed on SO(3) (Shoemake's method).
+
+    Parameters
+    ----------
+    n : int
+        Number of quaternions.
+    rng : numpy.random.Generator, int or None
+        A generator, or a seed for :func:`numpy.random.default_rng`.
+    dtype : float32 or float64, default float64
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        Unit quaternions ``(w, x, y, z)``; both signs of ``w`` occur.
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> q = qb.random(3, rng=0)
+    >>> q.shape, bool(np.allclose(qb.norm(q), 1.0))
+    ((3, 4), True)
+    """
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"Expected `n` to be a non-negative integer, got {n!r}.")
+    dt = _float_dtype(dtype)
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    u1, u2, u3 = gen.random((3, int(n)))
+    a = np.sqrt(1.0 - u1)
+    b = np.sqrt(u1)
+    out = np.empty((int(n), 4))
+    out[:, 0] = a * np.sin(2.0 * np.pi * u2)
+    out[:, 1] = a * np.cos(2.0 * np.pi * u2)
+    out[:, 2] = b * np.sin(2.0 * np.pi * u3)
+    out[:, 3] = b * np.cos(2.0 * np.pi * u3)
+    return out.astype(dt, copy=False)
+
+
+def norm(q: ArrayLike) -> NDArray[np.floating]:
+    """Euclidean norm ``sqrt(w² + x² + y² + z²)`` of each quaternion.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (...)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.norm([[1, 2, 2, 4], [0, 0, 0, 0]])
+    array([5., 0.])
+    """
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = np.empty(flat.shape[0], dtype=q.dtype)
+    k.norm(flat.shape[0])(flat, out)
+    return out.reshape(q.shape[:-1])
+
+
+def normalize(q: ArrayLike) -> NDArray[np.floating]:
+    """Unit quaternions ``q / |q|``.
+
+    A zero quaternion has no direction: it is a ``ValueError`` that names its
+    index. NaN input gives NaN rows.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.normalize([0, 0, 3, 4])
+    array([0. , 0. , 0.6, 0.8])
+    """
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = np.empty_like(flat)
+    if k.normalize(flat.shape[0])(flat, out):
+        raise_zero_norm(q, "q", "normalizing needs a non-zero quaternion")
+    return out.reshape(q.shape)
+
+
+def conjugate(q: ArrayLike) -> NDArray[np.floating]:
+    """Conjugate ``(w, -x, -y, -z)``: the inverse rotation of a unit quaternion.
+
+    (The lecture says negating ``w`` gives "a 180 degree rotation"; it gives
+    ``-conjugate(q)``, which is the same inverse rotation.)
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.conjugate([1.0, 2.0, 3.0, 4.0])
+    array([ 1., -2., -3., -4.])
+    """
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = np.empty_like(flat)
+    k.conjugate(flat.shape[0])(flat, out)
+    return out.reshape(q.shape)
+
+
+def inverse(q: ArrayLike) -> NDArray[np.floating]:
+    """Multiplicative inverse ``conjugate(q) / |q|²`` (no unit norm assumed).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        Non-zero quaternions; a zero one is a ``ValueError`` naming its index.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.inverse([0.0, 2.0, 0.0, 0.0])
+    array([ 0. , -0.5, -0. , -0. ])
+    """
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = np.empty_like(flat)
+    if k.inverse(flat.shape[0])(flat, out):
+        raise_zero_norm(q, "q", "the inverse needs a non-zero quaternion")
+    return out.reshape(q.shape)
+
+
+def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
+    """Hamilton product ``p q = (wp wq - vp·vq, wp vq + wq vp + vp × vq)``.
+
+    As rotations, ``multiply(p, q)`` applies ``q`` first, then ``p``:
+    ``to_matrix(multiply(p, q)) == to_matrix(p) @ to_matrix(q)``. Leading axes
+    broadcast like NumPy. No renormalization: the product of unit quaternions is
+    unit to rounding.
+
+    Parameters
+    ----------
+    p, q : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> i, j = [0, 1, 0, 0], [0, 0, 1, 0]
+    >>> qb.multiply(i, j)        # i j = k
+    array([0., 0., 0., 1.])
+    >>> qb.multiply(j, i)        # j i = -k
+    array([ 0.,  0.,  0., -1.])
+    """
+    p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
+    shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
+    out = np.empty(shape + (4,), dtype=p.dtype)
+    flat = out.reshape(-1, 4)
+    k.multiply(flat.shape[0])(pf, qf, flat)
+    return out
+
+
+def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
+    """Rotate vectors: ``q v q⁻¹``.
+
+    ``q`` need not be unit (the scale cancels in ``q v q⁻¹``), but must be
+    non-zero. Leading axes broadcast: one rotation with many vectors, many
+    rotations with one vector, or pairwise.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+    v : array_like, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 3)
+
+    Examples
+    --------
+    >>> import numpy as np, quatbatch as qb
+    >>> quarter_turn_z = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> qb.rotate(quarter_turn_z, [[1, 0, 0], [0, 1, 0]]).round(12)
+    array([[ 0.,  1.,  0.],
+           [-1.,  0.,  0.]])
+    """
+    q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
+    shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
+    out = np.empty(shape + (3,), dtype=q.dtype)
+    flat = out.reshape(-1, 3)
+    if k.rotate(flat.shape[0])(qf, vf, flat):
+        raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
+    return out
+
+
+def canonicalize(q: ArrayLike) -> NDArray[np.floating]:
+    """The sign representative with ``w > 0`` (``q`` and ``-q`` are one rotation).
+
+    Where ``w == 0`` the first non-zero of ``x, y, z`` is made positive, so the
+    representative is unique (the same rule as scipy's ``canonical=True``).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.canonicalize([[-0.5, 0.5, 0.5, 0.5], [0.0, -1.0, 0.0, 0.0]])
+    array([[ 0.5, -0.5, -0.5, -0.5],
+           [ 0. ,  1. ,  0. ,  0. ]])
+    """
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = np.empty_like(flat)
+    k.canonicalize(flat.shape[0])(flat, out)
+    return out.reshape(q.shape)

@@ -1,0 +1,1 @@
+"""Numba kernels by domain. Nothing here is compiled until first called."""

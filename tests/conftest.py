@@ -1,0 +1,93 @@
+"""Shared fixtures: the edge-case sampler, random rotations, comparisons up to sign."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EPS64 = np.finfo(np.float64).eps
+EPS32 = np.finfo(np.float32).eps
+
+#: The team's read-only folder of real files; absent in a user's clone.
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+EULER_AXES = ["".join(p) for p in itertools.product("xyz", repeat=3) if p[0] != p[1] and p[1] != p[2]]
+#: All 24 sequences: 12 extrinsic (lower case) and 12 intrinsic (upper case).
+EULER_SEQS = EULER_AXES + [s.upper() for s in EULER_AXES]
+
+
+def edge_quaternions() -> np.ndarray:
+    """The fixed edge-case sampler, shape (M, 4), unit quaternions (w, x, y, z).
+
+    Identity, +-basis quaternions, 180-degree turns about axes and diagonals,
+    angles of 1e-10 and just short of 180 degrees about several axes, and both
+    signs of each. Antipodal pairs are made from this set by negation.
+    """
+    rows = []
+    basis = np.eye(4)
+    rows += list(basis) + list(-basis)
+    axes = [
+        (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1),
+        (1, 1, 1), (1, -1, 1), (-1, 2, 3), (3, -1, 0.5),
+    ]  # fmt: skip
+    for axis in axes:
+        a = np.asarray(axis, float) / np.linalg.norm(axis)
+        for angle in (np.pi, 1e-10, np.pi - 1e-7, np.pi - 1e-12, 1e-5, np.pi / 2, 2.0):
+            q = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * a])
+            rows += [q, -q]
+    out = np.array(rows)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def random_quaternions(n: int, seed: int = 0) -> np.ndarray:
+    """Uniform random unit quaternions from an independent generator (not quatbatch's)."""
+    q = np.random.default_rng(seed).normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def gimbal_angles(seq: str) -> np.ndarray:
+    """Euler angle triples (radians) at gimbal lock for ``seq``: middle angle at its limits."""
+    symmetric = seq[0].lower() == seq[2].lower()
+    middles = (0.0, np.pi) if symmetric else (np.pi / 2, -np.pi / 2)
+    rows = []
+    for mid in middles:
+        for a, c in ((0.3, 0.0), (-1.2, 0.7), (2.5, -2.0), (0.0, 0.0)):
+            rows.append((a, mid, c))
+    return np.array(rows)
+
+
+def sign_align(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``q`` with each row's sign chosen to be closest to ``ref`` (same rotation)."""
+    s = np.where(np.sum(q * ref, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    return q * s
+
+
+def assert_same_rotation(q, ref, atol):
+    """Assert two quaternion arrays encode the same rotations, up to sign, componentwise."""
+    q = np.asarray(q, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    assert q.shape == ref.shape, (q.shape, ref.shape)
+    err = np.abs(sign_align(q, ref) - ref)
+    worst = float(err.max()) if err.size else 0.0
+    assert worst <= atol, f"max component error {worst:.3e} > {atol:.3e}"
+
+
+@pytest.fixture(params=[np.float64, np.float32], ids=["f64", "f32"])
+def dtype(request):
+    return request.param
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def parallel_path(monkeypatch):
+    """Force every kernel onto its prange twin, so the parallel code is tested too."""
+    import quatbatch._jit as jit
+
+    monkeypatch.setattr(jit, "PARALLEL_THRESHOLD", 0)
