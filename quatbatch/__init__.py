@@ -6,6 +6,7 @@ package compiles nothing: each kernel is compiled (or loaded from the on-disk
 cache) on its first call.
 """
 
+from . import algebra, convert, euler, interp
 from .algebra import (
     canonicalize,
     conjugate,
@@ -17,17 +18,21 @@ from .algebra import (
     random,
     rotate,
 )
+from .convert import (
+    from_axis_angle,
+    from_matrix,
+    from_rotvec,
+    from_scipy,
+    from_xyzw,
+    to_axis_angle,
+    to_matrix,
+    to_rotvec,
+    to_scipy,
+    to_xyzw,
+)
+from .euler import from_euler, to_euler
+from .interp import angle_between, cumprod, mean, nlerp, power, slerp, unflip
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "canonicalize",
-    "conjugate",
-    "identity",
-    "inverse",
-    "multiply",
-    "norm",
-    "normalize",
-    "random",
-    "rotate",
-]
+__all__ = [*algebra.__all__, *convert.__all__, *euler.__all__, *interp.__all__]
