@@ -14,8 +14,6 @@ from typing import Any, Sequence
 
 import numpy as np
 
-_CORE_NAMES = {(4,): "(..., 4)", (3,): "(..., 3)", (3, 3): "(..., 3, 3)", (): "(...)"}
-
 
 def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = None) -> np.ndarray:
     """Return ``x`` as a C-contiguous float32/float64 array whose trailing shape is ``core``.
@@ -40,9 +38,14 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     nc = len(core)
     if arr.ndim < nc or arr.shape[arr.ndim - nc :] != core:
         raise ValueError(
-            f"Expected `{name}` to have shape {_CORE_NAMES[core]}, got {arr.shape}."
+            f"Expected `{name}` to have shape {_shape_name(core)}, got {arr.shape}."
         )
-    return np.ascontiguousarray(arr, dtype=dtype)
+    # not ascontiguousarray: it turns a 0-d scalar into shape (1,)
+    return np.asarray(arr, dtype=dtype, order="C")
+
+
+def _shape_name(core: tuple[int, ...]) -> str:
+    return "(" + ", ".join(["..."] + [str(c) for c in core]) + ")"
 
 
 def _asarray(x: Any, name: str) -> np.ndarray:
@@ -108,7 +111,7 @@ def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion 
     Called only after a kernel reported zero norms, so the extra pass is paid
     on the error path alone.
     """
-    zero = ~np.any(q != 0, axis=-1)
+    zero = np.sum(q * q, axis=-1) == 0  # the kernels' test: |q|^2 == 0, underflow included
     flat = np.flatnonzero(zero)
     at = ""
     if q.ndim > 1 and flat.size:

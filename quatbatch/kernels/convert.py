@@ -1,0 +1,152 @@
+"""Batch loops for the conversions: matrices, axis-angle and rotation vectors.
+
+Inputs are C-contiguous arrays with one row per rotation: quaternions
+``(rows, 4)``, matrices ``(rows, 3, 3)``, vectors ``(rows, 3)``, angles
+``(rows,)``. In ``from_axis_angle`` either operand may have a single row, which
+is then reused for every output row (stride 0). Kernels that meet rows with no
+answer (zero quaternions, matrices with determinant <= 0) return how many there
+were; the wrapper finds and names the first one.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, sqrt
+
+from numba import prange
+
+from .._jit import jit, twins
+from . import scalar
+
+
+@twins
+def to_matrix(q, out):
+    zeros = 0
+    for i in prange(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        if scalar.norm2(w, x, y, z) == 0.0:
+            zeros += 1
+        (
+            out[i, 0, 0], out[i, 0, 1], out[i, 0, 2],
+            out[i, 1, 0], out[i, 1, 1], out[i, 1, 2],
+            out[i, 2, 0], out[i, 2, 1], out[i, 2, 2],
+        ) = scalar.to_matrix(w, x, y, z)  # fmt: skip
+    return zeros
+
+
+@twins
+def from_matrix(m, out):
+    """Quaternion of each matrix after dividing it by its RMS column length.
+
+    ``|m|_F / sqrt(3)`` is exactly ``s`` for a uniformly scaled rotation ``s R``,
+    so that gives the quaternion of ``R`` (``scalar.from_matrix`` assumes the
+    "1" of a unit-scale matrix); for a rotation it changes nothing beyond one
+    rounding. It agrees with ``cbrt(det)`` to first order for perturbed
+    matrices, at a sqrt instead of a pow. Rows with ``det <= 0`` are counted
+    (NaN rows are not: they give NaN).
+    """
+    bad = 0
+    for i in prange(m.shape[0]):
+        m00, m01, m02 = m[i, 0, 0], m[i, 0, 1], m[i, 0, 2]
+        m10, m11, m12 = m[i, 1, 0], m[i, 1, 1], m[i, 1, 2]
+        m20, m21, m22 = m[i, 2, 0], m[i, 2, 1], m[i, 2, 2]
+        det = scalar.det3(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        if det <= 0.0:
+            bad += 1
+        f2 = (
+            m00 * m00 + m01 * m01 + m02 * m02
+            + m10 * m10 + m11 * m11 + m12 * m12
+            + m20 * m20 + m21 * m21 + m22 * m22
+        )  # fmt: skip
+        c = sqrt(3.0 / f2)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.from_matrix(
+            c * m00, c * m01, c * m02, c * m10, c * m11, c * m12, c * m20, c * m21, c * m22
+        )
+    return bad
+
+
+@jit
+def first_nonpositive_det(m):
+    """Index of the first row of ``m`` (rows, 3, 3) whose determinant is <= 0, else -1."""
+    for i in range(m.shape[0]):
+        det = scalar.det3(
+            m[i, 0, 0], m[i, 0, 1], m[i, 0, 2],
+            m[i, 1, 0], m[i, 1, 1], m[i, 1, 2],
+            m[i, 2, 0], m[i, 2, 1], m[i, 2, 2],
+        )  # fmt: skip
+        if det <= 0.0:
+            return i
+    return -1
+
+
+@jit
+def half_turn_sign(w, x, y, z):
+    """-1 for a 180-degree turn (``w == 0``) whose first non-zero of x, y, z is negative, else 1.
+
+    Both ``n`` and ``-n`` are the axis of a half turn; this picks the one scipy
+    picks (its canonical quaternion), so axes and rotation vectors are unique.
+    """
+    if w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0)))):
+        return -1.0
+    return 1.0
+
+
+@twins
+def to_axis_angle(q, axis, angle):
+    zeros = 0
+    for i in prange(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        s, half = scalar.half_angle(w, x, y, z)
+        if s == 0.0:
+            # No rotation (or a zero quaternion, reported): any axis, angle 0.
+            # ``0 |w|`` is +0, or NaN when w is NaN, so a NaN row stays NaN.
+            if w == 0.0:
+                zeros += 1
+            nan = 0.0 * abs(w)
+            axis[i, 0], axis[i, 1], axis[i, 2] = 1.0 + nan, nan, nan
+            angle[i] = nan
+        else:
+            f = half_turn_sign(w, x, y, z) / s
+            if w < 0.0:  # the rotation of -q: axis flips so that the angle stays in [0, pi]
+                f = -f
+            axis[i, 0], axis[i, 1], axis[i, 2] = f * x, f * y, f * z
+            angle[i] = 2.0 * half
+    return zeros
+
+
+@twins
+def from_axis_angle(axis, angle, out):
+    sa = 1 if axis.shape[0] > 1 else 0
+    st = 1 if angle.shape[0] > 1 else 0
+    for i in prange(out.shape[0]):
+        a = i * sa
+        ax, ay, az = axis[a, 0], axis[a, 1], axis[a, 2]
+        h = 0.5 * angle[i * st]
+        n = sqrt(ax * ax + ay * ay + az * az)
+        if n == 0.0:  # the lecture's rule: a zero axis is no rotation
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
+        else:
+            f = sin(h) / n
+            # ``+ 0 n`` makes w NaN too for a NaN (or infinite) axis: the whole row is NaN.
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = cos(h) + 0.0 * n, f * ax, f * ay, f * az
+
+
+@twins
+def to_rotvec(q, scale, out):
+    zeros = 0
+    for i in prange(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        if scalar.norm2(w, x, y, z) == 0.0:
+            zeros += 1
+        rx, ry, rz = scalar.to_rotvec(w, x, y, z)
+        f = scale * half_turn_sign(w, x, y, z)
+        nan = 0.0 * abs(w)  # +0, or NaN for a NaN w (to_rotvec gives 0 when x = y = z = 0)
+        out[i, 0], out[i, 1], out[i, 2] = f * rx + nan, f * ry + nan, f * rz + nan
+    return zeros
+
+
+@twins
+def from_rotvec(r, scale, out):
+    for i in prange(r.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.from_rotvec(
+            scale * r[i, 0], scale * r[i, 1], scale * r[i, 2]
+        )
