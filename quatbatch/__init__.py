@@ -6,7 +6,7 @@ package compiles nothing: each kernel is compiled (or loaded from the on-disk
 cache) on its first call.
 """
 
-from . import algebra, convert, euler, interp
+from . import algebra, convert, euler, interp, kinematics, tracks
 from .algebra import (
     canonicalize,
     conjugate,
@@ -32,7 +32,21 @@ from .convert import (
 )
 from .euler import from_euler, to_euler
 from .interp import angle_between, cumprod, mean, nlerp, power, slerp, unflip
+from .kinematics import (
+    angular_velocity,
+    forward_kinematics,
+    integrate_angular_velocity,
+    unwrap_euler,
+)
+from .tracks import reduce_keys, resample, sample, sample_tracks
 
 __version__ = "0.1.0"
 
-__all__ = [*algebra.__all__, *convert.__all__, *euler.__all__, *interp.__all__]
+__all__ = [
+    *algebra.__all__,
+    *convert.__all__,
+    *euler.__all__,
+    *interp.__all__,
+    *tracks.__all__,
+    *kinematics.__all__,
+]
