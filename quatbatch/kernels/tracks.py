@@ -1,0 +1,322 @@
+"""Batch loops for keyframe tracks: interval search, glTF sampling, squad, key reduction.
+
+Layout shared by every kernel: key times ``times`` (float64, all tracks
+concatenated), ``offsets`` (int64, ``offsets[g]:offsets[g + 1]`` are the keys
+of track group ``g``), key quaternions ``keys`` of shape ``(keys, J, 4)`` (``J``
+tracks that share the key times of their group). :func:`sample` with one group
+of ``J`` tracks is ``quatbatch.sample``; with ``T`` groups of one track each it
+is ``quatbatch.sample_tracks``.
+
+Every per-query evaluation goes through :func:`evaluate`, and key reduction
+checks its segments with the same call, so a reduced track sampled by
+``quatbatch.sample`` reproduces bit for bit the error that
+:func:`reduce_keys` measured.
+"""
+
+from __future__ import annotations
+
+from math import atan2, sqrt
+
+import numpy as np
+from numba import prange
+
+from .._jit import jit, twins
+from . import scalar
+
+STEP = 0
+LINEAR = 1
+CUBIC = 2
+SQUAD = 3
+
+
+#: Rows per task of the parallel loop; within a task the previous segment is the
+#: search hint, so sorted queries (playback) cost O(1) each instead of O(log K).
+CHUNK = 2048
+
+
+@jit
+def locate(times, lo, hi, tv, hint):
+    """Segment ``(k, u)`` of ``tv`` among ``times[lo:hi]`` (strictly increasing, ``hi > lo``).
+
+    ``times[k] <= tv < times[k + 1]`` and ``u = (tv - times[k]) / (times[k + 1] - times[k])``.
+    Before the first key and from the last key on, ``u = 0`` at the end key (the
+    glTF clamp); a query equal to a key time gives that key with ``u = 0``. NaN
+    gives ``k = -1``. The segment ``hint`` and the one after it are tried first
+    (a merged scan when queries are sorted), then a branch-free binary search;
+    the answer does not depend on the hint.
+    """
+    if tv != tv:
+        return -1, 0.0
+    if tv <= times[lo]:
+        return lo, 0.0
+    last = hi - 1
+    if tv >= times[last]:
+        return last, 0.0
+    # Here times[lo] < tv < times[last]: k is in [lo, last - 1].
+    if hint >= lo and hint < last and times[hint] <= tv:
+        if tv < times[hint + 1]:
+            return hint, segment_u(times, hint, hint + 1, tv)
+        if hint + 2 <= last and tv < times[hint + 2]:
+            return hint + 1, segment_u(times, hint + 1, hint + 2, tv)
+    a = lo  # invariant: times[a] <= tv; the answer is among a .. a + size - 1
+    size = last - lo
+    while size > 1:
+        half = size >> 1
+        a = a + half if times[a + half] <= tv else a
+        size -= half
+    return a, segment_u(times, a, a + 1, tv)
+
+
+@jit
+def segment_u(times, a, b, tv):
+    """The normalized time of ``tv`` on the segment from key ``a`` to key ``b``."""
+    return (tv - times[a]) / (times[b] - times[a])
+
+
+@jit
+def load(a, k, j):
+    """Row ``a[k, j]`` as four float64 scalars (float32 keys are computed in float64)."""
+    f = np.float64  # (the builtin float() keeps float32 as float32 inside Numba)
+    return f(a[k, j, 0]), f(a[k, j, 1]), f(a[k, j, 2]), f(a[k, j, 3])
+
+
+@jit
+def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
+    """Track ``j`` at normalized time ``u`` of the segment from key ``k`` to key ``k1``.
+
+    Returns ``(w, x, y, z, zero)``: a unit quaternion, and 1 where a cubic blend
+    came out exactly zero (the quaternion is then NaN). ``u == 0`` returns key
+    ``k`` normalized, for every mode. ``cin``/``cout`` are the in/out tangents
+    (cubic) or the squad control points of each key; unused otherwise.
+    """
+    if u == 0.0 or mode == STEP:
+        w, x, y, z = load(keys, k, j)
+        w, x, y, z = scalar.unit(w, x, y, z)
+        return w, x, y, z, 0
+    aw, ax, ay, az = load(keys, k, j)
+    bw, bx, by, bz = load(keys, k1, j)
+    if mode == LINEAR:
+        # glTF: the sign of the stored keys' dot product picks the short arc.
+        w, x, y, z = scalar.slerp(aw, ax, ay, az, bw, bx, by, bz, u, True)
+        return w, x, y, z, 0
+    if mode == CUBIC:
+        # glTF CUBICSPLINE: Hermite on the stored components, tangents times the interval.
+        d = times[k1] - times[k]
+        u2 = u * u
+        u3 = u2 * u
+        h00 = 2.0 * u3 - 3.0 * u2 + 1.0
+        h10 = (u3 - 2.0 * u2 + u) * d
+        h01 = 3.0 * u2 - 2.0 * u3
+        h11 = (u3 - u2) * d
+        ow, ox, oy, oz = load(cout, k, j)
+        iw, ix, iy, iz = load(cin, k1, j)
+        w = h00 * aw + h10 * ow + h01 * bw + h11 * iw
+        x = h00 * ax + h10 * ox + h01 * bx + h11 * ix
+        y = h00 * ay + h10 * oy + h01 * by + h11 * iy
+        z = h00 * az + h10 * oz + h01 * bz + h11 * iz
+        zero = 1 if scalar.norm2(w, x, y, z) == 0.0 else 0
+        w, x, y, z = scalar.unit(w, x, y, z)
+        return w, x, y, z, zero
+    # SQUAD on sign-continuous unit keys: slerp(slerp(q_k, q_k1), slerp(a_k, b_k1), 2u(1-u)).
+    pw, px, py, pz = scalar.slerp(aw, ax, ay, az, bw, bx, by, bz, u, False)
+    ow, ox, oy, oz = load(cout, k, j)
+    iw, ix, iy, iz = load(cin, k1, j)
+    sw, sx, sy, sz = scalar.slerp(ow, ox, oy, oz, iw, ix, iy, iz, u, False)
+    w, x, y, z = scalar.slerp(pw, px, py, pz, sw, sx, sy, sz, 2.0 * u * (1.0 - u), False)
+    return w, x, y, z, 0
+
+
+@twins
+def sample(times, offsets, t, mode, keys, cin, cout, out):
+    """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``; returns the zero-blend count.
+
+    Rows run group by group (all queries of one group's keys, then the next), in
+    tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
+    the ``J`` tracks of the group. NaN queries give NaN rows.
+    """
+    n = t.shape[0]
+    groups = offsets.shape[0] - 1
+    tracks = keys.shape[1]
+    rows = n * groups
+    zeros = 0
+    for c in prange((rows + CHUNK - 1) // CHUNK):
+        hint = -1
+        found = 0
+        for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
+            g = r // n
+            i = r - g * n
+            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint)
+            if k < 0:
+                for j in range(tracks):
+                    out[i, g, j, 0] = np.nan
+                    out[i, g, j, 1] = np.nan
+                    out[i, g, j, 2] = np.nan
+                    out[i, g, j, 3] = np.nan
+            else:
+                hint = k
+                for j in range(tracks):
+                    w, x, y, z, zero = evaluate(mode, times, keys, cin, cout, k, k + 1, j, u)
+                    found += zero
+                    out[i, g, j, 0] = w
+                    out[i, g, j, 1] = x
+                    out[i, g, j, 2] = y
+                    out[i, g, j, 3] = z
+        zeros += found
+    return zeros
+
+
+@jit
+def _log_step(pw, px, py, pz, qw, qx, qy, qz):
+    """Rotation vector of ``p^-1 q`` for unit ``p``, ``q`` (twice the quaternion log)."""
+    w, x, y, z = scalar.mul(pw, -px, -py, -pz, qw, qx, qy, qz)
+    return scalar.to_rotvec(w, x, y, z)
+
+
+@jit
+def _offset_by(qw, qx, qy, qz, rx, ry, rz):
+    """``q exp(r / 2)``: ``q`` moved by the body-frame rotation vector ``r``."""
+    ew, ex, ey, ez = scalar.from_rotvec(rx, ry, rz)
+    return scalar.mul(qw, qx, qy, qz, ew, ex, ey, ez)
+
+
+@twins
+def squad_controls(times, offsets, values, keys, cin, cout):
+    """Sign-continuous unit keys and squad's in/out control points, per track.
+
+    ``keys[k]`` is ``values[k]`` normalized, negated where its dot product with
+    the previous (already continuous) key is negative. With ``R_p``, ``R_n`` the
+    rotation vectors of ``q_{k-1}^-1 q_k`` and ``q_k^-1 q_{k+1}`` and ``d_p``,
+    ``d_n`` the key intervals, the control points are (time-weighted Shoemake,
+    as in numpy-quaternion's ``squad``)::
+
+        cout[k] = q_k exp((R_p d_n / d_p - R_n) / 8)   # out of key k
+        cin[k]  = q_k exp((R_p - R_n d_p / d_n) / 8)   # into key k
+
+    which gives key ``k`` the angular velocity ``(R_p / d_p + R_n / d_n) / 2``
+    from both sides (C1 in time, also for uneven key spacing). End keys are
+    their own control points.
+    """
+    groups = offsets.shape[0] - 1
+    tracks = values.shape[1]
+    for r in prange(groups * tracks):
+        g = r // tracks
+        j = r - g * tracks
+        lo = offsets[g]
+        hi = offsets[g + 1]
+        pw, px, py, pz = 0.0, 0.0, 0.0, 0.0
+        for k in range(lo, hi):
+            w, x, y, z = load(values, k, j)
+            w, x, y, z = scalar.unit(w, x, y, z)
+            if k > lo and pw * w + px * x + py * y + pz * z < 0.0:
+                w, x, y, z = -w, -x, -y, -z
+            keys[k, j, 0] = w
+            keys[k, j, 1] = x
+            keys[k, j, 2] = y
+            keys[k, j, 3] = z
+            pw, px, py, pz = w, x, y, z
+        for k in range(lo, hi):
+            qw, qx, qy, qz = load(keys, k, j)
+            if k == lo or k == hi - 1:
+                aw, ax, ay, az = qw, qx, qy, qz
+                bw, bx, by, bz = qw, qx, qy, qz
+            else:
+                mw, mx, my, mz = load(keys, k - 1, j)
+                nw, nx, ny, nz = load(keys, k + 1, j)
+                px_, py_, pz_ = _log_step(mw, mx, my, mz, qw, qx, qy, qz)
+                nx_, ny_, nz_ = _log_step(qw, qx, qy, qz, nw, nx, ny, nz)
+                dp = times[k] - times[k - 1]
+                dn = times[k + 1] - times[k]
+                fo = dn / dp
+                fi = dp / dn
+                aw, ax, ay, az = _offset_by(
+                    qw, qx, qy, qz,
+                    (px_ * fo - nx_) * 0.25, (py_ * fo - ny_) * 0.25, (pz_ * fo - nz_) * 0.25,
+                )  # fmt: skip
+                bw, bx, by, bz = _offset_by(
+                    qw, qx, qy, qz,
+                    (px_ - nx_ * fi) * 0.25, (py_ - ny_ * fi) * 0.25, (pz_ - nz_ * fi) * 0.25,
+                )  # fmt: skip
+            cout[k, j, 0] = aw
+            cout[k, j, 1] = ax
+            cout[k, j, 2] = ay
+            cout[k, j, 3] = az
+            cin[k, j, 0] = bw
+            cin[k, j, 1] = bx
+            cin[k, j, 2] = by
+            cin[k, j, 3] = bz
+
+
+@jit
+def _fits(times, values, a, b, tol, scratch):
+    """Whether slerp from key ``a`` to key ``b`` stays within ``tol`` rad of every key between.
+
+    The interpolant is computed by :func:`evaluate` exactly as ``sample`` does
+    and rounded to the keys' dtype (through ``scratch``) before the geodesic
+    rotation angle ``4 atan2(|p - q|, |p + q|)`` (= ``2 acos|p.q|``, accurate at
+    every angle; ``p``, ``q`` sign-aligned unit quaternions) is taken.
+    NaN never fits.
+    """
+    tracks = values.shape[1]
+    for m in range(a + 1, b):
+        u = segment_u(times, a, b, times[m])
+        for j in range(tracks):
+            w, x, y, z, _ = evaluate(LINEAR, times, values, values, values, a, b, j, u)
+            scratch[0] = w
+            scratch[1] = x
+            scratch[2] = y
+            scratch[3] = z
+            f = np.float64
+            pw, px, py, pz = scalar.unit(f(scratch[0]), f(scratch[1]), f(scratch[2]), f(scratch[3]))
+            qw, qx, qy, qz = load(values, m, j)
+            qw, qx, qy, qz = scalar.unit(qw, qx, qy, qz)
+            if pw * qw + px * qx + py * qy + pz * qz < 0.0:
+                qw, qx, qy, qz = -qw, -qx, -qy, -qz
+            dw, dx, dy, dz = pw - qw, px - qx, py - qy, pz - qz
+            sw, sx, sy, sz = pw + qw, px + qx, py + qy, pz + qz
+            angle = 4.0 * atan2(
+                sqrt(dw * dw + dx * dx + dy * dy + dz * dz),
+                sqrt(sw * sw + sx * sx + sy * sy + sz * sz),
+            )
+            if not angle <= tol:
+                return False
+    return True
+
+
+@jit
+def reduce_keys(times, values, tol, scratch, keep):
+    """Greedy maximal segments: from each kept key, the farthest key that still fits.
+
+    The reach from key ``a`` is found by galloping (``a + 2, a + 4, a + 8, ...``)
+    until a segment fails, then bisecting between the last fit and the first
+    failure, so a segment of length ``L`` costs ``O(L log L)`` interpolations.
+    Every kept segment was checked to fit, so the bound holds even where the
+    error is not monotone in the segment length (the search may then stop short
+    of the true farthest key, never beyond a failing one). Writes the kept
+    indices to ``keep`` and returns how many there are.
+    """
+    n = times.shape[0]
+    keep[0] = 0
+    m = 1
+    a = 0
+    while a < n - 1:
+        good = a + 1
+        bad = n
+        step = 1
+        while good < n - 1:
+            b = min(a + 2 * step, n - 1)
+            if _fits(times, values, a, b, tol, scratch):
+                good = b
+                step *= 2
+            else:
+                bad = b
+                break
+        while bad - good > 1:
+            mid = (good + bad) >> 1
+            if _fits(times, values, a, mid, tol, scratch):
+                good = mid
+            else:
+                bad = mid
+        keep[m] = good
+        m += 1
+        a = good
+    return m
