@@ -223,22 +223,12 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     array([1., 0., 0., 0.])
     """
     axis = float_array(axis, "axis", (3,))
-    angle = _scalars(angle, "angle", axis.dtype)
+    angle = float_array(angle, "angle", (), dtype=axis.dtype)
     shape, (af, tf) = broadcast_rows(((axis, 1), (angle, 0)), ("axis", "angle"))
     out = np.empty((*shape, 4), dtype=axis.dtype)
     flat = out.reshape(-1, 4)
     k.from_axis_angle(flat.shape[0])(af, tf, flat)
     return out
-
-
-def _scalars(x: Any, name: str, dtype: np.dtype) -> np.ndarray:
-    """``float_array(x, name, (), dtype)`` that keeps a 0-d input 0-d.
-
-    (``np.ascontiguousarray`` inside ``float_array`` returns at least 1-d, so a
-    scalar angle would otherwise broadcast as shape ``(1,)``.)
-    """
-    arr = float_array(x, name, (), dtype=dtype)
-    return arr.reshape(()) if np.ndim(x) == 0 else arr
 
 
 def to_rotvec(q: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:

@@ -270,13 +270,12 @@ def forward_kinematics(
 
 
 def _times(times: Any, n: int) -> np.ndarray:
-    t = float_array(times, "times", ())
-    shape = np.shape(times)  # float_array makes a 0-d input 1-d
+    t = float_array(times, "times", (), dtype=np.float64)
+    shape = t.shape
     if shape != (n,):
         raise ValueError(
             f"Expected `times` to have shape ({n},), one time per frame of `q`, got {shape}."
         )
-    t = t.astype(np.float64)
     if n and not bool(np.all(np.diff(t) > 0)):
         raise ValueError("Expected `times` to be strictly increasing (and not NaN).")
     return t
@@ -400,7 +399,7 @@ def integrate_angular_velocity(
     qa, w = same_dtype(qa, w)
     nk = w.shape[0]
     d = float_array(dt, "dt", (), dtype=qa.dtype)
-    dshape = np.shape(dt)  # float_array makes a 0-d input 1-d
+    dshape = d.shape
     if dshape not in ((), (nk,)):
         raise ValueError(
             f"Expected `dt` to be a scalar or have shape ({nk},), one per step of `omega`, "

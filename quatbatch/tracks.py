@@ -59,10 +59,8 @@ def _mode(interpolation: Any) -> int:
 
 
 def _float64(x: Any, name: str) -> np.ndarray:
-    """``x`` as a C-contiguous float64 array of its own shape (0-d stays 0-d)."""
-    arr = float_array(x, name, core=(), dtype=np.float64)
-    shape = x.shape if isinstance(x, np.ndarray) else np.shape(x)
-    return arr.reshape(shape)
+    """``x`` as a C-contiguous float64 array of its own shape (times are compared in float64)."""
+    return float_array(x, name, core=(), dtype=np.float64)
 
 
 def _key_times(times: Any, name: str) -> np.ndarray:
