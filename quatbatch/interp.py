@@ -1,11 +1,490 @@
-"""Interpolation and sequences: slerp, nlerp, power, angle_between, cumprod, unflip, mean."""
-# STUB: being written; every function raises until then.
+"""Interpolation and sequences: slerp, nlerp, power, angle_between, cumprod, unflip, mean.
 
-__all__ = ["slerp", "nlerp", "power", "angle_between", "cumprod", "unflip", "mean"]
+Quaternions are the last axis of a float array, scalar first ``(w, x, y, z)``.
+Every function accepts any leading shape (binary ones broadcast like NumPy),
+keeps float32 as float32 (other real input becomes float64), takes scalar
+parameters (``t``, ``weights``) in the dtype of the quaternions and never
+modifies its inputs. Interpolation normalizes its endpoints itself; ``cumprod``
+and ``unflip`` work on the values as given.
+"""
+
+from __future__ import annotations
+
+from math import prod
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import broadcast_rows, check_axis, float_array, raise_zero_norm, same_dtype
+from .algebra import canonicalize
+from .kernels import interp as k
+
+__all__ = ["angle_between", "cumprod", "mean", "nlerp", "power", "slerp", "unflip"]
 
 
-def _stub(*args, **kwargs):
-    raise NotImplementedError
+def _interp_operands(q0, q1, t):
+    q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
+    t = float_array(t, "t", (), dtype=q0.dtype)
+    shape, flat = broadcast_rows(((q0, 1), (q1, 1), (t, 0)), ("q0", "q1", "t"))
+    return q0, q1, t, shape, flat
 
 
-slerp = nlerp = power = angle_between = cumprod = unflip = mean = _stub
+def slerp(
+    q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
+) -> NDArray[np.floating]:
+    """Spherical linear interpolation from ``q0`` (at ``t = 0``) to ``q1`` (at ``t = 1``).
+
+    The lecture's formula ``SLERP(q1, q2, t) = (sin((1-t)θ) q1 + sin(tθ) q2) / sin θ``
+    with ``cos θ = q1·q2``: the point a fraction ``t`` of the way along the great
+    arc joining the two unit quaternions, so equal steps in ``t`` are equal
+    increments of rotation angle (plain linear interpolation is not). Here the
+    arc angle is computed as ``θ = 2 atan2(|q1 - q2|, |q1 + q2|)``, which keeps
+    full accuracy for nearly equal and nearly opposite endpoints.
+
+    ``q`` and ``-q`` are the same rotation, and "the closer of the two
+    representations is the better choice": with ``shortest=True`` (default)
+    ``q1`` is replaced by ``-q1`` whenever ``q0·q1 < 0``, which gives the
+    shorter of the two rotation paths (angle at most 180 degrees).
+    ``shortest=False`` interpolates the quaternions as given: the path may be
+    the long way round (rotation angle ``2π`` minus the short one).
+
+    Parameters
+    ----------
+    q0, q1 : array_like, shape (..., 4)
+        Endpoints; need not be unit (they are normalized first) but must be
+        non-zero: a zero quaternion is a ``ValueError`` naming ``q0`` or ``q1``
+        and its index.
+    t : array_like, shape (...)
+        Interpolation parameter, in the dtype of the quaternions. Leading
+        shapes of ``q0``, ``q1`` and ``t`` broadcast together: for ``T`` values
+        of ``t`` per pair of ``N`` pairs, pass ``t[:, None]`` (shape ``(T, 1)``)
+        and get ``(T, N, 4)``. ``t`` outside ``[0, 1]`` extrapolates along the
+        same great circle; NaN gives a NaN row.
+    shortest : bool, default True
+        Take the shorter arc (see above). When ``q0·q1 == 0`` exactly (a
+        180-degree relative turn) both arcs are equally long and ``q1`` is
+        used as given.
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 4)
+        Unit quaternions. At ``t = 0`` the result is ``q0 / |q0|`` exactly and
+        at ``t = 1`` it is ``q1 / |q1|`` exactly, negated when ``shortest``
+        flipped it (same rotation). Equal endpoints give no NaN; exactly
+        opposite endpoints with ``shortest=False`` (a full 360-degree turn, any
+        great circle fits) go through a fixed quaternion perpendicular to
+        ``q0``.
+
+    See Also
+    --------
+    nlerp : cheaper, exact ends, but unequal increments.
+    power : ``slerp(q0, q1, t) = q0 (q0⁻¹ q1)^t`` as rotations.
+
+    Examples
+    --------
+    The lecture's example: from fixed angles (0, 90, 0) to (90, 0, 90) (extrinsic
+    "xyz"), i.e. from ``(0.7071, 0, 0.7071, 0)`` to ``(0.5, 0.5, 0.5, 0.5)``;
+    consecutive samples are equal angles apart.
+
+    >>> import numpy as np, quatbatch as qb
+    >>> a = [np.sqrt(0.5), 0, np.sqrt(0.5), 0]
+    >>> b = [0.5, 0.5, 0.5, 0.5]
+    >>> q = qb.slerp(a, b, np.linspace(0, 1, 5))
+    >>> q.round(4)
+    array([[0.7071, 0.    , 0.7071, 0.    ],
+           [0.6935, 0.1379, 0.6935, 0.1379],
+           [0.6533, 0.2706, 0.6533, 0.2706],
+           [0.5879, 0.3928, 0.5879, 0.3928],
+           [0.5   , 0.5   , 0.5   , 0.5   ]])
+    >>> np.degrees(qb.angle_between(q[:-1], q[1:])).round(6)
+    array([22.5, 22.5, 22.5, 22.5])
+
+    The short and the long way between the identity and a 90-degree turn:
+
+    >>> quarter = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> half = qb.slerp([1, 0, 0, 0], quarter, 0.5)
+    >>> float(np.degrees(qb.angle_between([1, 0, 0, 0], half)).round(6))
+    45.0
+    >>> long = qb.slerp([1, 0, 0, 0], np.negative(quarter), 0.5, shortest=False)
+    >>> float(np.degrees(qb.angle_between([1, 0, 0, 0], long)).round(6))
+    135.0
+    """
+    q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
+    out = np.empty((*shape, 4), dtype=q0.dtype)
+    flat = out.reshape(-1, 4)
+    z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, bool(shortest), flat)
+    if z0:
+        raise_zero_norm(q0, "q0", "slerp needs non-zero endpoints")
+    if z1:
+        raise_zero_norm(q1, "q1", "slerp needs non-zero endpoints")
+    return out
+
+
+def nlerp(
+    q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
+) -> NDArray[np.floating]:
+    """Normalized linear interpolation: ``((1 - t) q0 + t q1) / |(1 - t) q0 + t q1|``.
+
+    The chord between the two unit quaternions, projected back onto the
+    sphere. It follows the same path as :func:`slerp` but not at a constant
+    rate: the lecture's point that "equally spaced linear interpolation of the
+    straight-line path ... generate[s] unequal spacing of points after
+    projecting onto a circle" (the middle goes fastest). Cheaper than slerp
+    and often good enough for small steps.
+
+    With ``shortest=True`` (default) ``q1`` is replaced by ``-q1`` whenever
+    ``q0·q1 < 0`` ("the closer of the two representations is the better
+    choice"); ``shortest=False`` blends the quaternions as given.
+
+    Parameters
+    ----------
+    q0, q1 : array_like, shape (..., 4)
+        Endpoints, normalized first; a zero one is a ``ValueError``.
+    t : array_like, shape (...)
+        Blend parameter (dtype of the quaternions); broadcasts with the leading
+        shapes of ``q0`` and ``q1``. Values outside ``[0, 1]`` extrapolate along
+        the line; NaN gives a NaN row.
+    shortest : bool, default True
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 4)
+        Unit quaternions; exactly ``q0 / |q0|`` at ``t = 0`` and ``±q1 / |q1|``
+        at ``t = 1``.
+
+    Raises
+    ------
+    ValueError
+        If the blend is zero, which happens only for exactly opposite
+        endpoints at ``t = 1/2`` with ``shortest=False``: the midpoint of the
+        chord is the centre of the sphere and has no direction.
+
+    Examples
+    --------
+    >>> import numpy as np, quatbatch as qb
+    >>> quarter = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> qb.nlerp([1, 0, 0, 0], quarter, 0.5).round(6)
+    array([0.92388 , 0.      , 0.      , 0.382683])
+    """
+    q0, q1, t, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
+    out = np.empty((*shape, 4), dtype=q0.dtype)
+    flat = out.reshape(-1, 4)
+    z0, z1, blends = k.nlerp(flat.shape[0])(f0, f1, ft, bool(shortest), flat)
+    if z0:
+        raise_zero_norm(q0, "q0", "nlerp needs non-zero endpoints")
+    if z1:
+        raise_zero_norm(q1, "q1", "nlerp needs non-zero endpoints")
+    if blends:
+        finite = np.isfinite(np.broadcast_to(t, shape))
+        finite &= np.isfinite(np.broadcast_to(q0, (*shape, 4))).all(axis=-1)
+        finite &= np.isfinite(np.broadcast_to(q1, (*shape, 4))).all(axis=-1)
+        bad = np.flatnonzero(np.isnan(out[..., 0]) & finite)
+        at = ""
+        if shape and bad.size:
+            at = f" at index {tuple(int(i) for i in np.unravel_index(bad[0], shape))}"
+        raise ValueError(
+            f"`q0` and `q1` are opposite quaternions blended at `t`=0.5{at} with "
+            "shortest=False: the blend is zero and has no direction (use slerp, or "
+            "shortest=True)."
+        )
+    return out
+
+
+def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
+    """The rotation ``q`` scaled by ``t`` along its own axis: ``q^t``.
+
+    ``q`` is taken with its rotation angle ``θ`` in ``[0, π]`` (the sign with
+    ``w >= 0``), and the result is the rotation by ``tθ`` about the same axis,
+    the meaning of scipy's ``Rotation.__pow__``. So ``power(q, 0.5)`` squared
+    is ``q`` up to sign, ``power(q, -1)`` is the inverse and ``power(q, 0)`` is
+    the identity. Scale invariant (``q`` need not be unit).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        Non-zero quaternions; a zero one is a ``ValueError`` naming its index.
+    t : array_like, shape (...)
+        Exponents, in the dtype of ``q``; broadcasts with the leading shape of
+        ``q``. NaN gives a NaN row.
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 4)
+        Unit quaternions. For an exact 180-degree ``q`` (``w == 0``) both signs
+        have angle ``π``; as in scipy, the axis is taken with its first non-zero
+        component positive.
+
+    Examples
+    --------
+    >>> import numpy as np, quatbatch as qb
+    >>> quarter = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> qb.power(quarter, 2).round(12)         # a half turn about z
+    array([0., 0., 0., 1.])
+    >>> root = qb.power(quarter, 0.5)
+    >>> bool(np.allclose(qb.multiply(root, root), quarter))
+    True
+    """
+    q = float_array(q, "q")
+    t = float_array(t, "t", (), dtype=q.dtype)
+    shape, (fq, ft) = broadcast_rows(((q, 1), (t, 0)), ("q", "t"))
+    out = np.empty((*shape, 4), dtype=q.dtype)
+    flat = out.reshape(-1, 4)
+    if k.power(flat.shape[0])(fq, ft, flat):
+        raise_zero_norm(q, "q", "a power needs a non-zero quaternion")
+    return out
+
+
+def angle_between(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
+    """Geodesic angle between rotations: the rotation angle of ``p⁻¹ q``, in ``[0, π]``.
+
+    Computed as ``2 atan2(|v|, |w|)`` for ``(w, v) = conjugate(p) q``: accurate
+    for tiny and near-180-degree angles (where ``2 acos(|p·q|)`` loses half its
+    digits) and scale invariant, so ``p`` and ``q`` need not be unit. Sign
+    blind: ``angle_between(p, -q) == angle_between(p, q)``.
+
+    Parameters
+    ----------
+    p, q : array_like, shape (..., 4)
+        Non-zero quaternions (a zero one is a ``ValueError``); leading shapes
+        broadcast.
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...))
+        Angles in radians.
+
+    Examples
+    --------
+    >>> import numpy as np, quatbatch as qb
+    >>> quarter = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> float(np.degrees(qb.angle_between([1, 0, 0, 0], quarter)))
+    90.0
+    >>> np.degrees(qb.angle_between(quarter, [[0, 0, 0, 1], [0, 0, 0, -2]]))
+    array([90., 90.])
+    """
+    p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
+    shape, (fp, fq) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
+    out = np.empty(shape, dtype=p.dtype)
+    zp, zq = k.angle_between(prod(shape))(fp, fq, out.reshape(-1))
+    if zp:
+        raise_zero_norm(p, "p", "an angle needs non-zero quaternions")
+    if zq:
+        raise_zero_norm(q, "q", "an angle needs non-zero quaternions")
+    return out
+
+
+def _scan_view(q: ArrayLike, axis, func: str):
+    """``q`` as float array and its ``(A, K, B, 4)`` view around leading axis ``axis``."""
+    q = float_array(q, "q")
+    lead = q.shape[:-1]
+    if not lead:
+        raise ValueError(
+            f"Expected `q` to have at least one leading axis for {func}, shape (N, ..., 4), "
+            f"got {q.shape}."
+        )
+    ax = check_axis(axis, len(lead))
+    view = q.reshape(prod(lead[:ax]), lead[ax], prod(lead[ax + 1 :]), 4)
+    return q, view
+
+
+def _scan_rows(view: np.ndarray) -> int:
+    """Rows to choose a twin by: parallel only pays when there are several columns."""
+    a, n, b, _ = view.shape
+    return a * n * b if a * b > 1 else 0
+
+
+def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
+    """Running Hamilton product ``q[0] q[1] ... q[k]`` along a leading axis.
+
+    Each new factor multiplies on the right (post-multiplication), the
+    lecture's gimbal-lock-free incremental update: with ``q[0]`` the starting
+    orientation and ``q[1:]`` increments expressed in the moving (body) frame,
+    ``cumprod(q)[k]`` is the orientation after ``k`` increments. (For
+    increments in the fixed frame, reverse the order of the product:
+    pre-multiply.)
+
+    The product is accumulated in float64 (also for float32 input) and stored
+    in the input dtype. It is not renormalized: for unit input the norms drift
+    only by rounding (a few eps times ``sqrt(K)`` typically, ``K`` eps at
+    worst); call :func:`quatbatch.normalize` on the result if you need unit
+    quaternions exactly.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        At least one leading axis.
+    axis : int, default 0
+        The leading axis along which to multiply (negative counts from the
+        last leading axis; the quaternion axis is not a candidate).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Same shape and dtype as ``q``.
+
+    Examples
+    --------
+    Four quarter turns about z are a full turn (``-1`` as a quaternion):
+
+    >>> import numpy as np, quatbatch as qb
+    >>> quarter = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+    >>> qb.cumprod([quarter] * 4).round(12)
+    array([[ 0.707107,  0.      ,  0.      ,  0.707107],
+           [ 0.      ,  0.      ,  0.      ,  1.      ],
+           [-0.707107,  0.      ,  0.      ,  0.707107],
+           [-1.      ,  0.      ,  0.      ,  0.      ]])
+    """
+    q, view = _scan_view(q, axis, "cumprod")
+    out = np.empty_like(q)
+    k.cumprod(_scan_rows(view))(view, out.reshape(view.shape))
+    return out
+
+
+def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
+    """Make the sign of a quaternion sequence continuous along a leading axis.
+
+    ``q`` and ``-q`` are the same rotation, but a sequence that jumps between
+    the two (as conversions from matrices do) interpolates badly. Each
+    quaternion is replaced by whichever of ``±q`` has a non-negative dot
+    product with its (already unflipped) predecessor; the first is kept.
+    A NaN or zero quaternion is copied as is and skipped as predecessor, so
+    the quaternions after it are compared with the last valid one.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        At least one leading axis; need not be unit.
+    axis : int, default 0
+        The leading axis along which the sequence runs.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Same shape and dtype as ``q``; each quaternion equals ``q`` or ``-q``.
+
+    Examples
+    --------
+    >>> import quatbatch as qb
+    >>> qb.unflip([[1.0, 0, 0, 0], [-0.8, -0.6, 0, 0], [0.6, 0.8, 0, 0]])
+    array([[1. , 0. , 0. , 0. ],
+           [0.8, 0.6, 0. , 0. ],
+           [0.6, 0.8, 0. , 0. ]])
+    """
+    q, view = _scan_view(q, axis, "unflip")
+    out = np.empty_like(q)
+    k.unflip(_scan_rows(view))(view, out.reshape(view.shape))
+    return out
+
+
+def mean(
+    q: ArrayLike, weights: ArrayLike | None = None, *, axis: int | None = None
+) -> NDArray[np.floating]:
+    """The chordal L2 mean rotation (the same as scipy's ``Rotation.mean``).
+
+    The rotation ``M`` minimizing ``Σ wᵢ ‖Aᵢ - M‖²`` over rotation matrices;
+    as a quaternion it is the eigenvector of the largest eigenvalue of
+    ``Σ wᵢ q̂ᵢ q̂ᵢᵀ`` with ``q̂ = q / |q|`` (sign blind, so no representation
+    needs to be chosen first). The 4x4 sums are accumulated in float64 by a
+    kernel and solved with :func:`numpy.linalg.eigh`. When the largest
+    eigenvalue is repeated (e.g. two rotations 180 degrees apart with equal
+    weights) the mean is not unique and one of them is returned.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        Non-zero quaternions (a zero one is a ``ValueError``); need not be unit.
+    weights : array_like, shape broadcastable to q.shape[:-1], optional
+        Non-negative, finite relative weights (dtype of ``q``); default equal.
+        A set whose weights are all zero is a ``ValueError``.
+    axis : int or None, default None
+        None reduces all leading axes (the result has shape ``(4,)``); an int
+        reduces that leading axis only.
+
+    Returns
+    -------
+    ndarray, shape (4,) or q.shape[:-1] without axis, plus (4,)
+        Unit quaternions with ``w >= 0`` (canonical), dtype of ``q``. A set
+        containing NaN gives a NaN row.
+
+    Examples
+    --------
+    >>> import numpy as np, quatbatch as qb
+    >>> a = np.radians(10)
+    >>> about_z = [[np.cos(s * a / 2), 0, 0, np.sin(s * a / 2)] for s in (-1, 1, 3)]
+    >>> m = qb.mean(about_z)          # the mean of -10, 10, 30 degrees about z
+    >>> float(np.degrees(2 * np.arctan2(m[3], m[0])).round(6))
+    10.0
+    >>> m = qb.mean(about_z, weights=[1, 1, 0])
+    >>> float(np.degrees(2 * np.arctan2(m[3], m[0])).round(6))
+    0.0
+    """
+    q = float_array(q, "q")
+    lead = q.shape[:-1]
+    if axis is None:
+        ax = 0
+        view = q.reshape(1, prod(lead), 1, 4)
+        result_shape: tuple[int, ...] = ()
+    else:
+        ax = check_axis(axis, len(lead))
+        view = q.reshape(prod(lead[:ax]), lead[ax], prod(lead[ax + 1 :]), 4)
+        result_shape = lead[:ax] + lead[ax + 1 :]
+    na, nk, nb, _ = view.shape
+    groups = na * nb
+    if nk == 0 and groups:
+        raise ValueError(
+            f"`q` of shape {q.shape} has no quaternions to average"
+            + ("" if axis is None else f" along `axis`={axis}")
+            + ": the mean of an empty set is undefined."
+        )
+    w = _mean_weights(weights, lead, q.dtype, view.shape[:3])
+
+    kern = k.mean(na * nk * nb)
+    chunks = 1
+    threads = numba.get_num_threads()
+    if kern is k.mean.parallel and groups < threads and nk >= 2 * threads:
+        chunks = 4 * threads  # too few columns to keep the threads busy: split K too
+    mats = np.empty((groups * chunks, 4, 4))
+    wsum = np.empty(groups * chunks)
+    if kern(view, w, chunks, mats, wsum):
+        raise_zero_norm(q, "q", "the mean needs non-zero quaternions")
+    if chunks > 1:
+        mats = mats.reshape(groups, chunks, 4, 4).sum(axis=1)
+        wsum = wsum.reshape(groups, chunks).sum(axis=1)
+
+    empty = np.flatnonzero(wsum == 0.0)
+    if empty.size:
+        at = ""
+        if result_shape:
+            index = tuple(int(i) for i in np.unravel_index(empty[0], result_shape))
+            at = f" for the set at index {index}"
+        raise ValueError(f"`weights` are all zero{at}: the mean needs a positive total weight.")
+    vec = np.full((groups, 4), np.nan)
+    good = np.isfinite(mats).all(axis=(1, 2))
+    if good.any():
+        vec[good] = np.linalg.eigh(mats[good])[1][..., -1]
+    out = canonicalize(vec.astype(q.dtype))
+    return out.reshape((*result_shape, 4))
+
+
+def _mean_weights(weights, lead, dtype, view_shape) -> np.ndarray:
+    """Validated weights as a ``(A, K, B)`` array, or ``(1, 1, 1)`` for one common weight."""
+    if weights is None:
+        return np.ones((1, 1, 1), dtype=dtype)
+    w = float_array(weights, "weights", (), dtype=dtype)
+    try:
+        ok = np.broadcast_shapes(w.shape, lead) == lead
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(
+            f"Expected `weights` to broadcast to the leading shape {lead} of `q`, got {w.shape}."
+        )
+    if not np.isfinite(w).all() or (w < 0).any():
+        raise ValueError("Expected `weights` to be non-negative and finite.")
+    top = w.max() if w.size else 0.0
+    if top > 0:
+        w = w / top  # the mean is scale invariant; this keeps huge weights from overflowing
+    if w.size == 1:
+        return w.reshape(1, 1, 1)
+    return np.ascontiguousarray(np.broadcast_to(w, lead)).reshape(view_shape)
