@@ -93,11 +93,7 @@ def inverse(q, out):
 def canonicalize(q, out):
     for i in prange(q.shape[0]):
         w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        # w >= 0; on the w = 0 great sphere the first non-zero of x, y, z decides.
-        flip = w < 0.0 or (
-            w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))
-        )
-        if flip:  # 0 - a, not -a: no negative zeros in the representative
+        if scalar.canonical_sign(w, x, y, z) < 0.0:  # 0 - a, not -a: no negative zeros in the representative
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 0.0 - w, 0.0 - x, 0.0 - y, 0.0 - z
         else:
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, x, y, z

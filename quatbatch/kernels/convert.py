@@ -78,18 +78,6 @@ def first_nonpositive_det(m):
     return -1
 
 
-@jit
-def half_turn_sign(w, x, y, z):
-    """-1 for a 180-degree turn (``w == 0``) whose first non-zero of x, y, z is negative, else 1.
-
-    Both ``n`` and ``-n`` are the axis of a half turn; this picks the one scipy
-    picks (its canonical quaternion), so axes and rotation vectors are unique.
-    """
-    if w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0)))):
-        return -1.0
-    return 1.0
-
-
 @twins
 def to_axis_angle(q, axis, angle):
     zeros = 0
@@ -105,9 +93,8 @@ def to_axis_angle(q, axis, angle):
             axis[i, 0], axis[i, 1], axis[i, 2] = 1.0 + nan, nan, nan
             angle[i] = nan
         else:
-            f = half_turn_sign(w, x, y, z) / s
-            if w < 0.0:  # the rotation of -q: axis flips so that the angle stays in [0, pi]
-                f = -f
+            # the canonical sign of q: angle in [0, pi], one axis for a half turn
+            f = scalar.canonical_sign(w, x, y, z) / s
             axis[i, 0], axis[i, 1], axis[i, 2] = f * x, f * y, f * z
             angle[i] = 2.0 * half
     return zeros
@@ -138,7 +125,7 @@ def to_rotvec(q, scale, out):
         if scalar.norm2(w, x, y, z) == 0.0:
             zeros += 1
         rx, ry, rz = scalar.to_rotvec(w, x, y, z)
-        f = scale * half_turn_sign(w, x, y, z)
+        f = scale
         nan = 0.0 * abs(w)  # +0, or NaN for a NaN w (to_rotvec gives 0 when x = y = z = 0)
         out[i, 0], out[i, 1], out[i, 2] = f * rx + nan, f * ry + nan, f * rz + nan
     return zeros

@@ -118,6 +118,20 @@ def det3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
 
 
 @jit
+def canonical_sign(w, x, y, z):
+    """-1.0 when ``-q`` is the canonical representative of the rotation, else 1.0.
+
+    Canonical means ``w > 0``; on the ``w == 0`` sphere (180-degree turns, either
+    sign of zero) the first non-zero of ``x, y, z`` is made positive: scipy's
+    ``canonical=True`` rule, which also makes half-turn axes and rotation
+    vectors unique.
+    """
+    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
+        return -1.0
+    return 1.0
+
+
+@jit
 def half_angle(w, x, y, z):
     """``(|v|, atan2(|v|, |w|))``: the accurate half rotation angle in [0, pi/2].
 
@@ -131,13 +145,15 @@ def half_angle(w, x, y, z):
 
 @jit
 def to_rotvec(w, x, y, z):
-    """Rotation vector (axis times angle, angle in [0, pi]) of any non-zero ``q``."""
+    """Rotation vector (axis times angle, angle in [0, pi]) of any non-zero ``q``.
+
+    Taken from the canonical sign of ``q``, so a half turn has one rotation
+    vector (scipy's choice), not two.
+    """
     s, half = half_angle(w, x, y, z)
     if s == 0.0:
         return 0.0 * x, 0.0 * y, 0.0 * z
-    f = 2.0 * half / s
-    if w < 0.0:
-        f = -f
+    f = 2.0 * half / s * canonical_sign(w, x, y, z)
     return f * x, f * y, f * z
 
 
@@ -156,14 +172,12 @@ def from_rotvec(rx, ry, rz):
 
 @jit
 def power(w, x, y, z, t):
-    """``q^t`` of the rotation ``q`` (taken with w >= 0, angle in [0, pi]), unit result."""
+    """``q^t`` of the rotation ``q`` (its canonical sign, angle in [0, pi]), unit result."""
     s, half = half_angle(w, x, y, z)
     if s == 0.0:
         return 1.0 + 0.0 * w, 0.0 * x, 0.0 * y, 0.0 * z
     h = t * half
-    f = sin(h) / s
-    if w < 0.0:
-        f = -f
+    f = sin(h) / s * canonical_sign(w, x, y, z)
     return cos(h), f * x, f * y, f * z
 
 
@@ -187,6 +201,8 @@ def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
     ns = sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
     if ns == 0.0:
         # b == -a: rotate through p = (-x, w, -z, y), which is orthogonal to a.
+        if t == 1.0:  # sin(pi) is not 0 in floating point: keep the end exact
+            return bw, bx, by, bz
         h = 3.141592653589793 * t
         c0 = cos(h)
         c1 = sin(h)
