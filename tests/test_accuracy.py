@@ -71,7 +71,10 @@ def mp_rotvec(q):
     if s == 0:
         return [mp.mpf(0)] * 3
     angle = 2 * mp.atan2(s, abs(w))
-    f = angle / s * (1 if w >= 0 else -1)
+    # a half turn (w = 0) has two rotation vectors; scipy's (and ours) has the first
+    # non-zero component positive
+    first = next(c for c in (x, y, z) if c != 0)
+    f = angle / s * (1 if (w > 0 or (w == 0 and first > 0)) else -1)
     return [f * x, f * y, f * z]
 
 
@@ -227,6 +230,7 @@ def _gimbal_distance(angles, seq):
     return np.abs(np.pi / 2 - np.abs(mid))
 
 
+@pytest.mark.filterwarnings("ignore:Gimbal lock detected")  # scipy's, on the edge sampler
 @pytest.mark.parametrize("seq", EULER_SEQS)
 def test_euler_both_ways(seq):
     rng = np.random.default_rng(abs(hash(seq)) % 2**32)
