@@ -6,7 +6,6 @@ package compiles nothing: each kernel is compiled (or loaded from the on-disk
 cache) on its first call.
 """
 
-from . import algebra, convert, euler, interp, kinematics, tracks
 from .algebra import (
     canonicalize,
     conjugate,
@@ -43,10 +42,40 @@ from .tracks import reduce_keys, resample, sample, sample_tracks
 __version__ = "0.1.0"
 
 __all__ = [
-    *algebra.__all__,
-    *convert.__all__,
-    *euler.__all__,
-    *interp.__all__,
-    *tracks.__all__,
-    *kinematics.__all__,
+    "angle_between",
+    "angular_velocity",
+    "canonicalize",
+    "conjugate",
+    "cumprod",
+    "forward_kinematics",
+    "from_axis_angle",
+    "from_euler",
+    "from_matrix",
+    "from_rotvec",
+    "from_scipy",
+    "from_xyzw",
+    "identity",
+    "integrate_angular_velocity",
+    "inverse",
+    "mean",
+    "multiply",
+    "nlerp",
+    "norm",
+    "normalize",
+    "power",
+    "random",
+    "reduce_keys",
+    "resample",
+    "rotate",
+    "sample",
+    "sample_tracks",
+    "slerp",
+    "to_axis_angle",
+    "to_euler",
+    "to_matrix",
+    "to_rotvec",
+    "to_scipy",
+    "to_xyzw",
+    "unflip",
+    "unwrap_euler",
 ]

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import os
 import types
+from collections.abc import Callable
 from functools import partial
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 

@@ -9,8 +9,9 @@ functions here turn the report into an error message.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from math import prod
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -37,9 +38,7 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
         raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {arr.dtype}.")
     nc = len(core)
     if arr.ndim < nc or arr.shape[arr.ndim - nc :] != core:
-        raise ValueError(
-            f"Expected `{name}` to have shape {_shape_name(core)}, got {arr.shape}."
-        )
+        raise ValueError(f"Expected `{name}` to have shape {_shape_name(core)}, got {arr.shape}.")
     # not ascontiguousarray: it turns a 0-d scalar into shape (1,)
     return np.asarray(arr, dtype=dtype, order="C")
 
@@ -77,20 +76,18 @@ def broadcast_rows(
     try:
         shape = np.broadcast_shapes(*leads)
     except ValueError:
-        described = ", ".join(
-            f"`{n}` {a.shape}" for n, (a, _) in zip(names, operands)
-        )
+        described = ", ".join(f"`{n}` {a.shape}" for n, (a, _) in zip(names, operands))
         raise ValueError(f"Leading shapes do not broadcast: {described}.") from None
     n = prod(shape)
     flat = []
     for (a, c), lead in zip(operands, leads):
         core = a.shape[a.ndim - c :]
         if lead == shape:
-            flat.append(a.reshape((n,) + core))
+            flat.append(a.reshape((n, *core)))
         elif prod(lead) == 1:
-            flat.append(a.reshape((1,) + core))
+            flat.append(a.reshape((1, *core)))
         else:
-            flat.append(np.ascontiguousarray(np.broadcast_to(a, shape + core)).reshape((n,) + core))
+            flat.append(np.ascontiguousarray(np.broadcast_to(a, shape + core)).reshape((n, *core)))
     return shape, flat
 
 
@@ -99,9 +96,7 @@ def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
     if isinstance(axis, (bool, np.bool_)) or not isinstance(axis, (int, np.integer)):
         raise TypeError(f"Expected `{name}` to be an integer, got {type(axis).__name__}.")
     if not -ndim <= axis < ndim:
-        raise ValueError(
-            f"`{name}`={axis} is out of range for an array with {ndim} leading axes."
-        )
+        raise ValueError(f"`{name}`={axis} is out of range for an array with {ndim} leading axes.")
     return int(axis) % ndim
 
 

@@ -14,7 +14,9 @@ EPS32 = np.finfo(np.float32).eps
 #: The team's read-only folder of real files; absent in a user's clone.
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
-EULER_AXES = ["".join(p) for p in itertools.product("xyz", repeat=3) if p[0] != p[1] and p[1] != p[2]]
+EULER_AXES = [
+    "".join(p) for p in itertools.product("xyz", repeat=3) if p[0] != p[1] and p[1] != p[2]
+]
 #: All 24 sequences: 12 extrinsic (lower case) and 12 intrinsic (upper case).
 EULER_SEQS = EULER_AXES + [s.upper() for s in EULER_AXES]
 

@@ -23,6 +23,6 @@ def rotate_by_product(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """q v q^-1 as two Hamilton products with the pure quaternion (0, v)."""
     q = np.asarray(q, float)
     v = np.asarray(v, float)
-    pure = np.concatenate([np.zeros(v.shape[:-1] + (1,)), v], axis=-1)
+    pure = np.concatenate([np.zeros((*v.shape[:-1], 1)), v], axis=-1)
     inv = conj(q) / np.sum(q * q, axis=-1, keepdims=True)
     return hamilton(hamilton(q, pure), inv)[..., 1:]

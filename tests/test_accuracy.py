@@ -125,9 +125,9 @@ def test_multiply():
     p = _q_inputs()
     q = np.roll(p, 3, axis=0)
     ours = qb.multiply(p, q)
-    theirs = (Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True)).as_quat(
-        scalar_first=True
-    )
+    theirs = (
+        Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True)
+    ).as_quat(scalar_first=True)
     refs = [mp_mul(mp_q(a), mp_q(b)) for a, b in zip(p, q)]
     # scipy normalizes its inputs, so its reference is the product of the unit inputs
     refs_unit = [mp_mul(mp_unit(mp_q(a)), mp_unit(mp_q(b))) for a, b in zip(p, q)]
@@ -160,7 +160,7 @@ def test_to_matrix():
     q = _q_inputs()
     ours = qb.to_matrix(q)
     theirs = Rotation.from_quat(q, scalar_first=True).as_matrix()
-    refs = [sum(mp_matrix(mp_q(a)), []) for a in q]
+    refs = [[c for row in mp_matrix(mp_q(a)) for c in row] for a in q]
     record(
         "to_matrix",
         max(err_v(o, r) for o, r in zip(ours, refs)),
@@ -245,7 +245,11 @@ def test_euler_both_ways(seq):
 
     lo, hi = (0.0, np.pi) if seq[0].lower() == seq[2].lower() else (-np.pi / 2, np.pi / 2)
     angles = np.stack(
-        [rng.uniform(-np.pi, np.pi, 120), rng.uniform(lo, hi, 120), rng.uniform(-np.pi, np.pi, 120)],
+        [
+            rng.uniform(-np.pi, np.pi, 120),
+            rng.uniform(lo, hi, 120),
+            rng.uniform(-np.pi, np.pi, 120),
+        ],
         axis=1,
     )
     ours = qb.from_euler(angles, seq)
@@ -315,9 +319,13 @@ def test_angle_between_and_axis_angle():
     q = np.roll(p, 5, axis=0)
     q[:20] = p[:20] + 1e-12  # tiny separations, where acos loses everything
     ours = qb.angle_between(p, q)
-    theirs = (Rotation.from_quat(p, scalar_first=True).inv() * Rotation.from_quat(q, scalar_first=True)).magnitude()
-    refs = [mp_angle(mp_mul([a[0], -a[1], -a[2], -a[3]], b)) for a, b in
-            ((mp_q(x), mp_q(y)) for x, y in zip(p, q))]
+    theirs = (
+        Rotation.from_quat(p, scalar_first=True).inv() * Rotation.from_quat(q, scalar_first=True)
+    ).magnitude()
+    refs = [
+        mp_angle(mp_mul([a[0], -a[1], -a[2], -a[3]], b))
+        for a, b in ((mp_q(x), mp_q(y)) for x, y in zip(p, q))
+    ]
     record(
         "angle_between",
         max(err_v([o], [r]) for o, r in zip(ours, refs)),
@@ -346,10 +354,12 @@ def test_textbook_formulas_are_ruled_out():
     # m00 = 1 - 2(y^2 + z^2) assumes |q| = 1 exactly; on input that is unit only to rounding
     # (float32 data promoted to float64, say) its error is the input's norm error, not eps.
     q32 = q.astype(np.float32).astype(np.float64)
-    w, x, y, z = q32.T
+    y, z = q32[:, 2], q32[:, 3]
     naive = 1 - 2 * (y * y + z * z)
     naive_err = max(err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(naive, q32))
-    ours_err = max(err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(qb.to_matrix(q32)[:, 0, 0], q32))
+    ours_err = max(
+        err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(qb.to_matrix(q32)[:, 0, 0], q32)
+    )
     assert naive_err > 4 >= ours_err
     FIGURES["(textbook 1-2(y2+z2))"] = (naive_err, None, 4)
 

@@ -29,9 +29,9 @@ def test_multiply_matches_scipy_composition(quats, dtype):
     q = np.roll(quats, 7, axis=0)
     ours = qb.multiply(p.astype(dtype), q.astype(dtype))
     assert ours.dtype == dtype
-    ref = (Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True)).as_quat(
-        scalar_first=True
-    )
+    ref = (
+        Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True)
+    ).as_quat(scalar_first=True)
     assert_same_rotation(ours, ref, tol(dtype, 8))
 
 
@@ -157,8 +157,9 @@ def test_norm_and_normalize(rng, dtype):
     np.testing.assert_allclose(n, np.linalg.norm(q.astype(float), axis=-1), rtol=tol(dtype, 4))
     u = qb.normalize(q)
     assert u.dtype == dtype
-    np.testing.assert_allclose(u, q / np.linalg.norm(q.astype(float), axis=-1, keepdims=True),
-                               rtol=0, atol=tol(dtype, 4))
+    np.testing.assert_allclose(
+        u, q / np.linalg.norm(q.astype(float), axis=-1, keepdims=True), rtol=0, atol=tol(dtype, 4)
+    )
     np.testing.assert_allclose(np.linalg.norm(u.astype(float), axis=-1), 1.0, atol=tol(dtype, 4))
 
 
@@ -188,7 +189,9 @@ def test_conjugate_and_inverse_against_scipy(quats, dtype, rng):
     s = rng.normal(size=(200, 4)) * 5
     prod = qb.multiply(s, qb.inverse(s))
     np.testing.assert_allclose(prod, np.tile([1.0, 0, 0, 0], (200, 1)), atol=16 * EPS64)
-    with pytest.raises(ValueError, match=r"`q` has a zero-norm quaternion at index \(0,\): the inverse"):
+    with pytest.raises(
+        ValueError, match=r"`q` has a zero-norm quaternion at index \(0,\): the inverse"
+    ):
         qb.inverse([[0, 0, 0, 0]])
 
 
@@ -198,8 +201,12 @@ def test_canonicalize_matches_scipy_canonical(quats, dtype):
     ref = Rotation.from_quat(quats, scalar_first=True).as_quat(canonical=True, scalar_first=True)
     np.testing.assert_allclose(ours, ref, atol=tol(dtype, 2))
     # ties on w = 0 resolved by the first non-zero of x, y, z
-    ties = np.array([[0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, -1], [0, 0, -0.6, 0.8], [-0.0, 0, 0, 1]])
-    expect = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0.6, -0.8], [-0.0, 0, 0, 1]])
+    ties = np.array(
+        [[0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, -1], [0, 0, -0.6, 0.8], [-0.0, 0, 0, 1]]
+    )
+    expect = np.array(
+        [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0.6, -0.8], [-0.0, 0, 0, 1]]
+    )
     np.testing.assert_array_equal(qb.canonicalize(ties), expect)
     flipped = qb.canonicalize(ties)[:4]
     assert not (np.signbit(flipped) & (flipped == 0)).any()  # no -0.0 made by the flip
@@ -278,7 +285,11 @@ def test_unary_shapes_dtypes_layouts(func, quats):
     [
         (np.ones((5, 3)), ValueError, r"Expected `q` to have shape \(\.\.\., 4\), got \(5, 3\)"),
         (np.float64(1.0), ValueError, r"Expected `q` to have shape \(\.\.\., 4\), got \(\)"),
-        (np.ones((2, 4), bool), TypeError, r"Expected `q` to be an array of real numbers, got dtype bool"),
+        (
+            np.ones((2, 4), bool),
+            TypeError,
+            r"Expected `q` to be an array of real numbers, got dtype bool",
+        ),
         (np.ones(4, complex), TypeError, r"real numbers, got dtype complex128"),
         (["a", "b", "c", "d"], TypeError, r"real numbers, got dtype <U1"),
         (np.array([1, 0, 0, None]), TypeError, r"real numbers, got dtype object"),

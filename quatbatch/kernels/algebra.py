@@ -13,7 +13,7 @@ from math import sqrt
 
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import twins
 from . import scalar
 
 
@@ -93,7 +93,9 @@ def inverse(q, out):
 def canonicalize(q, out):
     for i in prange(q.shape[0]):
         w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        if scalar.canonical_sign(w, x, y, z) < 0.0:  # 0 - a, not -a: no negative zeros in the representative
+        if (
+            scalar.canonical_sign(w, x, y, z) < 0.0
+        ):  # 0 - a, not -a: no negative zeros in the representative
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 0.0 - w, 0.0 - x, 0.0 - y, 0.0 - z
         else:
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, x, y, z

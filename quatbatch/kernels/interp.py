@@ -21,7 +21,7 @@ from math import sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import twins
 from . import scalar
 
 

@@ -114,7 +114,11 @@ def from_matrix(m00, m01, m02, m10, m11, m12, m20, m21, m22):
 
 @jit
 def det3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
-    return m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20) + m02 * (m10 * m21 - m11 * m20)
+    return (
+        m00 * (m11 * m22 - m12 * m21)
+        - m01 * (m10 * m22 - m12 * m20)
+        + m02 * (m10 * m21 - m11 * m20)
+    )
 
 
 @jit
