@@ -64,14 +64,9 @@ def conjugate(q, out):
 def normalize(q, out):
     zeros = 0
     for i in prange(q.shape[0]):
-        n2 = scalar.norm2(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
-        if n2 == 0.0:
+        if scalar.norm2(q[i, 0], q[i, 1], q[i, 2], q[i, 3]) == 0.0:
             zeros += 1
-        r = 1.0 / sqrt(n2)
-        out[i, 0] = q[i, 0] * r
-        out[i, 1] = q[i, 1] * r
-        out[i, 2] = q[i, 2] * r
-        out[i, 3] = q[i, 3] * r
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.unit(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
     return zeros
 
 
