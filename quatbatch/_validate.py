@@ -22,25 +22,32 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     ``dtype`` forces a result dtype (used to bring operands to a common one).
     The input is never modified: a copy is made whenever it is not already a
     C-contiguous array of the right dtype, and kernels only read their inputs.
+    A C-contiguous float array of the right shape is returned as it is, after
+    a handful of attribute checks (this is the per-call overhead at N = 1).
     """
-    arr = x if isinstance(x, np.ndarray) else _asarray(x, name)
-    kind = arr.dtype.kind
+    arr = x if type(x) is np.ndarray else _asarray(x, name)
+    dt = arr.dtype
+    kind = dt.kind
     if dtype is None:
-        if arr.dtype == np.float32 or arr.dtype == np.float64:
-            dtype = arr.dtype
+        if kind == "f" and (dt.itemsize == 8 or dt.itemsize == 4):
+            dtype = dt
         elif kind in "iuf":
-            dtype = np.float64
+            dtype = _FLOAT64
         else:
-            raise TypeError(
-                f"Expected `{name}` to be an array of real numbers, got dtype {arr.dtype}."
-            )
+            raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {dt}.")
     elif kind not in "iuf":
-        raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {arr.dtype}.")
+        raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {dt}.")
     nc = len(core)
-    if arr.ndim < nc or arr.shape[arr.ndim - nc :] != core:
-        raise ValueError(f"Expected `{name}` to have shape {_shape_name(core)}, got {arr.shape}.")
+    shape = arr.shape
+    if len(shape) < nc or shape[len(shape) - nc :] != core:
+        raise ValueError(f"Expected `{name}` to have shape {_shape_name(core)}, got {shape}.")
+    if dt == dtype and arr.flags.c_contiguous:
+        return arr
     # not ascontiguousarray: it turns a 0-d scalar into shape (1,)
     return np.asarray(arr, dtype=dtype, order="C")
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _shape_name(core: tuple[int, ...]) -> str:
@@ -49,13 +56,16 @@ def _shape_name(core: tuple[int, ...]) -> str:
 
 def _asarray(x: Any, name: str) -> np.ndarray:
     try:
-        return np.asarray(x)
+        return np.asarray(x)  # also turns ndarray subclasses into plain arrays
     except (ValueError, TypeError) as exc:  # ragged nested lists
         raise ValueError(f"Expected `{name}` to be a rectangular array of numbers: {exc}") from None
 
 
 def same_dtype(*arrays: np.ndarray) -> list[np.ndarray]:
     """Cast operands to one dtype: float32 only when every one of them is float32."""
+    first = arrays[0].dtype
+    if all(a.dtype == first for a in arrays):
+        return list(arrays)
     dtype = np.result_type(*arrays)
     return [a if a.dtype == dtype else a.astype(dtype) for a in arrays]
 
@@ -73,22 +83,42 @@ def broadcast_rows(
     leading shape are materialized.
     """
     leads = [a.shape[: a.ndim - c] for a, c in operands]
-    try:
-        shape = np.broadcast_shapes(*leads)
-    except ValueError:
-        described = ", ".join(f"`{n}` {a.shape}" for n, (a, _) in zip(names, operands))
-        raise ValueError(f"Leading shapes do not broadcast: {described}.") from None
+    shape = leads[0]
+    for lead in leads:
+        if lead != shape:
+            shape = _broadcast_shapes(leads, operands, names)
+            break
     n = prod(shape)
     flat = []
     for (a, c), lead in zip(operands, leads):
-        core = a.shape[a.ndim - c :]
         if lead == shape:
-            flat.append(a.reshape((n, *core)))
+            flat.append(a if len(lead) == 1 else a.reshape((n, *a.shape[a.ndim - c :])))
         elif prod(lead) == 1:
-            flat.append(a.reshape((1, *core)))
+            flat.append(a.reshape((1, *a.shape[a.ndim - c :])))
         else:
+            core = a.shape[a.ndim - c :]
             flat.append(np.ascontiguousarray(np.broadcast_to(a, shape + core)).reshape((n, *core)))
     return shape, flat
+
+
+def _broadcast_shapes(leads, operands, names) -> tuple[int, ...]:
+    """NumPy's broadcasting rule on shape tuples (np.broadcast_shapes costs microseconds)."""
+    ndim = max(len(lead) for lead in leads)
+    shape = []
+    for axis in range(ndim, 0, -1):
+        size = 1
+        for lead in leads:
+            if len(lead) >= axis:
+                s = lead[len(lead) - axis]
+                if s != 1:
+                    if size != 1 and s != size:
+                        described = ", ".join(
+                            f"`{n}` {a.shape}" for n, (a, _) in zip(names, operands)
+                        )
+                        raise ValueError(f"Leading shapes do not broadcast: {described}.")
+                    size = s
+        shape.append(size)
+    return tuple(shape)
 
 
 def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
