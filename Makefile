@@ -1,5 +1,5 @@
 # Two commands do all the set-up on a fresh machine (each makes its own virtual environment):
-#   make demo   - install quatbatch (+ scipy for the side-by-side figures) and run the main job
+#   make demo   - install quatbatch (+ scipy for the side-by-side figures, pygltflib for .glb) and run the main job
 #   make test   - install quatbatch with its test extras and run the whole test suite
 PYTHON ?= python3
 DEMO_VENV ?= .venv
@@ -10,7 +10,7 @@ TEST_VENV ?= .venv-test
 $(DEMO_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEMO_VENV)
 	$(DEMO_VENV)/bin/python -m pip install -q --upgrade pip
-	$(DEMO_VENV)/bin/python -m pip install -q ".[scipy]"
+	$(DEMO_VENV)/bin/python -m pip install -q ".[scipy,gltf]"
 	touch $@
 
 $(TEST_VENV)/.installed: pyproject.toml
@@ -20,7 +20,7 @@ $(TEST_VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: $(DEMO_VENV)/.installed
-	$(DEMO_VENV)/bin/python -m quatbatch.demo
+	$(DEMO_VENV)/bin/quatbatch demo
 
 test: $(TEST_VENV)/.installed
 	$(TEST_VENV)/bin/python -m pytest

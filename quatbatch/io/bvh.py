@@ -77,11 +77,9 @@ array([[ 12.,  90., -10.]])
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import os
 import re
-import secrets
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -95,6 +93,7 @@ from numpy.typing import NDArray
 from ..algebra import rotate
 from ..euler import from_euler, to_euler
 from ..kinematics import forward_kinematics, unwrap_euler
+from ._atomic import atomic_open
 
 __all__ = ["Motion", "dumps", "load", "loads", "save"]
 
@@ -450,6 +449,82 @@ class Motion:
             positions=self.positions,
             end_site_parents=self.end_site_parents,
             end_site_offsets=self.end_site_offsets,
+        )
+
+    @classmethod
+    def from_rotations(
+        cls,
+        names: list[str],
+        parents: Any,
+        offsets: Any,
+        channels: list[list[str]],
+        frame_time: float,
+        rotations: Any,
+        positions: Any,
+        end_site_parents: Any = None,
+        end_site_offsets: Any = None,
+    ) -> Motion:
+        """A :class:`Motion` from local rotations as quaternions instead of Euler angles.
+
+        Each joint's angles come from :func:`quatbatch.to_euler` of its
+        rotations in its order (``channels`` decide it, as in a file), then
+        :func:`quatbatch.unwrap_euler` along the frames, so the curves are
+        continuous. A joint with fewer than three rotation channels whose
+        rotations need the missing axes (an angle above 1e-9 degrees in a
+        missing slot) gets the missing rotation channels appended; otherwise
+        its channels are kept. The other parameters are those of
+        :class:`Motion`; only the components of ``positions`` that a joint has
+        position channels for are written to a file (the rest should equal
+        ``offsets``).
+
+        Parameters
+        ----------
+        rotations : array_like, shape (F, J, 4)
+            Local rotations ``(w, x, y, z)``, not necessarily unit.
+
+        Returns
+        -------
+        Motion
+
+        Examples
+        --------
+        >>> import numpy as np, quatbatch as qb
+        >>> from quatbatch.io.bvh import Motion
+        >>> q = qb.from_euler([[[30.0, 0.0, 0.0]], [[170.0, 0.0, 0.0]], [[190.0, 0.0, 0.0]]],
+        ...                   "ZXY", degrees=True)
+        >>> m = Motion.from_rotations(["Hips"], [-1], [[0, 0, 0]], [["Zrotation"]], 0.1,
+        ...                           q, np.zeros((3, 1, 3)))
+        >>> m.channels, m.euler[:, 0, 0].round(9)       # continuous past 180°
+        ([['Zrotation']], array([ 30., 170., 190.]))
+        """
+        chans = [_canonical_channels(c, f"`channels[{j}]`") for j, c in enumerate(channels)]
+        orders = [_rotation_order(c, f"`channels[{j}]`") for j, c in enumerate(chans)]
+        rot = np.asarray(rotations, dtype=np.float64)
+        nj = len(chans)
+        if rot.ndim != 3 or rot.shape[1:] != (nj, 4):
+            raise ValueError(f"Expected `rotations` to have shape (F, {nj}, 4), got {rot.shape}.")
+        euler = np.zeros((*rot.shape[:2], 3))
+        groups: dict[str, list[int]] = {}
+        for j, o in enumerate(orders):
+            groups.setdefault(o, []).append(j)
+        for o, idx in groups.items():
+            euler[:, idx] = unwrap_euler(to_euler(rot[:, idx], o, degrees=True), o, degrees=True)
+        for j, chs in enumerate(chans):
+            have = sum(c.endswith("rotation") for c in chs)
+            if have < 3 and np.any(np.abs(euler[:, j, have:]) > 1e-9):
+                chans[j] = [*chs, *(f"{a}rotation" for a in orders[j][have:])]
+            else:
+                euler[:, j, have:] = 0.0
+        return cls(
+            names=names,
+            parents=parents,
+            offsets=offsets,
+            channels=chans,
+            frame_time=frame_time,
+            euler=euler,
+            positions=positions,
+            end_site_parents=end_site_parents,
+            end_site_offsets=end_site_offsets,
         )
 
 
@@ -1006,18 +1081,8 @@ def save(path: str | os.PathLike[str], motion: Motion, *, order: str | None = No
     chunks = _chunks(motion, order)
     header = next(chunks)  # every check happens before the file system is touched
     target = Path(path)
-    tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(header)
-            for chunk in chunks:
-                fh.write(chunk)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_open(target, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(header)
+        for chunk in chunks:
+            fh.write(chunk)
     return target

@@ -26,7 +26,6 @@ import binascii
 import json
 import os
 import struct
-import tempfile
 import urllib.parse
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,9 +36,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import tracks as _tracks
-from ..convert import from_xyzw, to_xyzw
+from ..convert import from_matrix, from_xyzw, to_xyzw
+from ._atomic import atomic_write
 
-__all__ = ["Animation", "Channel", "load_animations", "save_animations"]
+__all__ = [
+    "Animation",
+    "Channel",
+    "Node",
+    "load_animations",
+    "load_nodes",
+    "save_animations",
+    "save_scene",
+]
 
 #: Target paths and the number of components of one key's value (weights: per morph target).
 PATHS = {"rotation": 4, "translation": 3, "scale": 3, "weights": 1}
@@ -275,6 +283,18 @@ class _Document:
             raise self.error(f"the JSON must be an object, got {type(doc).__name__}")
         self.json = doc
         self._buffers: dict[int, memoryview] = {}
+
+    @classmethod
+    def new(cls, doc: dict, path: Path, bin_chunk: bytes | None) -> _Document:
+        """An in-memory document (for writing a new file): a GLB iff `path` ends in .glb."""
+        self = cls.__new__(cls)
+        self.path = path
+        self.is_glb = path.suffix.lower() == ".glb"
+        self.bin_chunk = bin_chunk if self.is_glb else None
+        self.extra_chunks = []
+        self.json = doc
+        self._buffers = {}
+        return self
 
     def error(self, msg: str) -> ValueError:
         return ValueError(f"{self.path}: {msg}.")
@@ -830,6 +850,14 @@ def save_animations(
     if (dst_path.suffix.lower() == ".glb") != doc.is_glb:
         kind = "a GLB" if doc.is_glb else "a .gltf (JSON)"
         raise ValueError(f"`dst` ({dst_path}) must be {kind} file like `src` ({src_path}).")
+    _write_document(doc, dst_path, animations, quantize, pg)
+
+
+def _write_document(
+    doc: _Document, dst_path: Path, animations: Sequence[Animation], quantize: str | None, pg
+) -> None:
+    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically."""
+    src_path = doc.path
     new = dict(doc.json)
     accessors = list(doc.array("accessors"))
     views = list(doc.array("bufferViews"))
@@ -892,7 +920,7 @@ def save_animations(
         payload = _glb_bytes(new, bin_chunk, doc.extra_chunks)
     else:
         payload = json.dumps(new, indent=2, ensure_ascii=False).encode("utf-8")
-    _atomic_write(dst_path, payload)
+    atomic_write(dst_path, payload)
 
 
 def _glb_bytes(doc: dict, bin_chunk: bytes | None, extra: list[tuple[int, bytes]]) -> bytes:
@@ -935,16 +963,398 @@ def _copy_resources(doc: _Document, dst: Path) -> None:
                     )
                 continue
             target.parent.mkdir(parents=True, exist_ok=True)
-            _atomic_write(target, content)
+            atomic_write(target, content)
 
 
-def _atomic_write(path: Path, payload: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+# --------------------------------------------------------------------------- new files
+
+
+@dataclass(eq=False)
+class Node:
+    """One node of a new scene, for :func:`save_scene`.
+
+    Attributes
+    ----------
+    name : str or None
+    parent : int
+        Index of the parent node in the list given to :func:`save_scene`
+        (smaller than the node's own index), ``-1`` for a root of the scene.
+    translation : array_like, shape (3,), optional
+        The node's rest translation in its parent's frame (a BVH ``OFFSET``).
+    rotation : array_like, shape (4,), optional
+        Rest rotation, ``(w, x, y, z)`` (stored as glTF's ``(x, y, z, w)``).
+    scale : array_like, shape (3,), optional
+    camera : dict, optional
+        A glTF camera object, e.g. ``{"type": "perspective", "perspective":
+        {"yfov": 0.8, "znear": 0.05}}``; the node then holds that camera (it
+        looks down its local -z axis, +y up).
+    extras : dict, optional
+        Stored as the node's ``extras`` (application data, JSON).
+    mesh : int, optional
+        The index of the node's mesh in the file it was read from
+        (:func:`load_nodes` fills it in; :func:`save_scene` ignores it and
+        writes its own bone meshes).
+    skin : list of int, optional
+        For a skinned mesh node read by :func:`load_nodes`: the indices of the
+        nodes that are its skin's joints (ignored by :func:`save_scene`).
+    """
+
+    name: str | None = None
+    parent: int = -1
+    translation: ArrayLike | None = None
+    rotation: ArrayLike | None = None
+    scale: ArrayLike | None = None
+    camera: dict | None = None
+    extras: dict | None = None
+    mesh: int | None = None
+    skin: list[int] | None = None
+
+
+def _decompose(matrix: Any, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Translation, rotation (w, x, y, z) and scale of a column-major 4x4 glTF matrix."""
+    m = np.array(matrix, dtype=np.float64).reshape(4, 4).T  # glTF stores columns
+    t = m[:3, 3].copy()
+    basis = m[:3, :3]
+    s = np.linalg.norm(basis, axis=0)
+    if np.any(s == 0) or not np.all(np.isfinite(m)):
+        raise ValueError(f"{where}: the matrix has a zero or non-finite scale.")
+    if np.linalg.det(basis) < 0:
+        s[0] = -s[0]
+    r = basis / s
+    u, _, vt = np.linalg.svd(r)  # nearest rotation (a matrix with shear is not exactly TRS)
+    return t, from_matrix(u @ vt), s
+
+
+def load_nodes(path: str | os.PathLike) -> list[Node]:
+    """Read the node hierarchy of a glTF 2.0 file: names, parents, rest transforms.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.gltf`` or ``.glb`` file.
+
+    Returns
+    -------
+    list of Node
+        In file order (``nodes[i]`` is the file's node ``i``; a parent may come
+        after its child, unlike in :func:`save_scene`). ``translation``,
+        ``rotation`` ``(w, x, y, z)`` and ``scale`` are float64 arrays (the
+        defaults 0, identity, 1 when absent; a ``matrix`` is decomposed, its
+        rotation taken as the nearest one). ``camera`` is the node's camera
+        object, ``mesh`` its mesh index, ``skin`` its skin's joint nodes,
+        ``extras`` its extras.
+
+    Raises
+    ------
+    ValueError
+        A malformed file, a child index out of range, a node with two parents,
+        a cycle.
+
+    Examples
+    --------
+    See :func:`save_scene`: ``load_nodes`` reads back its nodes.
+    """
+    doc = _Document(Path(path))
+    items = doc.array("nodes")
+    out: list[Node] = []
+    for i in range(len(items)):
+        obj = doc.item("nodes", i, f"nodes[{i}]")
+        where = f"nodes[{i}]"
+        if "matrix" in obj:
+            mat = doc.typed(obj, "matrix", "list", where)
+            if len(mat) != 16 or not all(isinstance(x, (int, float)) for x in mat):
+                raise doc.error(f"{where}.matrix must be 16 numbers")
+            t, r, s = _decompose(mat, f"{doc.path}: {where}")
+        else:
+            t = _json_vector(doc, obj, "translation", 3, [0.0, 0.0, 0.0], where)
+            r = from_xyzw(_json_vector(doc, obj, "rotation", 4, [0.0, 0.0, 0.0, 1.0], where))
+            s = _json_vector(doc, obj, "scale", 3, [1.0, 1.0, 1.0], where)
+        cam = doc.typed(obj, "camera", "int>=0", where)
+        camera = dict(doc.item("cameras", cam, f"{where}.camera")) if cam is not None else None
+        extras = obj.get("extras")
+        name = doc.typed(obj, "name", "str", where)
+        skin = doc.typed(obj, "skin", "int>=0", where)
+        joints = None
+        if skin is not None:
+            skin_obj = doc.item("skins", skin, f"{where}.skin")
+            joints = doc.typed(skin_obj, "joints", "list", f"skins[{skin}]", _REQUIRED)
+            if not all(_is_int(n) and 0 <= n < len(items) for n in joints):
+                raise doc.error(f"skins[{skin}].joints must be node indices below {len(items)}")
+            joints = list(joints)
+        out.append(
+            Node(
+                name,
+                -1,
+                t,
+                r,
+                s,
+                camera=camera,
+                extras=extras if isinstance(extras, dict) else None,
+                mesh=doc.typed(obj, "mesh", "int>=0", where),
+                skin=joints,
+            )
+        )
+    for i in range(len(items)):
+        for c in doc.typed(items[i], "children", "list", f"nodes[{i}]", []):
+            if not _is_int(c) or not 0 <= c < len(items) or c == i:
+                raise doc.error(f"nodes[{i}].children has {_short(c)}, not another node's index")
+            if out[c].parent != -1:
+                raise doc.error(f"nodes[{c}] is a child of nodes[{out[c].parent}] and nodes[{i}]")
+            out[c].parent = i
+    for i in range(len(out)):  # a cycle never reaches a root
+        seen, j = 0, i
+        while j != -1:
+            j = out[j].parent
+            seen += 1
+            if seen > len(out):
+                raise doc.error(f"the parents of nodes[{i}] form a cycle")
+    return out
+
+
+def _json_vector(doc: _Document, obj: dict, key: str, n: int, default: list, where: str):
+    value = obj.get(key, default)
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+    ):
+        raise doc.error(f"{where}.{key} must be {n} numbers, got {_short(value)}")
+    return np.array(value, dtype=np.float64)
+
+
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+def _bone(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An octahedral bone from the origin to `b`: 6 vertices (float64), 8 triangles."""
+    length = float(np.linalg.norm(b))
+    d = b / length
+    u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(d, u)
+    w = 0.1 * length
+    ring = [0.15 * b + w * r for r in (u, v, -u, -v)]
+    verts = np.array([np.zeros(3), b, *ring])
+    tris = []
+    for k in range(4):
+        r0, r1 = 2 + k, 2 + (k + 1) % 4
+        tris += [(1, r0, r1), (0, r1, r0)]  # counter-clockwise seen from outside
+    return verts, np.array(tris)
+
+
+def _bone_meshes(
+    nodes: list[Node], translations: list[np.ndarray | None]
+) -> tuple[dict[int, int], list[dict], list[dict], list[dict], bytes]:
+    """Stick-figure meshes, a bone from each node towards each child: JSON parts and bytes."""
+    blob = _Blob()
+    meshes: list[dict] = []
+    accessors: list[dict] = []
+    views: list[dict] = []
+    node_mesh: dict[int, int] = {}
+    for i, node in enumerate(nodes):
+        if node.camera is not None:
+            continue
+        parts = []
+        for c, child in enumerate(nodes):
+            t = translations[c]
+            if child.parent == i and child.camera is None and t is not None and np.any(t != 0):
+                parts.append(_bone(t))
+        if not parts:
+            continue
+        verts = np.concatenate([p[0] for p in parts]).astype("<f4")
+        tris = np.concatenate([p[1] + 6 * k for k, p in enumerate(parts)]).reshape(-1)
+        tris = tris.astype("<u2" if verts.shape[0] < 65536 else "<u4")
+        for data, target in ((verts, _ARRAY_BUFFER), (tris, _ELEMENT_ARRAY_BUFFER)):
+            views.append(
+                {
+                    "buffer": 0,
+                    "byteOffset": blob.add(data),
+                    "byteLength": data.nbytes,
+                    "target": target,
+                }
+            )
+        accessors.append(
+            {
+                "bufferView": len(views) - 2,
+                "componentType": _FLOAT,
+                "count": verts.shape[0],
+                "type": "VEC3",
+                "min": verts.min(axis=0).tolist(),
+                "max": verts.max(axis=0).tolist(),
+            }
+        )
+        accessors.append(
+            {
+                "bufferView": len(views) - 1,
+                "componentType": _USHORT if tris.dtype == np.dtype("<u2") else _UINT,
+                "count": tris.shape[0],
+                "type": "SCALAR",
+            }
+        )
+        prim = {
+            "attributes": {"POSITION": len(accessors) - 2},
+            "indices": len(accessors) - 1,
+            "material": 0,
+            "mode": 4,
+        }
+        mesh = {"primitives": [prim]}
+        if node.name is not None:
+            mesh = {"name": f"{node.name} bones", **mesh}
+        node_mesh[i] = len(meshes)
+        meshes.append(mesh)
+    return node_mesh, meshes, accessors, views, blob.bytes()
+
+
+def _vector(x: Any, n: int, where: str) -> np.ndarray | None:
+    if x is None:
+        return None
+    arr = _real_array(x, where).astype(np.float64)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{where} must be {n} finite numbers, got shape {arr.shape}.")
+    return arr
+
+
+def save_scene(
+    path: str | os.PathLike,
+    nodes: Sequence[Node],
+    animations: Sequence[Animation] = (),
+    *,
+    bones: bool = True,
+    quantize: Literal["int16", "int8"] | None = None,
+) -> Path:
+    """Write a new glTF 2.0 file: a node hierarchy and its animations.
+
+    For a skeleton (a BVH motion, say) whose joints should be viewable in any
+    glTF viewer: each node gets its rest transform, the scene's roots are the
+    nodes with ``parent == -1``, and with ``bones=True`` every node with
+    children carries a small mesh (one octahedral bone towards each child, in
+    the node's own frame, so it moves with the animation: a stick figure).
+    Channels refer to nodes by their index in `nodes`. A ``.glb`` path writes
+    a binary file (one BIN chunk), any other a ``.gltf`` with its data in
+    base64 ``data:`` URIs (a single file). The file is written to a temporary
+    name and then moved into place.
+
+    Parameters
+    ----------
+    path : str or path-like
+    nodes : sequence of Node
+        Parents precede their children (``nodes[j].parent < j``).
+    animations : sequence of Animation
+        As for :func:`save_animations` (each with at least one channel).
+    bones : bool, default True
+        Add the stick-figure meshes (a shared material, no normals: viewers
+        shade them flat).
+    quantize : {"int16", "int8"} or None
+        As for :func:`save_animations`.
+
+    Returns
+    -------
+    pathlib.Path
+        `path`.
+
+    Raises
+    ------
+    ValueError
+        A parent out of range, a misshapen transform, an invalid channel.
+    ImportError
+        pygltflib (the ``[gltf]`` extra) is not installed.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import numpy as np, quatbatch as qb
+    >>> from quatbatch.io.gltf import Animation, Channel, Node, load_animations, load_nodes
+    >>> from quatbatch.io.gltf import save_scene
+    >>> arm = [Node("shoulder"), Node("elbow", 0, translation=[0.3, 0.0, 0.0]),
+    ...        Node("hand", 1, translation=[0.25, 0.0, 0.0])]
+    >>> bend = Channel(1, "elbow", "rotation", "LINEAR", np.array([0.0, 1.0]),
+    ...                qb.from_axis_angle([0.0, 0.0, 1.0], [0.0, np.pi / 2]))
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "arm.glb"
+    >>> out = save_scene(path, arm, [Animation("bend", [bend])])
+    >>> [anim] = load_animations(out)
+    >>> anim.channels[0].node_name, anim.channels[0].sample(0.5).round(4)
+    ('elbow', array([0.9239, 0.    , 0.    , 0.3827], dtype=float32))
+    >>> [(n.name, n.parent, n.mesh) for n in load_nodes(out)]   # bone meshes on the parents
+    [('shoulder', -1, 0), ('elbow', 0, 1), ('hand', 1, None)]
+    """
+    pg = _pygltflib()
+    if quantize is not None and quantize not in _QUANTIZE:
+        raise ValueError(f"`quantize` must be None, 'int16' or 'int8', got {quantize!r}.")
+    if isinstance(nodes, (str, bytes)) or not hasattr(nodes, "__iter__"):
+        raise TypeError("`nodes` must be a sequence of Node.")
+    nodes = list(nodes)
+    out_nodes: list[dict] = []
+    cameras: list[dict] = []
+    translations: list[np.ndarray | None] = []
+    for j, node in enumerate(nodes):
+        if not isinstance(node, Node):
+            raise TypeError(f"`nodes[{j}]` must be a Node, got {type(node).__name__}.")
+        if not _is_int(node.parent) or not -1 <= node.parent < j:
+            raise ValueError(
+                f"`nodes[{j}].parent` must be in [-1, {j - 1}] (parents first), "
+                f"got {node.parent!r}."
+            )
+        obj: dict[str, Any] = {}
+        if node.name is not None:
+            obj["name"] = str(node.name)
+        t = _vector(node.translation, 3, f"`nodes[{j}].translation`")
+        r = _vector(node.rotation, 4, f"`nodes[{j}].rotation`")
+        s = _vector(node.scale, 3, f"`nodes[{j}].scale`")
+        translations.append(t)
+        if r is not None:
+            r = r / np.linalg.norm(r)
+            obj["rotation"] = to_xyzw(r).tolist()
+        if s is not None:
+            obj["scale"] = s.tolist()
+        if t is not None:
+            obj["translation"] = t.tolist()
+        if node.camera is not None:
+            if not isinstance(node.camera, dict):
+                raise TypeError(f"`nodes[{j}].camera` must be a dict (a glTF camera object).")
+            obj["camera"] = len(cameras)
+            cameras.append(dict(node.camera))
+        if node.extras is not None:
+            obj["extras"] = node.extras
+        out_nodes.append(obj)
+    for j, node in enumerate(nodes):
+        if node.parent >= 0:
+            out_nodes[node.parent].setdefault("children", []).append(j)
+    doc: dict[str, Any] = {
+        "asset": {"version": "2.0", "generator": "quatbatch"},
+        "scene": 0,
+        "scenes": [{"nodes": [j for j, n in enumerate(nodes) if n.parent < 0]}],
+        "nodes": out_nodes,
+    }
+    if cameras:
+        doc["cameras"] = cameras
+    data = b""
+    if bones:
+        node_mesh, meshes, accessors, views, data = _bone_meshes(nodes, translations)
+        if meshes:
+            for j, m in node_mesh.items():
+                out_nodes[j]["mesh"] = m
+            doc["materials"] = [
+                {
+                    "name": "bone",
+                    "doubleSided": True,
+                    "pbrMetallicRoughness": {
+                        "baseColorFactor": [0.85, 0.8, 0.7, 1.0],
+                        "metallicFactor": 0.0,
+                        "roughnessFactor": 0.7,
+                    },
+                }
+            ]
+            doc["meshes"], doc["accessors"], doc["bufferViews"] = meshes, accessors, views
+    target = Path(path)
+    is_glb = target.suffix.lower() == ".glb"
+    has_keys = any(anim.channels for anim in animations if isinstance(anim, Animation))
+    if data:
+        buffer: dict[str, Any] = {"byteLength": len(data)}
+        if not is_glb:
+            buffer["uri"] = pg.DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
+        doc["buffers"] = [buffer]
+    elif is_glb and has_keys:
+        doc["buffers"] = [{"byteLength": 0}]  # becomes the BIN chunk the keys go to
+    bin_chunk = data if (data or has_keys) else None
+    _write_document(_Document.new(doc, target, bin_chunk), target, animations, quantize, pg)
+    return target

@@ -1,0 +1,780 @@
+"""The ``quatbatch`` command line: every command on real and generated files, errors, batches.
+
+Most cases call ``cli.main([...])`` in-process (no interpreter start-up, the
+JIT cache warm); a few run ``python -m quatbatch`` as a user would. Expected
+values come from outside the code under test: scipy's ``Rotation``/``Slerp``,
+the glTF spec's cubic-spline formula and a scene-graph evaluation written
+here in NumPy, and the facts about the real files in shared/data/SOURCES.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA, assert_same_rotation
+from scipy.spatial.transform import Rotation, Slerp
+
+from quatbatch import cli, demo
+from quatbatch.io import bvh, gltf
+
+REPO = Path(__file__).resolve().parents[1]
+BVH_DIR = SHARED_DATA / "bvh"
+GLTF_DIR = SHARED_DATA / "gltf"
+needs_data = pytest.mark.skipif(
+    not SHARED_DATA.is_dir(), reason="the team's shared/data folder of real files is absent"
+)
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``python -m quatbatch ARGS`` in a fresh interpreter (works before installation)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return subprocess.run(
+        [sys.executable, "-m", "quatbatch", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def main(capsys, *args: str) -> tuple[int, str, str]:
+    """``cli.main(args)`` in-process: (exit status, stdout, stderr)."""
+    code = cli.main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_error_line(err: str) -> str:
+    """The stderr of a failed run: exactly one error line, no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ": error: " in ln]
+    assert "Traceback" not in err, err
+    assert len(errors) == 1, err
+    return errors[0]
+
+
+def rot_from_scipy(euler_deg: np.ndarray, seq: str) -> np.ndarray:
+    shape = euler_deg.shape[:-1]
+    r = Rotation.from_euler(seq, euler_deg.reshape(-1, 3), degrees=True)
+    return r.as_quat(scalar_first=True).reshape((*shape, 4))
+
+
+@pytest.fixture(scope="module")
+def walk_bvh(tmp_path_factory) -> Path:
+    """A small generated BVH: the demo's 30-joint walker, 0.5 s at 120 fps, YXZ channels."""
+    sk = demo.skeleton()
+    _, euler, hips = demo.walk(0.5 / 60.0)
+    f, j = euler.shape[:2]
+    positions = np.broadcast_to(sk["offsets"], (f, j, 3)).copy()
+    positions[:, 0] = hips
+    chans = [(["Xposition", "Yposition", "Zposition"] if p < 0 else [])
+             + ["Yrotation", "Xrotation", "Zrotation"] for p in sk["parents"]]  # fmt: skip
+    m = bvh.Motion(sk["names"], sk["parents"], sk["offsets"], chans, 1.0 / 120.0, euler,
+                   positions, sk["end_site_parents"], sk["end_site_offsets"])  # fmt: skip
+    path = tmp_path_factory.mktemp("walk") / "walk.bvh"
+    bvh.save(path, m)
+    return path
+
+
+# --------------------------------------------------------------------------- help and usage
+
+
+@pytest.mark.parametrize("command", ["info", "resample", "reduce", "convert", "bench", "demo"])
+def test_help_on_every_command_has_an_example(capsys, command):
+    with pytest.raises(SystemExit) as exc:
+        cli.main([command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert f"quatbatch {command}" in out and "example" in out
+    assert f"quatbatch {command} " in out.split("example", 1)[1]  # the example runs the command
+
+
+def test_top_level_help_and_version_through_the_entry_point():
+    res = run_cli("--help")
+    assert res.returncode == 0, res.stderr
+    for command in ("info", "resample", "reduce", "convert", "bench", "demo"):
+        assert command in res.stdout
+    assert "examples:" in res.stdout
+    res = run_cli("--version")
+    assert res.returncode == 0 and res.stdout.startswith("quatbatch ")
+
+
+def test_no_command_prints_help(capsys):
+    code, out, _ = main(capsys)
+    assert code == 2 and "COMMAND" in out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["resample", "x.bvh", "-o", "y.bvh"], "required: --fps"),
+        (["resample", "x.bvh", "--fps", "0", "-o", "y.bvh"], "'0' is not a positive number"),
+        (["reduce", "x.bvh", "-t", "-1", "-o", "y.glb"], "'-1' is not a number >= 0"),
+        (["convert", "x.bvh", "y.bvh", "--order", "XXY"], "'XXY' is not a rotation order"),
+        (["info", "x.bvh", "--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_usage_errors_are_one_line(capsys, args, message):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(args)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err and "--help" in err
+
+
+def test_convert_needs_an_output(capsys):
+    code, _, err = main(capsys, "convert", "only.bvh")
+    assert code == 1 and "needs an output" in one_error_line(err)
+
+
+# --------------------------------------------------------------------------- info
+
+
+@needs_data
+def test_info_bvh_real_file(capsys):
+    code, out, err = main(capsys, "info", str(BVH_DIR / "cmu_01_01.bvh"))
+    assert code == 0, err
+    head = out.splitlines()[0]
+    # SOURCES.md: 31 joints, 120 fps, ZYX channel order, 2,752 frames.
+    assert "31 joints" in head and "2,752 frames" in head and "at 120 fps" in head
+    assert "ZYX x31" in out
+    assert "22.92 s" in head  # 2751 frames of 0.0083333 s
+    assert len(out.splitlines()) == 2 + 1 + 31  # header, orders, table head, a row per joint
+
+
+@needs_data
+def test_info_bvh_warns_about_the_frame_count(capsys):
+    code, out, err = main(capsys, "info", str(BVH_DIR / "Boxing_Toes.bvh"))
+    assert code == 0
+    assert "21 joints" in out and "3,070 frames" in out and "100 fps" in out and "ZXY x21" in out
+    assert "warning" in err and "3069" in err
+
+
+@needs_data
+def test_info_gltf_real_files(capsys):
+    files = [GLTF_DIR / "CesiumMan" / "CesiumMan.glb",
+             GLTF_DIR / "InterpolationTest" / "InterpolationTest.gltf"]  # fmt: skip
+    code, out, err = main(capsys, "info", *map(str, files))
+    assert code == 0, err
+    assert "GLB (binary glTF)" in out and "57 channels" in out and "LINEAR x57" in out
+    assert "2,793 keys" in out  # 57 channels x 49 keys
+    assert "glTF (JSON)" in out and "9 animation(s)" in out
+    for interp in ("STEP", "LINEAR", "CUBICSPLINE"):
+        assert f"{interp} x1" in out
+    assert "2 files: 2 done, 0 failed" in err
+
+
+@needs_data
+def test_info_directory_recursive_with_jobs(capsys):
+    files = sorted(p for p in GLTF_DIR.rglob("*") if p.suffix in (".gltf", ".glb"))
+    code, out, err = main(capsys, "info", str(GLTF_DIR), "--jobs", "2")
+    assert code == 0, err
+    heads = [ln for ln in out.splitlines() if not ln.startswith(" ")]
+    assert [h.split(":")[0] for h in heads] == [str(f) for f in files]  # input order kept
+    assert f"{len(files)} files: {len(files)} done, 0 failed" in err
+
+
+def test_info_glob_and_progress(capsys, walk_bvh, tmp_path):
+    other = tmp_path / "b.bvh"
+    other.write_bytes(walk_bvh.read_bytes())
+    (tmp_path / "a.bvh").write_bytes(walk_bvh.read_bytes())
+    code, out, err = main(capsys, "info", str(tmp_path / "*.bvh"), "--progress")
+    assert code == 0
+    assert out.count("30 joints") == 2 and out.index("a.bvh") < out.index("b.bvh")
+    assert "quatbatch [" in err and "2/2" in err  # the bar, forced although stderr is no TTY
+
+
+def test_progress_bar_only_on_a_tty():
+    class Stream:
+        def __init__(self, tty):
+            self.tty, self.text = tty, ""
+
+        def isatty(self):
+            return self.tty
+
+        def write(self, s):
+            self.text += s
+
+        def flush(self):
+            pass
+
+    quiet, tty = Stream(False), Stream(True)
+    for stream in (quiet, tty):
+        bar = cli.Progress(4, stream=stream)
+        bar.start -= 1.0  # as if the work had taken more than a moment
+        bar.update(2, "x.bvh")
+        bar.close()
+    assert quiet.text == ""
+    assert "[############------------] 2/4 x.bvh" in tty.text and tty.text.endswith("\r\x1b[K")
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_missing_file_is_one_line(capsys, tmp_path):
+    code, out, err = main(capsys, "info", str(tmp_path / "nope.bvh"))
+    assert code == 1 and out == ""
+    assert "nope.bvh: no such file or folder" in one_error_line(err)
+
+
+def test_malformed_files_one_line_and_traceback_with_debug(capsys, tmp_path, walk_bvh):
+    bad = tmp_path / "cut.bvh"
+    bad.write_text(walk_bvh.read_text()[:-200])  # a truncated last row
+    broken = tmp_path / "broken.gltf"
+    broken.write_text('{"asset": {"version": "2.0"}, "animations": [')
+    code, out, err = main(capsys, "info", str(bad), str(broken), str(walk_bvh))
+    assert code == 1
+    assert "30 joints" in out  # the good file still ran
+    errors = [ln for ln in err.splitlines() if ": error: " in ln]
+    assert len(errors) == 2 and "Traceback" not in err
+    assert "cut.bvh, line" in errors[0] and "a truncated row?" in errors[0]
+    assert "broken.gltf: invalid JSON" in errors[1]
+    assert "3 files: 1 done, 2 failed" in err
+    code, _, err = main(capsys, "info", "--debug", str(bad))
+    assert code == 1 and "Traceback (most recent call last)" in err and "ValueError" in err
+
+
+def test_malformed_file_through_the_entry_point(tmp_path):
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    res = run_cli("convert", str(bad), str(tmp_path / "out.glb"))
+    assert res.returncode == 1 and res.stdout == ""
+    assert "bad.bvh, line 4: expected 3 numbers after OFFSET" in one_error_line(res.stderr)
+    assert not (tmp_path / "out.glb").exists()
+    res = run_cli("convert", "--debug", str(bad), str(tmp_path / "out.glb"))
+    assert res.returncode == 1 and "Traceback" in res.stderr
+
+
+def test_unknown_format(capsys, tmp_path):
+    txt = tmp_path / "notes.txt"
+    txt.write_text("hello")
+    code, _, err = main(capsys, "info", str(txt))
+    assert code == 1 and "unknown format '.txt'" in one_error_line(err)
+
+
+@needs_data
+def test_gltf_without_skeleton_to_bvh_is_a_clear_error(capsys, tmp_path):
+    src = GLTF_DIR / "AnimatedMorphCube" / "AnimatedMorphCube.gltf"
+    code, _, err = main(capsys, "convert", str(src), str(tmp_path / "m.bvh"))
+    assert code == 1
+    assert "no rotation or translation channels (only weights)" in one_error_line(err)
+    assert not (tmp_path / "m.bvh").exists()
+
+
+def test_gltf_to_gltf_is_not_a_conversion(capsys, walk_bvh, tmp_path):
+    glb = tmp_path / "w.glb"
+    assert main(capsys, "convert", str(walk_bvh), str(glb))[0] == 0
+    code, _, err = main(capsys, "convert", str(glb), str(tmp_path / "w2.glb"))
+    assert code == 1 and "converts to .bvh" in one_error_line(err)
+
+
+def test_bvh_to_bvh_needs_an_order(capsys, walk_bvh, tmp_path):
+    code, _, err = main(capsys, "convert", str(walk_bvh), str(tmp_path / "x.bvh"))
+    assert code == 1 and "give --order" in one_error_line(err)
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def test_existing_output_needs_force(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "w30.bvh"
+    out.write_text("precious")
+    code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out))
+    assert code == 1 and "exists (use --force to replace it)" in one_error_line(err)
+    assert out.read_text() == "precious"
+    code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out),
+                               "--force")  # fmt: skip
+    assert code == 0, err
+    assert bvh.load(out).fps == pytest.approx(30.0)
+
+
+def test_output_may_not_be_the_input(capsys, walk_bvh):
+    code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(walk_bvh),
+                        "--force")  # fmt: skip
+    assert code == 1 and "the output is the input file itself" in one_error_line(err)
+
+
+@pytest.mark.parametrize("target", ["walk.glb", "walk.bvh"])
+def test_interrupted_write_leaves_no_file(capsys, monkeypatch, walk_bvh, tmp_path, target):
+    def disk_full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", disk_full)
+    out = tmp_path / "out" / target
+    args = ["convert", str(walk_bvh), str(out)] + (["--order", "ZXY"] if target.endswith("bvh")
+                                                     else [])  # fmt: skip
+    code, _, err = main(capsys, *args)
+    assert code == 1 and "No space left on device" in one_error_line(err)
+    assert list(out.parent.iterdir()) == []  # neither the file nor a temporary one
+
+
+def test_failure_mid_write_keeps_the_old_file(capsys, monkeypatch, walk_bvh, tmp_path):
+    out = tmp_path / "w30.bvh"
+    out.write_text("old contents")
+    calls = []
+    real = bvh._format_rows
+
+    def failing(block):
+        calls.append(sorted(p.name for p in tmp_path.iterdir()))
+        if len(calls) == 3:
+            raise OSError("the disk went away")
+        return real(block)
+
+    monkeypatch.setattr(bvh, "_CHUNK_FRAMES", 4)
+    monkeypatch.setattr(bvh, "_format_rows", failing)
+    code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out),
+                        "--force")  # fmt: skip
+    assert code == 1 and "the disk went away" in one_error_line(err)
+    assert any(name.startswith(".w30.bvh.") for name in calls[2])  # it was writing
+    assert out.read_text() == "old contents" and list(tmp_path.iterdir()) == [out]
+
+
+def test_many_files_with_jobs_and_a_bad_one(capsys, walk_bvh, tmp_path):
+    src = tmp_path / "in"
+    (src / "sub").mkdir(parents=True)
+    for name in ("a.bvh", "sub/b.bvh", "sub/c.bvh"):
+        (src / name).write_bytes(walk_bvh.read_bytes())
+    (src / "sub" / "bad.bvh").write_text("HIERARCHY\n")
+    out = tmp_path / "out"
+    code, text, err = main(capsys, "convert", str(src), "-o", str(out), "--jobs", "2")
+    assert code == 1
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*.glb")) == [
+        "a.glb", "sub/b.glb", "sub/c.glb"
+    ]  # fmt: skip
+    assert "bad.bvh" in one_error_line(err) and "4 files: 3 done, 1 failed" in err
+    assert len(text.splitlines()) == 3 and all(" -> " in ln for ln in text.splitlines())
+    for p in out.rglob("*.glb"):
+        assert len(gltf.load_animations(p)[0].channels) == 31  # 30 rotations + the hips' path
+
+
+def test_several_inputs_need_an_output_folder(capsys, walk_bvh, tmp_path):
+    code, _, err = main(capsys, "resample", str(walk_bvh), str(walk_bvh), "--fps", "30", "-o",
+                        str(tmp_path / "x.bvh"))  # fmt: skip
+    # the same file twice is one input: -o may be a file
+    assert code == 0, err
+    other = tmp_path / "other.bvh"
+    other.write_bytes(walk_bvh.read_bytes())
+    code, _, err = main(capsys, "resample", str(walk_bvh), str(other), "--fps", "30", "-o",
+                        str(tmp_path / "y.bvh"))  # fmt: skip
+    assert code == 1 and "-o must be a folder" in one_error_line(err)
+
+
+# --------------------------------------------------------------------------- resample
+
+
+def test_resample_bvh_against_scipy(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "w30.bvh"
+    code, text, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out))
+    assert code == 0, err
+    m, r = bvh.load(walk_bvh), bvh.load(out)
+    assert "60 frames at 120 fps -> 15 frames at 30 fps" in text
+    assert r.frame_time == pytest.approx(1 / 30) and r.n_frames == 15  # (59 / 120) s * 30 + 1
+    old_t = np.arange(m.n_frames) / 120.0
+    new_t = np.arange(r.n_frames) / 30.0
+    for j in range(m.n_joints):
+        ref = Slerp(old_t, Rotation.from_quat(rot_from_scipy(m.euler[:, j], "YXZ"),
+                                              scalar_first=True))(new_t)  # fmt: skip
+        got = rot_from_scipy(r.euler[:, j], r.orders[j])
+        assert_same_rotation(got, ref.as_quat(scalar_first=True), 1e-9)
+    for c in range(3):
+        ref = np.interp(new_t, old_t, m.root_positions[:, c])
+        np.testing.assert_allclose(r.root_positions[:, c], ref, atol=1e-12)
+    assert r.channels == m.channels and r.names == m.names
+
+
+@needs_data
+def test_resample_gltf_linear_against_scipy(capsys, tmp_path):
+    src = GLTF_DIR / "CesiumMan" / "CesiumMan.glb"
+    out = tmp_path / "cesium60.glb"
+    code, text, err = main(capsys, "resample", str(src), "--fps", "60", "-o", str(out))
+    assert code == 0, err
+    before, after = gltf.load_animations(src)[0], gltf.load_animations(out)[0]
+    assert len(after.channels) == 57 and "keys 2,793 -> 6,897" in text  # 57 x (2 s x 60 + 1)
+    for a, b in zip(before.channels, after.channels, strict=True):
+        assert (a.node, a.path) == (b.node, b.path) and b.interpolation == "LINEAR"
+        t = np.asarray(b.times, dtype=np.float64)
+        np.testing.assert_allclose(t, np.arange(121) / 60.0, atol=1e-6)
+        if a.path == "rotation":
+            keys = Rotation.from_quat(np.asarray(a.values, dtype=np.float64)[:, [1, 2, 3, 0]])
+            ref = Slerp(np.asarray(a.times, dtype=np.float64), keys)(np.clip(t, 0, 2))
+            assert_same_rotation(b.values, ref.as_quat(scalar_first=True), 2e-6)
+        else:
+            for c in range(3):
+                np.testing.assert_allclose(b.values[:, c], np.interp(t, a.times, a.values[:, c]),
+                                           rtol=1e-5, atol=1e-6)  # fmt: skip
+
+
+@needs_data
+def test_resample_gltf_cubic_spline_sampled_properly(capsys, tmp_path):
+    src = GLTF_DIR / "blender-roundtrip" / "01_cs_rotate" / "01_cs_rotate.gltf"
+    out = tmp_path / "baked.gltf"
+    code, text, err = main(capsys, "resample", str(src), "--fps", "24", "-o", str(out))
+    assert code == 0, err
+    assert "1 CUBICSPLINE sampled and now LINEAR" in text
+    (a,) = gltf.load_animations(src)[0].channels
+    (b,) = gltf.load_animations(out)[0].channels
+    assert a.interpolation == "CUBICSPLINE" and b.interpolation == "LINEAR"
+    # The spec's Appendix C: p(t) = (2u^3-3u^2+1) v_k + d(u^3-2u^2+u) b_k + (-2u^3+3u^2) v_k+1
+    # + d(u^3-u^2) a_k+1, then normalized; evaluated here in float64.
+    x = a.times.astype(np.float64)
+    v, ai, bo = (np.asarray(z, dtype=np.float64) for z in (a.values, a.in_tangents, a.out_tangents))
+    t = b.times.astype(np.float64)
+    k = np.clip(np.searchsorted(x, t, side="right") - 1, 0, len(x) - 2)
+    d = (x[k + 1] - x[k])[:, None]
+    u = np.clip((t[:, None] - x[k][:, None]) / d, 0, 1)
+    p = ((2 * u**3 - 3 * u**2 + 1) * v[k] + d * (u**3 - 2 * u**2 + u) * bo[k]
+         + (-2 * u**3 + 3 * u**2) * v[k + 1] + d * (u**3 - u**2) * ai[k + 1])  # fmt: skip
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    assert_same_rotation(b.values, p, 1e-6)
+    assert len(t) == 49  # 2 s at 24 fps
+
+
+# --------------------------------------------------------------------------- reduce
+
+
+@needs_data
+def test_reduce_gltf_bound_checked_with_scipy(capsys, tmp_path):
+    src = GLTF_DIR / "CesiumMan" / "CesiumMan.glb"
+    out = tmp_path / "reduced.glb"
+    code, text, err = main(capsys, "reduce", str(src), "--tolerance", "0.5", "-o", str(out))
+    assert code == 0, err
+    assert "rotation keys 931 -> " in text  # 19 rotation channels x 49 keys
+    assert "19 translation" in text and "19 scale" in text
+    printed = float(text.split("measured max error ")[1].split(" deg")[0])
+    assert printed <= 0.5
+    before, after = gltf.load_animations(src)[0], gltf.load_animations(out)[0]
+    kept = 0
+    worst = 0.0
+    for a, b in zip(before.channels, after.channels, strict=True):
+        if a.path != "rotation":
+            np.testing.assert_array_equal(a.values, b.values)
+            continue
+        kept += len(b.times)
+        assert b.times[0] == a.times[0] and b.times[-1] == a.times[-1]
+        keys = Rotation.from_quat(np.asarray(b.values, dtype=np.float64)[:, [1, 2, 3, 0]])
+        back = Slerp(b.times.astype(np.float64), keys)(a.times.astype(np.float64))
+        orig = Rotation.from_quat(np.asarray(a.values, dtype=np.float64)[:, [1, 2, 3, 0]])
+        worst = max(worst, float(np.degrees((back * orig.inv()).magnitude().max())))
+    assert worst <= 0.5 + 1e-4 and abs(worst - printed) < 1e-3
+    assert f"rotation keys 931 -> {kept:,}" in text and kept < 931
+
+
+def test_reduce_bvh_writes_gltf(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "walk.glb"
+    code, text, err = main(capsys, "reduce", str(walk_bvh), "-t", "0.5", "-o", str(out))
+    assert code == 0, err
+    assert "rotation keys 1,800 -> " in text  # 30 joints x 60 frames
+    m = bvh.load(walk_bvh)
+    (anim,) = gltf.load_animations(out)
+    t = np.arange(m.n_frames) / 120.0
+    worst = 0.0
+    for ch in anim.channels[:30]:
+        assert ch.path == "rotation" and len(ch.times) < m.n_frames
+        keys = Rotation.from_quat(np.asarray(ch.values, dtype=np.float64)[:, [1, 2, 3, 0]])
+        back = Slerp(ch.times.astype(np.float64), keys)(np.clip(t, 0, ch.times[-1]))
+        orig = Rotation.from_euler("YXZ", m.euler[:, ch.node], degrees=True)
+        worst = max(worst, float(np.degrees((back * orig.inv()).magnitude().max())))
+    assert worst <= 0.5 + 1e-4
+    printed = float(text.split("measured max error ")[1].split(" deg")[0])
+    assert abs(worst - printed) < 1e-3
+
+
+def test_reduce_bvh_to_bvh_is_refused(capsys, walk_bvh, tmp_path):
+    code, _, err = main(capsys, "reduce", str(walk_bvh), "-t", "0.5", "-o", str(tmp_path / "x.bvh"))
+    assert code == 1 and "fixed rate" in one_error_line(err) and ".glb" in err
+    assert not (tmp_path / "x.bvh").exists()
+
+
+# --------------------------------------------------------------------------- convert
+
+
+def _assert_bvh_glb_round_trip(m: bvh.Motion, glb: Path) -> None:
+    (anim,) = gltf.load_animations(glb)
+    nodes = gltf.load_nodes(glb)
+    rot = {ch.node: ch for ch in anim.channels if ch.path == "rotation"}
+    assert sorted(rot) == list(range(m.n_joints))
+    ref = Rotation.from_quat  # scipy from the BVH angles, not quatbatch's own conversion
+    for j in range(m.n_joints):
+        expected = ref(rot_from_scipy(m.euler[:, j], m.orders[j]), scalar_first=True)
+        assert_same_rotation(rot[j].values, expected.as_quat(scalar_first=True), 1e-6)
+        np.testing.assert_allclose(rot[j].times, np.arange(m.n_frames) * m.frame_time, rtol=1e-6)
+        assert nodes[j].name == m.names[j] and nodes[j].parent == m.parents[j]
+        np.testing.assert_allclose(nodes[j].translation, m.offsets[j], rtol=1e-6, atol=1e-6)
+    (root,) = [ch for ch in anim.channels if ch.path == "translation"]
+    np.testing.assert_allclose(root.values, m.root_positions, rtol=1e-6, atol=1e-5)
+    ends = nodes[m.n_joints :]
+    assert [n.parent for n in ends] == m.end_site_parents.tolist()
+    np.testing.assert_allclose([n.translation for n in ends], m.end_site_offsets, atol=1e-6)
+
+
+def test_convert_bvh_to_glb_round_trip(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "walk.glb"
+    code, text, err = main(capsys, "convert", str(walk_bvh), str(out))
+    assert code == 0, err
+    assert "30 joints (+11 end sites), 60 frames at 120 fps -> 30 rotation + 1 translation" in text
+    _assert_bvh_glb_round_trip(bvh.load(walk_bvh), out)
+    doc = _gltf_json(out)
+    assert doc["scenes"][0]["nodes"] == [0]  # the hips
+    # every joint has children (joints or end sites): each carries its bone mesh
+    assert len(doc["meshes"]) == 30 and all("mesh" in n for n in doc["nodes"][:30])
+
+
+@needs_data
+def test_convert_real_bvh_to_glb_and_back_to_bvh(tmp_path):
+    src = BVH_DIR / "cmu_01_01.bvh"
+    glb = tmp_path / "cmu.glb"
+    res = run_cli("convert", str(src), str(glb))
+    assert res.returncode == 0, res.stderr
+    m = bvh.load(src)
+    _assert_bvh_glb_round_trip(m, glb)
+    back = tmp_path / "cmu.bvh"
+    res = run_cli("convert", str(glb), str(back))
+    assert res.returncode == 0, res.stderr
+    b = bvh.load(back)
+    assert b.names == m.names and b.n_frames == m.n_frames
+    assert b.frame_time == pytest.approx(m.frame_time, rel=1e-6)
+    np.testing.assert_array_equal(b.parents, m.parents)
+    np.testing.assert_allclose(b.offsets, m.offsets, atol=1e-5)
+    np.testing.assert_allclose(b.end_site_offsets, m.end_site_offsets, atol=1e-5)
+    ref = rot_from_scipy(m.euler, "ZYX")
+    got = rot_from_scipy(b.euler, "ZYX")
+    assert_same_rotation(got.reshape(-1, 4), ref.reshape(-1, 4), 1e-6)
+
+
+def test_convert_bvh_order(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "zxy.bvh"
+    code, text, err = main(capsys, "convert", str(walk_bvh), str(out), "--order", "zxy")
+    assert code == 0, err
+    assert "rotation order YXZ -> ZXY" in text
+    m, r = bvh.load(walk_bvh), bvh.load(out)
+    assert set(r.orders) == {"ZXY"}
+    assert_same_rotation(rot_from_scipy(r.euler, "ZXY").reshape(-1, 4),
+                         rot_from_scipy(m.euler, "YXZ").reshape(-1, 4), 1e-12)  # fmt: skip
+
+
+def _gltf_json(path: Path) -> dict:
+    data = path.read_bytes()
+    if data[:4] == b"glTF":
+        (n,) = struct.unpack_from("<I", data, 12)
+        return json.loads(data[20 : 20 + n])
+    return json.loads(data)
+
+
+def _world_positions(path: Path, joints: list[int], times_index: int) -> np.ndarray:
+    """Joint world positions at a key, from the raw JSON and the keys (a scene graph in NumPy)."""
+    doc = _gltf_json(path)
+    (anim,) = gltf.load_animations(path)
+    anim_at = {(ch.node, ch.path): np.asarray(ch.values[times_index], dtype=np.float64)
+               for ch in anim.channels}  # fmt: skip
+    parent = {c: i for i, n in enumerate(doc["nodes"]) for c in n.get("children", [])}
+
+    def local(i: int) -> np.ndarray:
+        n = doc["nodes"][i]
+        if "matrix" in n:
+            return np.array(n["matrix"], dtype=np.float64).reshape(4, 4).T
+        t = anim_at.get((i, "translation"), n.get("translation", [0, 0, 0]))
+        wxyz = anim_at.get((i, "rotation"))
+        xyzw = n.get("rotation", [0, 0, 0, 1]) if wxyz is None else np.roll(wxyz, -1)
+        s = anim_at.get((i, "scale"), n.get("scale", [1, 1, 1]))
+        m = np.eye(4)
+        m[:3, :3] = Rotation.from_quat(xyzw).as_matrix() * np.asarray(s)
+        m[:3, 3] = t
+        return m
+
+    def world(i: int) -> np.ndarray:
+        return local(i) if i not in parent else world(parent[i]) @ local(i)
+
+    return np.array([world(i)[:3, 3] for i in joints])
+
+
+@needs_data
+@pytest.mark.parametrize(
+    "name, n_joints, n_frames",
+    [("CesiumMan/CesiumMan.glb", 19, 49), ("RiggedSimple/RiggedSimple.gltf", 2, 50)],
+)
+def test_convert_skeletal_gltf_to_bvh(capsys, tmp_path, name, n_joints, n_frames):
+    src = GLTF_DIR / name
+    out = tmp_path / "skeleton.bvh"
+    code, _, err = main(capsys, "convert", str(src), str(out))
+    assert code == 0, err
+    m = bvh.load(out)
+    doc = _gltf_json(src)
+    (skin,) = doc["skins"]
+    assert m.n_joints == n_joints == len(skin["joints"])  # the skin's joints, all of them
+    assert m.n_frames == n_frames and m.fps == pytest.approx(24.0, rel=1e-5)
+    names = [n.get("name") for n in doc["nodes"]]
+    order = [names.index(nm) if nm in names else int(nm.removeprefix("node")) for nm in m.names]
+    assert sorted(order) == sorted(skin["joints"])
+    got = m.global_positions()
+    for frame in (0, n_frames // 2, n_frames - 1):
+        want = _world_positions(src, order, frame)
+        np.testing.assert_allclose(got[frame], want, atol=2e-5)
+
+
+@needs_data
+def test_convert_gltf_to_bvh_fps_and_animation_options(capsys, tmp_path):
+    src = GLTF_DIR / "CesiumMan" / "CesiumMan.glb"
+    out = tmp_path / "c.bvh"
+    code, _, err = main(capsys, "convert", str(src), str(out), "--fps", "30", "--order", "ZXY",
+                           "--animation", "0")  # fmt: skip
+    assert code == 0, err
+    m = bvh.load(out)
+    assert m.n_frames == 61 and m.fps == pytest.approx(30.0) and set(m.orders) == {"ZXY"}
+    code, _, err = main(capsys, "convert", str(src), str(tmp_path / "d.bvh"), "--animation", "3")
+    assert code == 1 and "the file has 1 animation(s)" in one_error_line(err)
+
+
+# --------------------------------------------------------------------------- bench and demo
+
+
+def test_bench_passes_arguments_to_the_report(capsys):
+    if cli._benchmarks_root() is None:
+        pytest.skip("not a source checkout")
+    code = cli.main(["bench", "--", "--help"])  # the report's own --help: quick
+    assert code == 0
+
+
+def test_bench_outside_a_checkout_is_a_clear_error(capsys, monkeypatch):
+    monkeypatch.setattr(cli, "_benchmarks_root", lambda: None)
+    code, _, err = main(capsys, "bench")
+    assert code == 1 and "source checkout" in one_error_line(err)
+
+
+def test_demo_writes_both_files(capsys, tmp_path):
+    out = tmp_path / "demo"
+    code, text, err = main(capsys, "demo", "--out", str(out), "--minutes", "0.05")
+    assert code == 0, err
+    m = bvh.load(out / "walk.bvh")
+    assert m.n_joints == 30 and m.fps == pytest.approx(30.0) and m.n_frames == 90  # 3 s
+    (anim,) = gltf.load_animations(out / "walk.glb")
+    assert len(anim.channels) == 33
+    for step in ("Euler YXZ -> quaternion", "resample to 30 fps", "reduce keys at 0.5 deg",
+                 "forward kinematics", "write walk.bvh", "write walk.glb"):  # fmt: skip
+        assert step in text
+    assert "scipy" in text.splitlines()[2]  # the side-by-side column
+    errors = [float(x.split(" deg")[0]) for x in text.split("max rotation error read back ")[1:]]
+    assert errors[0] < 1e-9 and errors[1] < 0.5 + 1e-3  # BVH exact, GLB within the reduction
+
+
+def test_demo_alias_without_scipy_column(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    res = subprocess.run(
+        [sys.executable, "-m", "quatbatch.demo", "--out", str(tmp_path), "--minutes", "0.02",
+         "--no-scipy"],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "scipy column is skipped" in res.stdout
+    assert (tmp_path / "walk.glb").is_file() and (tmp_path / "walk.bvh").is_file()
+
+
+# --------------------------------------------------------------------------- io helpers for the CLI
+
+
+def test_save_scene_and_load_nodes_round_trip(tmp_path):
+    q = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_quat(scalar_first=True)
+    nodes = [
+        gltf.Node("root", translation=[1.0, 2.0, 3.0], rotation=2.0 * q, extras={"k": 1}),
+        gltf.Node("child", 0, translation=[0.0, 1.0, 0.0], scale=[2.0, 2.0, 2.0]),
+        gltf.Node("cam", -1, camera={"type": "perspective", "perspective": {"yfov": 0.7,
+                                                                            "znear": 0.1}}),
+    ]  # fmt: skip
+    for name in ("s.gltf", "s.glb"):
+        path = gltf.save_scene(tmp_path / name, nodes)
+        back = gltf.load_nodes(path)
+        assert [(n.name, n.parent) for n in back] == [("root", -1), ("child", 0), ("cam", -1)]
+        assert_same_rotation(back[0].rotation, q, 1e-7)  # stored normalized
+        np.testing.assert_allclose(back[0].translation, [1, 2, 3])
+        np.testing.assert_allclose(back[1].scale, [2, 2, 2])
+        assert back[0].extras == {"k": 1} and back[2].camera["perspective"]["yfov"] == 0.7
+        assert back[0].mesh == 0 and back[1].mesh is None and back[2].mesh is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.glb", "s.gltf"]  # single files
+    gltf.save_scene(tmp_path / "bare.glb", nodes, bones=False)
+    assert "buffers" not in _gltf_json(tmp_path / "bare.glb")
+
+
+@pytest.mark.parametrize(
+    "nodes, error, match",
+    [
+        ([gltf.Node("a", 0)], ValueError, r"`nodes\[0\]\.parent` must be in \[-1, -1\]"),
+        ([gltf.Node("a"), gltf.Node("b", 2)], ValueError, r"`nodes\[1\]\.parent`"),
+        ([gltf.Node("a", translation=[1, 2])], ValueError, r"`nodes\[0\]\.translation` must be 3"),
+        ([gltf.Node("a", camera="persp")], TypeError, r"`nodes\[0\]\.camera` must be a dict"),
+        (["a"], TypeError, r"`nodes\[0\]` must be a Node"),
+    ],
+)
+def test_save_scene_errors(tmp_path, nodes, error, match):
+    with pytest.raises(error, match=match):
+        gltf.save_scene(tmp_path / "x.glb", nodes)
+    assert list(tmp_path.iterdir()) == []
+
+
+@needs_data
+def test_load_nodes_decomposes_matrices():
+    path = GLTF_DIR / "RiggedSimple" / "RiggedSimple.gltf"
+    doc = _gltf_json(path)
+    nodes = gltf.load_nodes(path)
+    for i, raw in enumerate(doc["nodes"]):
+        if "matrix" not in raw:
+            continue
+        m = np.array(raw["matrix"]).reshape(4, 4).T
+        ref = Rotation.from_matrix(m[:3, :3]).as_quat(scalar_first=True)
+        assert_same_rotation(nodes[i].rotation, ref, 1e-7)
+        np.testing.assert_allclose(nodes[i].translation, m[:3, 3])
+    assert nodes[2].skin == doc["skins"][0]["joints"]
+
+
+@pytest.mark.parametrize(
+    "children, match",
+    [
+        ([[1], [5]], r"nodes\[1\]\.children has 5"),
+        ([[1], [], [1]], r"nodes\[1\] is a child of nodes\[0\] and nodes\[2\]"),
+        ([[1], [0]], r"form a cycle"),
+    ],
+)
+def test_load_nodes_errors(tmp_path, children, match):
+    path = tmp_path / "bad.gltf"
+    nodes = [{"children": c} if c else {} for c in children]
+    path.write_text(json.dumps({"asset": {"version": "2.0"}, "nodes": nodes}))
+    with pytest.raises(ValueError, match=match):
+        gltf.load_nodes(path)
+
+
+def test_motion_from_rotations_pads_missing_axes_and_unwraps():
+    yaw = np.radians([30.0, 170.0, 190.0, 350.0, 370.0])
+    about_z = Rotation.from_rotvec(np.outer(yaw, [0, 0, 1])).as_quat(scalar_first=True)
+    tilt = Rotation.from_euler("ZXY", np.c_[np.degrees(yaw), [5, 10, 15, 20, 25], 0 * yaw],
+                               degrees=True).as_quat(scalar_first=True)  # fmt: skip
+    rot = np.stack([about_z, tilt], axis=1)
+    m = bvh.Motion.from_rotations(["a", "b"], [-1, 0], np.zeros((2, 3)),
+                                  [["Zrotation"], ["Zrotation"]], 0.1, rot,
+                                  np.zeros((5, 2, 3)))  # fmt: skip
+    assert m.channels == [["Zrotation"], ["Zrotation", "Xrotation", "Yrotation"]]
+    np.testing.assert_allclose(m.euler[:, 0, 0], [30, 170, 190, 350, 370], atol=1e-9)
+    np.testing.assert_allclose(m.euler[:, 1], np.c_[[30, 170, 190, 350, 370], [5, 10, 15, 20, 25],
+                                                    np.zeros(5)], atol=1e-9)  # fmt: skip
+    with pytest.raises(ValueError, match=r"`rotations` to have shape \(F, 2, 4\)"):
+        bvh.Motion.from_rotations(["a", "b"], [-1, 0], np.zeros((2, 3)), [[], []], 0.1,
+                                  rot[:, :1], np.zeros((5, 2, 3)))  # fmt: skip
+
+
+def test_atomic_open_removes_the_temporary_file(tmp_path):
+    from quatbatch.io._atomic import atomic_open, atomic_write
+
+    target = tmp_path / "f.bin"
+    atomic_write(target, b"old")
+    with pytest.raises(RuntimeError, match="boom"), atomic_open(target) as fh:
+        fh.write(b"half")
+        raise RuntimeError("boom")
+    assert target.read_bytes() == b"old" and list(tmp_path.iterdir()) == [target]
+    with pytest.raises(ValueError, match="`mode`"), atomic_open(target, "a"):
+        pass
