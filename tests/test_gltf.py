@@ -925,11 +925,18 @@ MALFORMED = [
 ]
 
 
-@pytest.mark.parametrize("container", ["bin", "glb"])
-@pytest.mark.parametrize(("label", "change", "message"), MALFORMED, ids=[m[0] for m in MALFORMED])
+# a GLB's buffer 0 is its BIN chunk: the buffer-URI cases apply to .gltf files only
+_URI_CASES = ("missing buffer file", "bad base64", "remote uri")
+MALFORMED_CASES = [
+    pytest.param(container, *case, id=f"{case[0]}-{container}")
+    for container in ("bin", "glb")
+    for case in MALFORMED
+    if not (container == "glb" and case[0] in _URI_CASES)
+]
+
+
+@pytest.mark.parametrize(("container", "label", "change", "message"), MALFORMED_CASES)
 def test_malformed_files_name_the_file_and_problem(tmp_path, label, change, message, container):
-    if container == "glb" and label in ("missing buffer file", "bad base64", "remote uri"):
-        pytest.skip("the GLB's buffer 0 is its BIN chunk")
     path = _mutated(tmp_path, change, container)
     with pytest.raises(ValueError, match=re.escape(str(path)) + ": .*" + message):
         load_animations(path)
