@@ -12,16 +12,13 @@ on the same values).
 
 from __future__ import annotations
 
-from math import atan2, cos, hypot, pi, sin
+from math import atan2, cos, frexp, ldexp, pi, sin, sqrt
 
 import numpy as np
 from numba import prange
 
 from .._jit import jit, twins
 from . import scalar
-
-#: Components above this (2**1020) are scaled by 1/16 first, so that no sum overflows.
-_HUGE = 2.0**1020
 
 
 @jit
@@ -99,9 +96,10 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
         b = vi + vk
         c = vj + w
         d = vk - vi
-    # hypot, not sqrt(c*c + d*d): no overflow or underflow, and scipy's bits
-    # (sqrt would be about 1.5x faster here, with 1-ulp differences).
-    middle = 2.0 * atan2(hypot(c, d), hypot(a, b))
+    # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
+    # caller scaled q by a power of two into [0.5, 1), so nothing overflows or
+    # underflows, and the angles differ from scipy's (which uses hypot) by an ulp.
+    middle = 2.0 * atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
     half_sum = atan2(b, a)
     half_diff = atan2(d, c)
     if abs(middle) <= 1e-7:
@@ -152,9 +150,11 @@ def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
         x = np.float64(q[r, 1])
         y = np.float64(q[r, 2])
         z = np.float64(q[r, 3])
-        if max(max(abs(w), abs(x)), max(abs(y), abs(z))) > _HUGE:
-            # the sums w - v_j etc. could overflow: an exact power-of-two rescale
-            w, x, y, z = w * 0.0625, x * 0.0625, y * 0.0625, z * 0.0625
+        # An exact power-of-two rescale of the largest component into [0.5, 1):
+        # the angles are scale invariant, and the sums and squares in
+        # to_angles can neither overflow nor underflow.
+        e = frexp(max(max(abs(w), abs(x)), max(abs(y), abs(z))))[1]
+        w, x, y, z = ldexp(w, -e), ldexp(x, -e), ldexp(y, -e), ldexp(z, -e)
         a0, a1, a2 = to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic)
         out[r, 0] = a0 * scale
         out[r, 1] = a1 * scale
