@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._dask import dask_aware
 from ._validate import float_array, raise_zero_norm
 from .kernels import euler as k
 
@@ -66,6 +67,7 @@ def _decode(seq: str) -> tuple[int, int, int, bool]:
     return _AXIS[low[0]], _AXIS[low[1]], _AXIS[low[2]], extrinsic
 
 
+@dask_aware(angles=(3,))
 def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
     """Unit quaternions of Euler angles, for any of the 24 sequences.
 
@@ -151,6 +153,7 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     return out
 
 
+@dask_aware(q=(4,))
 def to_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
     """Euler angles of quaternions, for any of the 24 sequences.
 
@@ -175,8 +178,10 @@ def to_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.flo
     when ``s`` is a power of two), and ``q`` and ``-q``, the same rotation, give
     the same angles. Like everywhere in quatbatch, a ``q`` whose squared norm
     underflows to 0 (``|q|`` below about 1e-162 in float64, 1e-23 in float32)
-    counts as zero. On the same float64 input the angles are bit for bit
-    those of scipy's ``Rotation(q, normalize=False, scalar_first=True).as_euler(seq)``.
+    counts as zero. On the same float64 input the angles agree with scipy's
+    ``Rotation(q, normalize=False, scalar_first=True).as_euler(seq)`` to an ulp
+    or two (the same method; ``sqrt`` of a sum of squares where scipy calls
+    ``hypot``, after an exact power-of-two rescale).
 
     Parameters
     ----------
