@@ -1,0 +1,646 @@
+"""The benchmarked operations and one adapter per implementation.
+
+Every operation has an input generator (fixed seed, the benchmark's dtype), a
+way to compare results (up to sign for quaternions; Euler angles and rotation
+vectors are compared as the rotations they stand for) and adapters. An adapter
+takes the inputs and returns ``(call, extract)``: ``call()`` is what is timed,
+``extract(result)`` turns its result into a float array for the agreement
+check (outside the timing).
+
+Implementations:
+
+``quatbatch``
+    The public function, validation included.
+``scipy``
+    :class:`scipy.spatial.transform.Rotation` end to end: arrays in, arrays out
+    (``scalar_first=True``).
+``scipy (Rotation)``
+    The operation alone on prebuilt ``Rotation`` objects (for ``from_*``
+    conversions: building the ``Rotation``, without reading the quaternions
+    back out).
+``numpy-quaternion``, ``quaternionic``
+    Where they have the operation. Both only do ZYZ Euler angles; both rotate
+    N vectors by N quaternions as ``q v q̄`` (their ``rotate`` methods form an
+    outer product); ``from_rotation_matrix`` with ``nonorthogonal=False``. Both
+    compute in float64 only: float32 input is converted (and the conversion is
+    timed). Their arrays are views of float arrays, so end to end costs them
+    nothing extra in float64.
+``numpy``
+    Straightforward vectorized NumPy formulas.
+
+Peer libraries are imported lazily, when their adapter is first prepared, so
+that importing this module costs no more than importing NumPy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+Inputs = tuple[np.ndarray, ...]
+Prepared = tuple[Callable[[], Any], Callable[[Any], np.ndarray]]
+Adapter = Callable[[Inputs], Prepared]
+
+QB = "quatbatch"
+SCIPY = "scipy"
+SCIPY_ROT = "scipy (Rotation)"
+NQ = "numpy-quaternion"
+QN = "quaternionic"
+NUMPY = "numpy"
+#: Peers in the order they appear in tables and plots.
+PEERS = (SCIPY, SCIPY_ROT, NQ, QN, NUMPY)
+
+EULER_SEQS = ("xyz", "XYZ", "ZYX", "ZYZ")
+
+#: Operations whose cost is streaming their operands (targets: at the floor).
+MEMORY_BOUND = ("multiply", "rotate", "to_matrix", "normalize", "conjugate", "inverse",
+                "canonicalize")
+#: Operations dominated by arithmetic and transcendental functions.
+COMPUTE_BOUND = ("slerp", "nlerp", *(f"from_euler[{s}]" for s in EULER_SEQS),
+                 *(f"to_euler[{s}]" for s in EULER_SEQS), "to_rotvec", "from_rotvec",
+                 "from_matrix", "power", "angle_between")
+
+
+@dataclass
+class Operation:
+    """One benchmarked operation: inputs, comparison and implementations."""
+
+    name: str
+    make: Callable[[int, np.dtype, np.random.Generator], Inputs]
+    #: "quat" (up to sign), "exact", "euler:SEQ", "rotvec" or "value".
+    compare: str
+    impls: dict[str, Adapter]
+    #: Tolerance multiplier over the dtype's base tolerance (may grow with n).
+    tol: Callable[[int], float] = lambda n: 1.0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def kind(self) -> str:
+        if self.name in MEMORY_BOUND:
+            return "memory"
+        if self.name in COMPUTE_BOUND:
+            return "compute"
+        return "other"
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _unit(n: int, rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _cast(dtype: np.dtype, *arrays: np.ndarray) -> Inputs:
+    return tuple(np.ascontiguousarray(a, dtype=dtype) for a in arrays)
+
+
+def _one_quat(n, dtype, rng):
+    return _cast(dtype, _unit(n, rng))
+
+
+def _two_quats(n, dtype, rng):
+    return _cast(dtype, _unit(n, rng), _unit(n, rng))
+
+
+def _quat_vec(n, dtype, rng):
+    return _cast(dtype, _unit(n, rng), rng.normal(size=(n, 3)))
+
+
+def _interp(n, dtype, rng):
+    return _cast(dtype, _unit(n, rng), _unit(n, rng), rng.random(n))
+
+
+def _power(n, dtype, rng):
+    q = _unit(n, rng)
+    q[q[:, 0] < 0] *= -1.0  # w >= 0: q^t is then one rotation for every library
+    return _cast(dtype, q, rng.uniform(-2.0, 2.0, n))
+
+
+def _clustered(n, dtype, rng):
+    """Rotations within ~0.01 rad of one, all with w > 0 (so chordal means agree)."""
+    centre = np.array([0.8, 0.2, -0.4, 0.4])
+    centre /= np.linalg.norm(centre)
+    q = centre + 0.005 * rng.normal(size=(n, 4))
+    return _cast(dtype, q / np.linalg.norm(q, axis=1, keepdims=True))
+
+
+def _matrices(n, dtype, rng):
+    return _cast(dtype, np_to_matrix(_unit(n, rng)))
+
+
+def _rotvecs(n, dtype, rng):
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    return _cast(dtype, axis * rng.uniform(0.0, np.pi - 1e-3, (n, 1)))
+
+
+def _angles(seq):
+    def make(n, dtype, rng):
+        a = rng.uniform(-np.pi, np.pi, (n, 3))
+        if seq[0].lower() == seq[2].lower():
+            a[:, 1] = rng.uniform(0.05, np.pi - 0.05, n)  # away from gimbal lock
+        else:
+            a[:, 1] = rng.uniform(-np.pi / 2 + 0.05, np.pi / 2 - 0.05, n)
+        return _cast(dtype, a)
+
+    return make
+
+
+# --------------------------------------------------------------------------- straightforward NumPy
+
+
+def np_multiply(p, q):
+    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def np_rotate(q, v):
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + q[..., :1] * t + np.cross(u, t)
+
+
+def np_to_matrix(q):
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        axis=-1,
+    )  # fmt: skip
+    return m.reshape((*q.shape[:-1], 3, 3))
+
+
+def np_from_matrix(m):
+    """Shepperd's method: the largest of w², x², y², z² decides the branch."""
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    decision = np.stack([m00, m11, m22, m00 + m11 + m22], axis=1)
+    choice = np.argmax(decision, axis=1)
+    q = np.empty((m.shape[0], 4), dtype=m.dtype)
+    w = choice == 3
+    q[w, 0] = 1 + decision[w, 3]
+    q[w, 1] = m[w, 2, 1] - m[w, 1, 2]
+    q[w, 2] = m[w, 0, 2] - m[w, 2, 0]
+    q[w, 3] = m[w, 1, 0] - m[w, 0, 1]
+    for i in range(3):
+        s = choice == i
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q[s, 1 + i] = 1 - decision[s, 3] + 2 * m[s, i, i]
+        q[s, 1 + j] = m[s, j, i] + m[s, i, j]
+        q[s, 1 + k] = m[s, k, i] + m[s, i, k]
+        q[s, 0] = m[s, k, j] - m[s, j, k]
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def np_from_euler(angles, seq):
+    extrinsic = seq.islower()
+    half = 0.5 * angles
+    c, s = np.cos(half), np.sin(half)
+    n = angles.shape[0]
+    parts = []
+    for i, axis in enumerate(seq.lower()):
+        e = np.zeros((n, 4), dtype=angles.dtype)
+        e[:, 0] = c[:, i]
+        e[:, 1 + "xyz".index(axis)] = s[:, i]
+        parts.append(e)
+    a, b, c3 = parts
+    return np_multiply(np_multiply(c3, b), a) if extrinsic else np_multiply(np_multiply(a, b), c3)
+
+
+def np_to_euler(q, seq):
+    """Bernardes & Viollet (2022), vectorized (scipy's algorithm, gimbal lock ignored)."""
+    extrinsic = seq.islower()
+    i, j, k = ("xyz".index(a) for a in seq.lower())
+    if not extrinsic:
+        i, k = k, i
+    symmetric = i == k
+    if symmetric:
+        k = 3 - i - j
+    sign = (i - j) * (j - k) * (k - i) // 2
+    w, v = q[:, 0], q[:, 1:]
+    if symmetric:
+        a, b, c, d = w, v[:, i], v[:, j], v[:, k] * sign
+    else:
+        a, b = w - v[:, j], v[:, i] + v[:, k] * sign
+        c, d = v[:, j] + w, v[:, k] * sign - v[:, i]
+    out = np.empty((q.shape[0], 3), dtype=q.dtype)
+    out[:, 1] = 2 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
+    half_sum, half_diff = np.arctan2(b, a), np.arctan2(d, c)
+    out[:, 0] = half_sum - half_diff
+    out[:, 2] = half_sum + half_diff
+    if not symmetric:
+        out[:, 2] *= sign
+        out[:, 1] -= np.pi / 2
+    if not extrinsic:
+        out[:, [0, 2]] = out[:, [2, 0]]
+    out[out < -np.pi] += 2 * np.pi
+    out[out > np.pi] -= 2 * np.pi
+    return out
+
+
+def np_to_rotvec(q):
+    q = np.where(q[:, :1] < 0, -q, q)
+    v = q[:, 1:]
+    s = np.linalg.norm(v, axis=1)
+    angle = 2 * np.arctan2(s, q[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(s > 1e-12, angle / s, 2.0 / q[:, 0])
+    return v * scale[:, None]
+
+
+def np_from_rotvec(r):
+    theta = np.linalg.norm(r, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(theta > 1e-6, np.sin(0.5 * theta) / theta, 0.5 - theta**2 / 48)
+    return np.concatenate([np.cos(0.5 * theta)[:, None], r * scale[:, None]], axis=1)
+
+
+def np_slerp(p, q, t):
+    d = np.sum(p * q, axis=1)
+    q = np.where(d[:, None] < 0, -q, q)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(theta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(s > 1e-9, np.sin((1 - t) * theta) / s, 1 - t)
+        b = np.where(s > 1e-9, np.sin(t * theta) / s, t)
+    out = a[:, None] * p + b[:, None] * q
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def np_nlerp(p, q, t):
+    d = np.sum(p * q, axis=1)
+    q = np.where(d[:, None] < 0, -q, q)
+    out = (1 - t)[:, None] * p + t[:, None] * q
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def np_normalize(q):
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def np_conjugate(q):
+    return q * np.array([1, -1, -1, -1], dtype=q.dtype)
+
+
+def np_inverse(q):
+    return np_conjugate(q) / np.sum(q * q, axis=-1, keepdims=True)
+
+
+def np_canonicalize(q):
+    first = np.argmax(q != 0, axis=-1)
+    neg = np.take_along_axis(q, first[..., None], axis=-1) < 0
+    return np.where(neg, -q, q)
+
+
+def np_power(q, t):
+    v = q[:, 1:]
+    s = np.linalg.norm(v, axis=1)
+    half = np.arctan2(s, q[:, 0])  # half the rotation angle, w >= 0 given
+    with np.errstate(divide="ignore", invalid="ignore"):
+        axis = np.where(s[:, None] > 0, v / s[:, None], 0.0)
+    return np.concatenate([np.cos(t * half)[:, None], axis * np.sin(t * half)[:, None]], axis=1)
+
+
+def np_angle_between(p, q):
+    return 2 * np.arccos(np.clip(np.abs(np.sum(p * q, axis=-1)), 0.0, 1.0))
+
+
+def np_mean(q):
+    _, v = np.linalg.eigh(q.T @ q)
+    return v[:, -1]
+
+
+# --------------------------------------------------------------------------- adapters
+
+
+def _plain(fn: Callable[..., Any]) -> Adapter:
+    """An adapter calling ``fn(*inputs)``; the result is already an array."""
+    return lambda x: ((lambda: fn(*x)), np.asarray)
+
+
+@cache
+def _qb():
+    import quatbatch
+
+    return quatbatch
+
+
+@cache
+def _scipy_rotation():
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
+@cache
+def _nq():
+    import quaternion
+
+    return quaternion
+
+
+@cache
+def _qn():
+    import quaternionic
+
+    return quaternionic
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return a if a.dtype == np.float64 else a.astype(np.float64)
+
+
+def _wrap(x: Inputs, kinds: tuple[str, ...], quat: Callable[[np.ndarray], Any],
+          other: Callable[[np.ndarray], Any] = lambda a: a) -> list[Any]:
+    """Inputs of kind "q" (quaternions) through ``quat``, the others through ``other``."""
+    return [quat(a) if k == "q" else other(a) for a, k in zip(x, kinds, strict=True)]
+
+
+def _scipy_e2e(body: Callable[..., Any], *kinds: str) -> Adapter:
+    """scipy end to end: quaternion inputs ("q") become Rotations inside the call."""
+
+    def adapter(x):
+        R = _scipy_rotation()
+
+        def call():
+            return body(R, *_wrap(x, kinds, lambda a: R.from_quat(a, scalar_first=True)))
+
+        return call, _scipy_out
+
+    return adapter
+
+
+def _scipy_rot(body: Callable[..., Any], *kinds: str) -> Adapter:
+    """scipy on prebuilt Rotation objects (built outside the timing)."""
+
+    def adapter(x):
+        R = _scipy_rotation()
+        args = _wrap(x, kinds, lambda a: R.from_quat(a, scalar_first=True))
+        return (lambda: body(R, *args)), _scipy_out
+
+    return adapter
+
+
+def _scipy_out(r: Any) -> np.ndarray:
+    R = _scipy_rotation()
+    return r.as_quat(scalar_first=True) if isinstance(r, R) else np.asarray(r)
+
+
+def _nq_adapter(body: Callable[..., Any], *kinds: str) -> Adapter:
+    """numpy-quaternion from float arrays ("q" inputs viewed as quaternion arrays)."""
+
+    def adapter(x):
+        nq = _nq()
+
+        def call():
+            return body(nq, *_wrap(x, kinds, lambda a: nq.as_quat_array(_f64(a)), _f64))
+
+        return call, _nq_out
+
+    return adapter
+
+
+def _nq_out(r: Any) -> np.ndarray:
+    r = np.asarray(r)
+    return _nq().as_float_array(r) if r.dtype == np.dtype(_nq().quaternion) else r
+
+
+def _qn_adapter(body: Callable[..., Any], *kinds: str) -> Adapter:
+    """quaternionic from float arrays ("q" inputs viewed as quaternionic arrays)."""
+
+    def adapter(x):
+        qn = _qn()
+
+        def call():
+            return body(qn, *_wrap(x, kinds, lambda a: qn.array(_f64(a)), _f64))
+
+        return call, lambda r: np.asarray(r.ndarray if hasattr(r, "ndarray") else r)
+
+    return adapter
+
+
+def _nq_rotate(nq, Q, v):
+    return nq.as_vector_part(Q * nq.from_vector_part(v) * Q.conj())
+
+
+def _qn_rotate(qn, Q, v):
+    return (Q * qn.array.from_vector_part(v) * Q.conj()).vector
+
+
+def _short_arc_qn(qn, P, Q, t):
+    """quaternionic slerp, after flipping q where p·q < 0 (see NOTES)."""
+    dot = np.sum(P.ndarray * Q.ndarray, axis=-1)
+    Q = qn.array(np.where(dot[:, None] < 0, -Q.ndarray, Q.ndarray))
+    return qn.slerp(P, Q, t)
+
+
+def _scipy_slerp(R, p, q, t):
+    return p * R.from_rotvec(t[:, None] * (p.inv() * q).as_rotvec())
+
+
+def _scipy_power(R, q, t):
+    return R.from_rotvec(t[:, None] * q.as_rotvec())
+
+
+def _cumprod_tol(n: int) -> float:
+    return 50.0 * math.sqrt(max(n, 1))
+
+
+#: Notes shown under an operation's table.
+NOTES = {
+    "slerp": "Short arc checked each run: numpy-quaternion's `np.slerp_vectorized` is timed as "
+    "is (it must agree with scipy to be timed); quaternionic's `slerp` is timed after flipping "
+    "q where p·q < 0, flip included.",
+    "nlerp": "No peer library has nlerp; scipy has none either.",
+    "cumprod": "scipy and quaternionic have no cumulative product (quaternionic's ufuncs refuse "
+    "`accumulate`); a running product has no straightforward vectorized NumPy formula.",
+    "mean": "Inputs are clustered rotations (spread ~0.01 rad) so that numpy-quaternion's "
+    "chordal rotor mean (normalized sum) agrees with the eigenvector mean to ~1e-5.",
+    "power": "Inputs have w >= 0 so q^t is one rotation for every library; scipy's is "
+    "from_rotvec(t * as_rotvec()).",
+    "angle_between": "scipy: (p.inv() * q).magnitude(); NumPy: 2 arccos|p·q|.",
+    "canonicalize": "scipy: as_quat(canonical=True); quaternionic: `.canonicalized`.",
+}
+
+
+def _euler_ops() -> dict[str, Operation]:
+    ops = {}
+    for seq in EULER_SEQS:
+        fe = {
+            QB: _plain(lambda a, s=seq: _qb().from_euler(a, s)),
+            SCIPY: _scipy_e2e(lambda R, a, s=seq: R.from_euler(s, a), "a"),
+            SCIPY_ROT: _scipy_rot(lambda R, a, s=seq: R.from_euler(s, a), "a"),
+            NUMPY: _plain(lambda a, s=seq: np_from_euler(a, s)),
+        }
+        te = {
+            QB: _plain(lambda q, s=seq: _qb().to_euler(q, s)),
+            SCIPY: _scipy_e2e(lambda R, q, s=seq: q.as_euler(s), "q"),
+            SCIPY_ROT: _scipy_rot(lambda R, q, s=seq: q.as_euler(s), "q"),
+            NUMPY: _plain(lambda q, s=seq: np_to_euler(q, s)),
+        }
+        if seq == "ZYZ":  # the only sequence the quaternion libraries have (intrinsic ZYZ)
+            fe[NQ] = _nq_adapter(lambda nq, a: nq.from_euler_angles(a), "a")
+            fe[QN] = _qn_adapter(lambda qn, a: qn.array.from_euler_angles(a), "a")
+            te[NQ] = _nq_adapter(lambda nq, Q: nq.as_euler_angles(Q), "q")
+            te[QN] = _qn_adapter(lambda qn, Q: Q.to_euler_angles, "q")
+        ops[f"from_euler[{seq}]"] = Operation(f"from_euler[{seq}]", _angles(seq), "quat", fe)
+        ops[f"to_euler[{seq}]"] = Operation(f"to_euler[{seq}]", _one_quat, f"euler:{seq}", te)
+    return ops
+
+
+@cache
+def operations() -> dict[str, Operation]:
+    """Every benchmarked operation, by name, in report order."""
+    ops: dict[str, Operation] = {}
+
+    def add(name, make, compare, impls, **kw):
+        ops[name] = Operation(name, make, compare, impls, notes=[NOTES[name]] if name in NOTES
+                              else [], **kw)
+
+    add("multiply", _two_quats, "quat", {
+        QB: _plain(lambda p, q: _qb().multiply(p, q)),
+        SCIPY: _scipy_e2e(lambda R, p, q: p * q, "q", "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, p, q: p * q, "q", "q"),
+        NQ: _nq_adapter(lambda nq, P, Q: P * Q, "q", "q"),
+        QN: _qn_adapter(lambda qn, P, Q: P * Q, "q", "q"),
+        NUMPY: _plain(np_multiply),
+    })
+    add("rotate", _quat_vec, "value", {
+        QB: _plain(lambda q, v: _qb().rotate(q, v)),
+        SCIPY: _scipy_e2e(lambda R, q, v: q.apply(v), "q", "v"),
+        SCIPY_ROT: _scipy_rot(lambda R, q, v: q.apply(v), "q", "v"),
+        NQ: _nq_adapter(_nq_rotate, "q", "v"),
+        QN: _qn_adapter(_qn_rotate, "q", "v"),
+        NUMPY: _plain(np_rotate),
+    })
+    add("to_matrix", _one_quat, "value", {
+        QB: _plain(lambda q: _qb().to_matrix(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.as_matrix(), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.as_matrix(), "q"),
+        NQ: _nq_adapter(lambda nq, Q: nq.as_rotation_matrix(Q), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.to_rotation_matrix, "q"),
+        NUMPY: _plain(np_to_matrix),
+    })
+    add("from_matrix", _matrices, "quat", {
+        QB: _plain(lambda m: _qb().from_matrix(m)),
+        SCIPY: _scipy_e2e(lambda R, m: R.from_matrix(m), "m"),
+        SCIPY_ROT: _scipy_rot(lambda R, m: R.from_matrix(m), "m"),
+        NQ: _nq_adapter(lambda nq, m: nq.from_rotation_matrix(m, nonorthogonal=False), "m"),
+        QN: _qn_adapter(lambda qn, m: qn.array.from_rotation_matrix(m, nonorthogonal=False),
+                        "m"),
+        NUMPY: _plain(np_from_matrix),
+    })
+    euler = _euler_ops()
+    for seq in EULER_SEQS:
+        ops[f"from_euler[{seq}]"] = euler[f"from_euler[{seq}]"]
+    for seq in EULER_SEQS:
+        ops[f"to_euler[{seq}]"] = euler[f"to_euler[{seq}]"]
+    add("to_rotvec", _one_quat, "rotvec", {
+        QB: _plain(lambda q: _qb().to_rotvec(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.as_rotvec(), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.as_rotvec(), "q"),
+        NQ: _nq_adapter(lambda nq, Q: nq.as_rotation_vector(Q), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.to_rotation_vector, "q"),
+        NUMPY: _plain(np_to_rotvec),
+    })
+    add("from_rotvec", _rotvecs, "quat", {
+        QB: _plain(lambda r: _qb().from_rotvec(r)),
+        SCIPY: _scipy_e2e(lambda R, r: R.from_rotvec(r), "r"),
+        SCIPY_ROT: _scipy_rot(lambda R, r: R.from_rotvec(r), "r"),
+        NQ: _nq_adapter(lambda nq, r: nq.from_rotation_vector(r), "r"),
+        QN: _qn_adapter(lambda qn, r: qn.array.from_rotation_vector(r), "r"),
+        NUMPY: _plain(np_from_rotvec),
+    })
+    add("slerp", _interp, "quat", {
+        QB: _plain(lambda p, q, t: _qb().slerp(p, q, t)),
+        SCIPY: _scipy_e2e(_scipy_slerp, "q", "q", "t"),
+        SCIPY_ROT: _scipy_rot(_scipy_slerp, "q", "q", "t"),
+        NQ: _nq_adapter(lambda nq, P, Q, t: np.slerp_vectorized(P, Q, t), "q", "q", "t"),
+        QN: _qn_adapter(_short_arc_qn, "q", "q", "t"),
+        NUMPY: _plain(np_slerp),
+    })
+    add("nlerp", _interp, "quat", {
+        QB: _plain(lambda p, q, t: _qb().nlerp(p, q, t)),
+        NUMPY: _plain(np_nlerp),
+    })
+    add("normalize", _one_quat, "quat", {
+        QB: _plain(lambda q: _qb().normalize(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q, "q"),  # from_quat normalizes
+        NQ: _nq_adapter(lambda nq, Q: np.normalized(Q), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.normalized, "q"),
+        NUMPY: _plain(np_normalize),
+    })
+    add("conjugate", _one_quat, "quat", {
+        QB: _plain(lambda q: _qb().conjugate(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.inv(), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.inv(), "q"),
+        NQ: _nq_adapter(lambda nq, Q: Q.conj(), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.conj(), "q"),
+        NUMPY: _plain(np_conjugate),
+    })
+    add("inverse", _one_quat, "quat", {
+        QB: _plain(lambda q: _qb().inverse(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.inv(), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.inv(), "q"),
+        NQ: _nq_adapter(lambda nq, Q: np.reciprocal(Q), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.inverse, "q"),
+        NUMPY: _plain(np_inverse),
+    })
+    add("cumprod", _one_quat, "quat", {
+        QB: _plain(lambda q: _qb().cumprod(q)),
+        NQ: _nq_adapter(lambda nq, Q: np.multiply.accumulate(Q), "q"),
+    }, tol=_cumprod_tol)
+    add("mean", _clustered, "quat", {
+        QB: _plain(lambda q: _qb().mean(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.mean(), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.mean(), "q"),
+        NQ: _nq_adapter(lambda nq, Q: nq.mean_rotor_in_chordal_metric(Q), "q"),
+        NUMPY: _plain(np_mean),
+    }, tol=lambda n: 1e4)
+    add("canonicalize", _one_quat, "exact", {
+        QB: _plain(lambda q: _qb().canonicalize(q)),
+        SCIPY: _scipy_e2e(lambda R, q: q.as_quat(canonical=True, scalar_first=True), "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, q: q.as_quat(canonical=True, scalar_first=True), "q"),
+        QN: _qn_adapter(lambda qn, Q: Q.canonicalized, "q"),
+        NUMPY: _plain(np_canonicalize),
+    })
+    add("power", _power, "quat", {
+        QB: _plain(lambda q, t: _qb().power(q, t)),
+        SCIPY: _scipy_e2e(_scipy_power, "q", "t"),
+        SCIPY_ROT: _scipy_rot(_scipy_power, "q", "t"),
+        NQ: _nq_adapter(lambda nq, Q, t: np.power(Q, t), "q", "t"),
+        QN: _qn_adapter(lambda qn, Q, t: np.float_power(Q, t), "q", "t"),
+        NUMPY: _plain(np_power),
+    })
+    add("angle_between", _two_quats, "value", {
+        QB: _plain(lambda p, q: _qb().angle_between(p, q)),
+        SCIPY: _scipy_e2e(lambda R, p, q: (p.inv() * q).magnitude(), "q", "q"),
+        SCIPY_ROT: _scipy_rot(lambda R, p, q: (p.inv() * q).magnitude(), "q", "q"),
+        NQ: _nq_adapter(lambda nq, P, Q: nq.rotation_intrinsic_distance(P, Q), "q", "q"),
+        QN: _qn_adapter(lambda qn, P, Q: qn.distance.rotation.intrinsic(P, Q), "q", "q"),
+        NUMPY: _plain(np_angle_between),
+    })
+    return ops
+
+
+def raw_peer_slerps() -> dict[str, Adapter]:
+    """Peer slerps as they come (no flip), to check and report whether they take the short arc."""
+    return {QN: _qn_adapter(lambda qn, P, Q, t: qn.slerp(P, Q, t), "q", "q", "t")}
