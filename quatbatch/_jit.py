@@ -13,8 +13,10 @@ profiling the compiler or on read-only installs without ``NUMBA_CACHE_DIR``).
 from __future__ import annotations
 
 import os
+import threading
 import types
 from collections.abc import Callable
+from contextlib import contextmanager
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -34,6 +36,24 @@ PARALLEL_THRESHOLD = 20_000
 jit = partial(numba.njit, **OPTIONS)
 
 
+_local = threading.local()
+
+
+@contextmanager
+def serial_only():
+    """Within this block, in this thread, every kernel runs its serial twin.
+
+    For callers that are already parallel (Dask's threads and workers): Numba's
+    threads on top of theirs would oversubscribe the cores.
+    """
+    before = getattr(_local, "serial", False)
+    _local.serial = True
+    try:
+        yield
+    finally:
+        _local.serial = before
+
+
 class Twins(NamedTuple):
     """A kernel compiled twice: a serial loop and a ``prange`` one."""
 
@@ -42,7 +62,9 @@ class Twins(NamedTuple):
 
     def __call__(self, n: int) -> Callable[..., Any]:
         """Return the twin suited to a batch of ``n`` rows."""
-        return self.parallel if n >= PARALLEL_THRESHOLD else self.serial
+        if n >= PARALLEL_THRESHOLD and not getattr(_local, "serial", False):
+            return self.parallel
+        return self.serial
 
 
 def twins(func: Callable[..., Any]) -> Twins:

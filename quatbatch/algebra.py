@@ -12,19 +12,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
+from ._dask import dask_aware
 from ._validate import broadcast_rows, float_array, raise_zero_norm, same_dtype
 from .kernels import algebra as k
 
 __all__ = [
-    "identity",
-    "random",
-    "norm",
-    "normalize",
+    "canonicalize",
     "conjugate",
+    "identity",
     "inverse",
     "multiply",
+    "norm",
+    "normalize",
+    "random",
     "rotate",
-    "canonicalize",
 ]
 
 
@@ -35,7 +36,9 @@ def _float_dtype(dtype: DTypeLike) -> np.dtype:
     return dt
 
 
-def identity(shape: int | tuple[int, ...] = (), dtype: DTypeLike = np.float64) -> NDArray[np.floating]:
+def identity(
+    shape: int | tuple[int, ...] = (), dtype: DTypeLike = np.float64
+) -> NDArray[np.floating]:
     """Identity quaternions ``(1, 0, 0, 0)``.
 
     Parameters
@@ -58,7 +61,7 @@ def identity(shape: int | tuple[int, ...] = (), dtype: DTypeLike = np.float64) -
            [1., 0., 0., 0.]], dtype=float32)
     """
     shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
-    out = np.zeros(shape + (4,), dtype=_float_dtype(dtype))
+    out = np.zeros((*shape, 4), dtype=_float_dtype(dtype))
     out[..., 0] = 1.0
     return out
 
@@ -101,6 +104,7 @@ def random(n: int, *, rng: Any = None, dtype: DTypeLike = np.float64) -> NDArray
     return out.astype(dt, copy=False)
 
 
+@dask_aware(q=(4,))
 def norm(q: ArrayLike) -> NDArray[np.floating]:
     """Euclidean norm ``sqrt(w² + x² + y² + z²)`` of each quaternion.
 
@@ -125,6 +129,7 @@ def norm(q: ArrayLike) -> NDArray[np.floating]:
     return out.reshape(q.shape[:-1])
 
 
+@dask_aware(q=(4,))
 def normalize(q: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions ``q / |q|``.
 
@@ -153,6 +158,7 @@ def normalize(q: ArrayLike) -> NDArray[np.floating]:
     return out.reshape(q.shape)
 
 
+@dask_aware(q=(4,))
 def conjugate(q: ArrayLike) -> NDArray[np.floating]:
     """Conjugate ``(w, -x, -y, -z)``: the inverse rotation of a unit quaternion.
 
@@ -180,6 +186,7 @@ def conjugate(q: ArrayLike) -> NDArray[np.floating]:
     return out.reshape(q.shape)
 
 
+@dask_aware(q=(4,))
 def inverse(q: ArrayLike) -> NDArray[np.floating]:
     """Multiplicative inverse ``conjugate(q) / |q|²`` (no unit norm assumed).
 
@@ -206,6 +213,7 @@ def inverse(q: ArrayLike) -> NDArray[np.floating]:
     return out.reshape(q.shape)
 
 
+@dask_aware(p=(4,), q=(4,))
 def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     """Hamilton product ``p q = (wp wq - vp·vq, wp vq + wq vp + vp × vq)``.
 
@@ -233,12 +241,13 @@ def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     """
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
-    out = np.empty(shape + (4,), dtype=p.dtype)
+    out = np.empty((*shape, 4), dtype=p.dtype)
     flat = out.reshape(-1, 4)
     k.multiply(flat.shape[0])(pf, qf, flat)
     return out
 
 
+@dask_aware(q=(4,), v=(3,))
 def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
     """Rotate vectors: ``q v q⁻¹``.
 
@@ -265,13 +274,14 @@ def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
     """
     q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
     shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-    out = np.empty(shape + (3,), dtype=q.dtype)
+    out = np.empty((*shape, 3), dtype=q.dtype)
     flat = out.reshape(-1, 3)
     if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
     return out
 
 
+@dask_aware(q=(4,))
 def canonicalize(q: ArrayLike) -> NDArray[np.floating]:
     """The sign representative with ``w > 0`` (``q`` and ``-q`` are one rotation).
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._dask import dask_aware
 from ._validate import broadcast_rows, float_array, raise_zero_norm
 from .kernels import convert as k
 from .kernels import scalar
@@ -36,6 +37,7 @@ __all__ = [
 ]
 
 
+@dask_aware(q=(4,))
 def to_matrix(q: ArrayLike) -> NDArray[np.floating]:
     """Rotation matrices of quaternions.
 
@@ -76,6 +78,7 @@ def to_matrix(q: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(m=(3, 3))
 def from_matrix(m: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions (``w >= 0``) of rotation matrices.
 
@@ -143,6 +146,7 @@ def from_matrix(m: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(q=(4,))
 def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
     """Unit rotation axes and angles in [0, π].
 
@@ -192,6 +196,7 @@ def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floati
     return axis, angle
 
 
+@dask_aware(axis=(3,), angle=())
 def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions ``(cos(θ/2), sin(θ/2) a)`` of rotations by ``angle`` about ``axis``.
 
@@ -231,6 +236,7 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(q=(4,))
 def to_rotvec(q: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     """Rotation vectors: the unit axis times the angle in [0, π].
 
@@ -269,6 +275,7 @@ def to_rotvec(q: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(r=(3,))
 def from_rotvec(r: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     """Unit quaternions of rotation vectors (axis times angle).
 
@@ -305,6 +312,7 @@ def from_rotvec(r: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(q=(4,))
 def to_xyzw(q: ArrayLike) -> NDArray[np.floating]:
     """Reorder scalar-first ``(w, x, y, z)`` quaternions to scalar-last ``(x, y, z, w)``.
 
@@ -332,6 +340,7 @@ def to_xyzw(q: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(a=(4,))
 def from_xyzw(a: ArrayLike) -> NDArray[np.floating]:
     """Reorder scalar-last ``(x, y, z, w)`` quaternions to scalar-first ``(w, x, y, z)``.
 

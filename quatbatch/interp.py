@@ -16,6 +16,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._dask import dask_aware
 from ._validate import broadcast_rows, check_axis, float_array, raise_zero_norm, same_dtype
 from .algebra import canonicalize
 from .kernels import interp as k
@@ -30,6 +31,7 @@ def _interp_operands(q0, q1, t):
     return q0, q1, t, shape, flat
 
 
+@dask_aware(q0=(4,), q1=(4,), t=())
 def slerp(
     q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
 ) -> NDArray[np.floating]:
@@ -121,6 +123,7 @@ def slerp(
     return out
 
 
+@dask_aware(q0=(4,), q1=(4,), t=())
 def nlerp(
     q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
 ) -> NDArray[np.floating]:
@@ -191,6 +194,7 @@ def nlerp(
     return out
 
 
+@dask_aware(q=(4,), t=())
 def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
     """The rotation ``q`` scaled by ``t`` along its own axis: ``q^t``.
 
@@ -235,6 +239,7 @@ def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware(p=(4,), q=(4,))
 def angle_between(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     """Geodesic angle between rotations: the rotation angle of ``p⁻¹ q``, in ``[0, π]``.
 
@@ -294,6 +299,7 @@ def _scan_rows(view: np.ndarray) -> int:
     return a * n * b if a * b > 1 else 0
 
 
+@dask_aware("cumprod")
 def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """Running Hamilton product ``q[0] q[1] ... q[k]`` along a leading axis.
 
@@ -341,6 +347,7 @@ def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware("unflip")
 def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """Make the sign of a quaternion sequence continuous along a leading axis.
 
@@ -377,6 +384,7 @@ def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     return out
 
 
+@dask_aware("mean")
 def mean(
     q: ArrayLike, weights: ArrayLike | None = None, *, axis: int | None = None
 ) -> NDArray[np.floating]:
