@@ -271,6 +271,11 @@ def _along(x: np.ndarray, ax: int, index: Any) -> np.ndarray:
 def _rows(public: Callable, func: Callable, core: dict, values: dict) -> Any:
     import dask.array as da
 
+    if values.get("out") is not None:
+        raise TypeError(
+            "`out=` takes a NumPy array; with Dask input the result is a new Dask array."
+        )
+
     arrays = {}
     for name, shape in core.items():
         x = values[name]

@@ -121,6 +121,28 @@ def _broadcast_shapes(leads, operands, names) -> tuple[int, ...]:
     return tuple(shape)
 
 
+def output(out: Any, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """The array a wrapper writes its result into: ``out`` checked, or a new one.
+
+    ``out`` must be a writeable C-contiguous NumPy array of exactly the result's
+    shape and dtype (no casting: a silent cast would defeat the point of
+    passing it, which is to skip allocating and first-touching fresh pages).
+    It may be one of the inputs: every kernel reads a row before writing it.
+    """
+    if out is None:
+        return np.empty(shape, dtype)
+    if type(out) is not np.ndarray:
+        raise TypeError(f"Expected `out` to be a numpy.ndarray, got {type(out).__name__}.")
+    if out.shape != shape or out.dtype != dtype:
+        raise ValueError(
+            f"Expected `out` to have shape {shape} and dtype {dtype}, "
+            f"got {out.shape} and {out.dtype}."
+        )
+    if not (out.flags.c_contiguous and out.flags.writeable):
+        raise ValueError("Expected `out` to be a writeable C-contiguous array.")
+    return out
+
+
 def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
     """Normalize an axis over the leading (batch) axes of an array with ``ndim`` of them."""
     if isinstance(axis, (bool, np.bool_)) or not isinstance(axis, (int, np.integer)):

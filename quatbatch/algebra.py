@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from ._dask import dask_aware
-from ._validate import broadcast_rows, float_array, raise_zero_norm, same_dtype
+from ._validate import broadcast_rows, float_array, output, raise_zero_norm, same_dtype
 from .kernels import algebra as k
 
 __all__ = [
@@ -130,7 +130,7 @@ def norm(q: ArrayLike) -> NDArray[np.floating]:
 
 
 @dask_aware(q=(4,))
-def normalize(q: ArrayLike) -> NDArray[np.floating]:
+def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Unit quaternions ``q / |q|``.
 
     A zero quaternion has no direction: it is a ``ValueError`` that names its
@@ -139,6 +139,9 @@ def normalize(q: ArrayLike) -> NDArray[np.floating]:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+    out : ndarray, shape (..., 4), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        the input itself). Saves allocating the result for big batches.
 
     Returns
     -------
@@ -151,15 +154,15 @@ def normalize(q: ArrayLike) -> NDArray[np.floating]:
     array([0. , 0. , 0.6, 0.8])
     """
     q = float_array(q, "q")
+    out = output(out, q.shape, q.dtype)
     flat = q.reshape(-1, 4)
-    out = np.empty_like(flat)
-    if k.normalize(flat.shape[0])(flat, out):
+    if k.normalize(flat.shape[0])(flat, out.reshape(-1, 4)):
         raise_zero_norm(q, "q", "normalizing needs a non-zero quaternion")
-    return out.reshape(q.shape)
+    return out
 
 
 @dask_aware(q=(4,))
-def conjugate(q: ArrayLike) -> NDArray[np.floating]:
+def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Conjugate ``(w, -x, -y, -z)``: the inverse rotation of a unit quaternion.
 
     (The lecture says negating ``w`` gives "a 180 degree rotation"; it gives
@@ -168,6 +171,9 @@ def conjugate(q: ArrayLike) -> NDArray[np.floating]:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+    out : ndarray, shape (..., 4), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        the input itself). Saves allocating the result for big batches.
 
     Returns
     -------
@@ -180,20 +186,23 @@ def conjugate(q: ArrayLike) -> NDArray[np.floating]:
     array([ 1., -2., -3., -4.])
     """
     q = float_array(q, "q")
+    out = output(out, q.shape, q.dtype)
     flat = q.reshape(-1, 4)
-    out = np.empty_like(flat)
-    k.conjugate(flat.shape[0])(flat, out)
-    return out.reshape(q.shape)
+    k.conjugate(flat.shape[0])(flat, out.reshape(-1, 4))
+    return out
 
 
 @dask_aware(q=(4,))
-def inverse(q: ArrayLike) -> NDArray[np.floating]:
+def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Multiplicative inverse ``conjugate(q) / |q|²`` (no unit norm assumed).
 
     Parameters
     ----------
     q : array_like, shape (..., 4)
         Non-zero quaternions; a zero one is a ``ValueError`` naming its index.
+    out : ndarray, shape (..., 4), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        the input itself). Saves allocating the result for big batches.
 
     Returns
     -------
@@ -206,15 +215,17 @@ def inverse(q: ArrayLike) -> NDArray[np.floating]:
     array([ 0. , -0.5, -0. , -0. ])
     """
     q = float_array(q, "q")
+    out = output(out, q.shape, q.dtype)
     flat = q.reshape(-1, 4)
-    out = np.empty_like(flat)
-    if k.inverse(flat.shape[0])(flat, out):
+    if k.inverse(flat.shape[0])(flat, out.reshape(-1, 4)):
         raise_zero_norm(q, "q", "the inverse needs a non-zero quaternion")
-    return out.reshape(q.shape)
+    return out
 
 
 @dask_aware(p=(4,), q=(4,))
-def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
+def multiply(
+    p: ArrayLike, q: ArrayLike, *, out: NDArray[np.floating] | None = None
+) -> NDArray[np.floating]:
     """Hamilton product ``p q = (wp wq - vp·vq, wp vq + wq vp + vp × vq)``.
 
     As rotations, ``multiply(p, q)`` applies ``q`` first, then ``p``:
@@ -225,6 +236,9 @@ def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     Parameters
     ----------
     p, q : array_like, shape (..., 4)
+    out : ndarray, shape (broadcast(...), 4), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        ``p`` or ``q`` when they have the result's shape).
 
     Returns
     -------
@@ -241,14 +255,16 @@ def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     """
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
-    out = np.empty((*shape, 4), dtype=p.dtype)
+    out = output(out, (*shape, 4), p.dtype)
     flat = out.reshape(-1, 4)
     k.multiply(flat.shape[0])(pf, qf, flat)
     return out
 
 
 @dask_aware(q=(4,), v=(3,))
-def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
+def rotate(
+    q: ArrayLike, v: ArrayLike, *, out: NDArray[np.floating] | None = None
+) -> NDArray[np.floating]:
     """Rotate vectors: ``q v q⁻¹``.
 
     ``q`` need not be unit (the scale cancels in ``q v q⁻¹``), but must be
@@ -259,6 +275,9 @@ def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
     ----------
     q : array_like, shape (..., 4)
     v : array_like, shape (..., 3)
+    out : ndarray, shape (broadcast(...), 3), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        ``v`` when it has the result's shape).
 
     Returns
     -------
@@ -274,7 +293,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
     """
     q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
     shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-    out = np.empty((*shape, 3), dtype=q.dtype)
+    out = output(out, (*shape, 3), q.dtype)
     flat = out.reshape(-1, 3)
     if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
@@ -282,7 +301,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.floating]:
 
 
 @dask_aware(q=(4,))
-def canonicalize(q: ArrayLike) -> NDArray[np.floating]:
+def canonicalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """The sign representative with ``w > 0`` (``q`` and ``-q`` are one rotation).
 
     Where ``w == 0`` the first non-zero of ``x, y, z`` is made positive, so the
@@ -291,6 +310,9 @@ def canonicalize(q: ArrayLike) -> NDArray[np.floating]:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+    out : ndarray, shape (..., 4), optional
+        Where to write the result: C-contiguous, the result's dtype (it may be
+        the input itself). Saves allocating the result for big batches.
 
     Returns
     -------
@@ -304,7 +326,7 @@ def canonicalize(q: ArrayLike) -> NDArray[np.floating]:
            [ 0. ,  1. ,  0. ,  0. ]])
     """
     q = float_array(q, "q")
+    out = output(out, q.shape, q.dtype)
     flat = q.reshape(-1, 4)
-    out = np.empty_like(flat)
-    k.canonicalize(flat.shape[0])(flat, out)
-    return out.reshape(q.shape)
+    k.canonicalize(flat.shape[0])(flat, out.reshape(-1, 4))
+    return out

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dask import dask_aware
-from ._validate import broadcast_rows, float_array, raise_zero_norm
+from ._validate import broadcast_rows, float_array, output, raise_zero_norm
 from .kernels import convert as k
 from .kernels import scalar
 
@@ -38,7 +38,7 @@ __all__ = [
 
 
 @dask_aware(q=(4,))
-def to_matrix(q: ArrayLike) -> NDArray[np.floating]:
+def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Rotation matrices of quaternions.
 
     The columns of ``R`` are the rotated coordinate axes, so
@@ -52,6 +52,8 @@ def to_matrix(q: ArrayLike) -> NDArray[np.floating]:
     q : array_like, shape (..., 4)
         Non-zero quaternions ``(w, x, y, z)``; a zero one is a ``ValueError``
         naming its index. NaN rows give NaN matrices.
+    out : ndarray, shape (..., 3, 3), optional
+        Where to write the result: C-contiguous, the result's dtype.
 
     Returns
     -------
@@ -72,7 +74,7 @@ def to_matrix(q: ArrayLike) -> NDArray[np.floating]:
     """
     q = float_array(q, "q")
     flat = q.reshape(-1, 4)
-    out = np.empty((*q.shape[:-1], 3, 3), dtype=q.dtype)
+    out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
     if k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3)):
         raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
     return out

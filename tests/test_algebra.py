@@ -319,3 +319,43 @@ def test_parallel_twins_agree_with_serial(quats, rng, parallel_path):
         bad = quats.copy()
         bad[5] = 0
         qb.normalize(bad)
+
+
+# --- out= -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("func", "args", "out_shape"),
+    [
+        (qb.normalize, ("q",), (6, 4)),
+        (qb.conjugate, ("q",), (6, 4)),
+        (qb.inverse, ("q",), (6, 4)),
+        (qb.canonicalize, ("q",), (6, 4)),
+        (qb.multiply, ("q", "q"), (6, 4)),
+        (qb.rotate, ("q", "v"), (6, 3)),
+        (qb.to_matrix, ("q",), (6, 3, 3)),
+    ],
+)
+def test_out_argument(func, args, out_shape, quats, rng, dtype):
+    q = (quats[:6] * 2).astype(dtype)
+    v = rng.normal(size=(6, 3)).astype(dtype)
+    inputs = [{"q": q, "v": v}[a] for a in args]
+    ref = func(*inputs)
+    out = np.full(out_shape, np.nan, dtype)
+    got = func(*inputs, out=out)
+    assert got is out
+    np.testing.assert_array_equal(out, ref)
+    # in place: the input itself as the output
+    if out_shape == inputs[-1].shape:
+        inplace = inputs[-1].copy()
+        func(*inputs[:-1], inplace, out=inplace)
+        np.testing.assert_array_equal(inplace, ref)
+    with pytest.raises(ValueError, match=r"Expected `out` to have shape .* and dtype"):
+        func(*inputs, out=np.empty((5, *out_shape[1:]), dtype))
+    other = np.float64 if dtype == np.float32 else np.float32
+    with pytest.raises(ValueError, match=r"Expected `out` to have shape .* and dtype"):
+        func(*inputs, out=np.empty(out_shape, other))
+    with pytest.raises(ValueError, match=r"writeable C-contiguous"):
+        func(*inputs, out=np.empty(out_shape[::-1], dtype).T)
+    with pytest.raises(TypeError, match=r"Expected `out` to be a numpy.ndarray, got list"):
+        func(*inputs, out=[0.0] * 4)

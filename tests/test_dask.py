@@ -414,3 +414,9 @@ def test_unknown_chunk_sizes():
         ):
             func(dq)
     np.testing.assert_array_equal(qb.unflip(dq.compute_chunk_sizes()).compute(), qb.unflip(q[keep]))
+
+
+def test_out_is_refused_with_dask_input():
+    q = da.from_array(np.tile([1.0, 0.0, 0.0, 0.0], (4, 1)), chunks=2)
+    with pytest.raises(TypeError, match=r"`out=` takes a NumPy array"):
+        qb.normalize(q, out=np.empty((4, 4)))
