@@ -47,6 +47,8 @@ Prepared = tuple[Callable[[], Any], Callable[[Any], np.ndarray]]
 Adapter = Callable[[Inputs], Prepared]
 
 QB = "quatbatch"
+#: quatbatch writing into a preallocated ``out=`` (the memory-bound operations).
+QB_OUT = "quatbatch (out=)"
 SCIPY = "scipy"
 SCIPY_ROT = "scipy (Rotation)"
 NQ = "numpy-quaternion"
@@ -336,6 +338,17 @@ def _plain(fn: Callable[..., Any]) -> Adapter:
     return lambda x: ((lambda: fn(*x)), np.asarray)
 
 
+def _qb_out(name: str) -> Adapter:
+    """quatbatch's ``name(*inputs, out=out)`` into an output allocated once (like the floor's)."""
+
+    def adapter(x):
+        fn = getattr(_qb(), name)
+        out = np.empty_like(fn(*x))
+        return (lambda: fn(*x, out=out)), np.asarray
+
+    return adapter
+
+
 @cache
 def _qb():
     import quatbatch
@@ -517,6 +530,7 @@ def operations() -> dict[str, Operation]:
 
     add("multiply", _two_quats, "quat", {
         QB: _plain(lambda p, q: _qb().multiply(p, q)),
+        QB_OUT: _qb_out("multiply"),
         SCIPY: _scipy_e2e(lambda R, p, q: p * q, "q", "q"),
         SCIPY_ROT: _scipy_rot(lambda R, p, q: p * q, "q", "q"),
         NQ: _nq_adapter(lambda nq, P, Q: P * Q, "q", "q"),
@@ -525,6 +539,7 @@ def operations() -> dict[str, Operation]:
     })
     add("rotate", _quat_vec, "value", {
         QB: _plain(lambda q, v: _qb().rotate(q, v)),
+        QB_OUT: _qb_out("rotate"),
         SCIPY: _scipy_e2e(lambda R, q, v: q.apply(v), "q", "v"),
         SCIPY_ROT: _scipy_rot(lambda R, q, v: q.apply(v), "q", "v"),
         NQ: _nq_adapter(_nq_rotate, "q", "v"),
@@ -533,6 +548,7 @@ def operations() -> dict[str, Operation]:
     })
     add("to_matrix", _one_quat, "value", {
         QB: _plain(lambda q: _qb().to_matrix(q)),
+        QB_OUT: _qb_out("to_matrix"),
         SCIPY: _scipy_e2e(lambda R, q: q.as_matrix(), "q"),
         SCIPY_ROT: _scipy_rot(lambda R, q: q.as_matrix(), "q"),
         NQ: _nq_adapter(lambda nq, Q: nq.as_rotation_matrix(Q), "q"),
@@ -583,6 +599,7 @@ def operations() -> dict[str, Operation]:
     })
     add("normalize", _one_quat, "quat", {
         QB: _plain(lambda q: _qb().normalize(q)),
+        QB_OUT: _qb_out("normalize"),
         SCIPY: _scipy_e2e(lambda R, q: q, "q"),  # from_quat normalizes
         NQ: _nq_adapter(lambda nq, Q: np.normalized(Q), "q"),
         QN: _qn_adapter(lambda qn, Q: Q.normalized, "q"),
@@ -590,6 +607,7 @@ def operations() -> dict[str, Operation]:
     })
     add("conjugate", _one_quat, "quat", {
         QB: _plain(lambda q: _qb().conjugate(q)),
+        QB_OUT: _qb_out("conjugate"),
         SCIPY: _scipy_e2e(lambda R, q: q.inv(), "q"),
         SCIPY_ROT: _scipy_rot(lambda R, q: q.inv(), "q"),
         NQ: _nq_adapter(lambda nq, Q: Q.conj(), "q"),
@@ -598,6 +616,7 @@ def operations() -> dict[str, Operation]:
     })
     add("inverse", _one_quat, "quat", {
         QB: _plain(lambda q: _qb().inverse(q)),
+        QB_OUT: _qb_out("inverse"),
         SCIPY: _scipy_e2e(lambda R, q: q.inv(), "q"),
         SCIPY_ROT: _scipy_rot(lambda R, q: q.inv(), "q"),
         NQ: _nq_adapter(lambda nq, Q: np.reciprocal(Q), "q"),
@@ -617,6 +636,7 @@ def operations() -> dict[str, Operation]:
     }, tol=lambda n: 1e4)
     add("canonicalize", _one_quat, "exact", {
         QB: _plain(lambda q: _qb().canonicalize(q)),
+        QB_OUT: _qb_out("canonicalize"),
         SCIPY: _scipy_e2e(lambda R, q: q.as_quat(canonical=True, scalar_first=True), "q"),
         SCIPY_ROT: _scipy_rot(lambda R, q: q.as_quat(canonical=True, scalar_first=True), "q"),
         QN: _qn_adapter(lambda qn, Q: Q.canonicalized, "q"),

@@ -35,8 +35,8 @@ from . import harness, peers
 REPO = Path(__file__).resolve().parents[1]
 SIZES = (1, 1_000, 100_000, 1_000_000)
 BIG = 1_000_000
-IMPL_ORDER = (peers.QB, harness.KERNEL, harness.KERNEL_FRESH, harness.KERNEL_SERIAL, *peers.PEERS,
-              harness.FLOOR)
+IMPL_ORDER = (peers.QB, peers.QB_OUT, harness.KERNEL, harness.KERNEL_FRESH,
+              harness.KERNEL_SERIAL, *peers.PEERS, harness.FLOOR)
 
 
 def _everything(op: peers.Operation, dtype: str, n: int) -> tuple[str, ...] | None:
@@ -48,12 +48,12 @@ def _quick_plan(op: peers.Operation, dtype: str, n: int) -> tuple[str, ...] | No
     scipy 1.17) at 1e5 for the compute-bound operations only; the other peers at 1e6;
     float32 for quatbatch alone."""
     if dtype == "float32":
-        return (peers.QB,)
+        return (peers.QB, peers.QB_OUT)
     if n <= 1_000:
         return None
     if n < BIG:
         return (peers.QB, peers.SCIPY)
-    return (peers.QB, peers.NQ, peers.QN, peers.NUMPY)
+    return (peers.QB, peers.QB_OUT, peers.NQ, peers.QN, peers.NUMPY)
 
 
 def _quick_include(op: peers.Operation, dtype: str, n: int) -> bool:
@@ -343,10 +343,18 @@ def targets(res: Results) -> list[Target]:
         diag = _memory_diagnosis(res, op) if r is not None and r > 1.0 else ""
         out.append(Target(f"{op}: quatbatch/floor, N=1e6", r, "≤ 1.0",
                           None if r is None else r <= 1.0, diag))
+        r_out = _ratio(t(op, peers.QB_OUT), t(op, harness.FLOOR))
+        if r_out is not None:
+            out.append(Target(f"{op}: quatbatch with out=/floor, N=1e6", r_out, "≤ 1.0",
+                              r_out <= 1.0))
         if t(op, peers.NQ) is not None:
             s = _ratio(t(op, peers.NQ), t(op, peers.QB))
             out.append(Target(f"{op}: speed-up over numpy-quaternion, N=1e6", s, "≥ 1.3×",
                               None if s is None else s >= 1.3))
+            s = _ratio(t(op, peers.NQ), t(op, peers.QB_OUT))
+            if s is not None:
+                out.append(Target(f"{op}: speed-up (out=) over numpy-quaternion, N=1e6", s,
+                                  "≥ 1.3×", s >= 1.3))
     for op in compute_bound:
         if op in res.skipped:
             out.append(Target(f"{op}: speed-up over scipy", None, "≥ 20×", None, "skipped"))
@@ -370,6 +378,10 @@ def targets(res: Results) -> list[Target]:
         s = _ratio(t(op, peers.QB), t(op, peers.QB, dtype="float32"))
         out.append(Target(f"{op}: float32 speed-up over float64, N=1e6", s, "≥ 1.5×",
                           None if s is None else s >= 1.5))
+        s = _ratio(t(op, peers.QB_OUT), t(op, peers.QB_OUT, dtype="float32"))
+        if s is not None:
+            out.append(Target(f"{op}: float32 speed-up over float64 (out=), N=1e6", s,
+                              "≥ 1.5×", s >= 1.5))
     for op in small:
         q1 = t(op, peers.QB, 1)
         k1 = t(op, harness.KERNEL, 1)
@@ -584,6 +596,7 @@ def plot(res: Results, path: Path) -> bool:
     rows = -(-len(names) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
     styles = {peers.QB: dict(color="C3", lw=2.2, marker="o"),
+              peers.QB_OUT: dict(color="C3", lw=1.2, ls="-.", marker="."),
               harness.KERNEL: dict(color="C3", lw=1, ls=":"),
               harness.KERNEL_SERIAL: dict(color="C1", lw=1, ls=":"),
               harness.KERNEL_FRESH: dict(color="C4", lw=1, ls=":"),

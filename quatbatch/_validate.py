@@ -21,17 +21,27 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
 
     ``dtype`` forces a result dtype (used to bring operands to a common one).
     The input is never modified: a copy is made whenever it is not already a
-    C-contiguous array of the right dtype, and kernels only read their inputs.
-    A C-contiguous float array of the right shape is returned as it is, after
-    a handful of attribute checks (this is the per-call overhead at N = 1).
+    C-contiguous native-endian array of the right dtype, and kernels only read
+    their inputs. A ready array is returned as it is after a few attribute
+    checks: this is most of the per-call overhead at N = 1.
     """
-    arr = x if type(x) is np.ndarray else _asarray(x, name)
+    if type(x) is np.ndarray:
+        dt = x.dtype
+        if (dt is dtype if dtype is not None else (dt is _FLOAT64 or dt is _FLOAT32)) and (
+            x.flags.c_contiguous
+        ):
+            shape = x.shape
+            if len(shape) >= len(core) and shape[len(shape) - len(core) :] == core:
+                return x
+        arr = x
+    else:
+        arr = _asarray(x, name)
     dt = arr.dtype
     kind = dt.kind
     if dtype is None:
-        if kind == "f" and (dt.itemsize == 8 or dt.itemsize == 4):
-            dtype = dt
-        elif kind in "iuf":
+        if kind == "f" and dt.itemsize == 4:
+            dtype = _FLOAT32
+        elif kind in "iuf":  # float16, longdouble and integers become float64
             dtype = _FLOAT64
         else:
             raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {dt}.")
@@ -41,12 +51,12 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     shape = arr.shape
     if len(shape) < nc or shape[len(shape) - nc :] != core:
         raise ValueError(f"Expected `{name}` to have shape {_shape_name(core)}, got {shape}.")
-    if dt == dtype and arr.flags.c_contiguous:
-        return arr
-    # not ascontiguousarray: it turns a 0-d scalar into shape (1,)
-    return np.asarray(arr, dtype=dtype, order="C")
+    # not ascontiguousarray: it turns a 0-d scalar into shape (1,); a native dtype, so a
+    # big-endian file's array is byte-swapped here (Numba kernels need native order)
+    return np.asarray(arr, dtype=np.dtype(dtype).newbyteorder("="), order="C")
 
 
+_FLOAT32 = np.dtype(np.float32)
 _FLOAT64 = np.dtype(np.float64)
 
 
@@ -64,7 +74,7 @@ def _asarray(x: Any, name: str) -> np.ndarray:
 def same_dtype(*arrays: np.ndarray) -> list[np.ndarray]:
     """Cast operands to one dtype: float32 only when every one of them is float32."""
     first = arrays[0].dtype
-    if all(a.dtype == first for a in arrays):
+    if all(a.dtype is first for a in arrays):
         return list(arrays)
     dtype = np.result_type(*arrays)
     return [a if a.dtype == dtype else a.astype(dtype) for a in arrays]
@@ -84,10 +94,14 @@ def broadcast_rows(
     """
     leads = [a.shape[: a.ndim - c] for a, c in operands]
     shape = leads[0]
+    same = True
     for lead in leads:
         if lead != shape:
+            same = False
             shape = _broadcast_shapes(leads, operands, names)
             break
+    if same and len(shape) == 1:  # the common case: already flat, nothing to reshape
+        return shape, [a for a, _ in operands]
     n = prod(shape)
     flat = []
     for (a, c), lead in zip(operands, leads):
