@@ -359,3 +359,11 @@ def test_out_argument(func, args, out_shape, quats, rng, dtype):
         func(*inputs, out=np.empty(out_shape[::-1], dtype).T)
     with pytest.raises(TypeError, match=r"Expected `out` to be a numpy.ndarray, got list"):
         func(*inputs, out=[0.0] * 4)
+
+
+def test_big_endian_and_float16_input(quats):
+    q = quats[:10]
+    for dt, expect in ((">f8", np.float64), (">f4", np.float32), ("<f2", np.float64)):
+        got = qb.normalize(q.astype(dt))
+        assert got.dtype == expect and got.dtype.isnative
+        np.testing.assert_allclose(got, qb.normalize(q.astype(dt).astype(expect)), rtol=0, atol=0)
