@@ -10,12 +10,23 @@ the difference: slerp turns the camera by the same angle every frame of a
 segment; the Euler interpolation speeds up and slows down (and takes a longer
 path), most of all near gimbal lock (the middle angle at 90°).
 
-Run: ``python examples/camera_playback.py`` (a second or two; no plotting needed).
+The keys travel the way a game's would (the lecture: "export all of the
+keyframed camera/object quaternion rotations"): written to a glTF 2.0 file
+with ``quatbatch.io.gltf.save_scene`` as a camera node's LINEAR rotation
+channel, then read back with ``load_animations`` and played from the file.
+
+Run: ``python examples/camera_playback.py [FILE.gltf]`` (a second or two; needs the
+``[gltf]`` extra for writing; no plotting).
 """
+
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
 import quatbatch as qb
+from quatbatch.io.gltf import Animation, Channel, Node, load_animations, save_scene
 
 FPS = 60
 SEQ = "xyz"  # fixed angles: the lecture's (90, 0, 90) is the quaternion (0.5, 0.5, 0.5, 0.5)
@@ -28,7 +39,22 @@ key_angles = np.array(  # degrees about the fixed x, y, z axes
         [30.0, -20.0, 150.0],
     ]
 )
-keys = qb.from_euler(key_angles, SEQ, degrees=True)
+authored = qb.from_euler(key_angles, SEQ, degrees=True)
+
+# Export: a camera node with the keys as its LINEAR rotation channel, in a glTF file.
+scratch = tempfile.TemporaryDirectory()  # removed at exit; pass a path to keep the file
+path = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(scratch.name) / "camera.gltf"
+camera = Node("camera", camera={"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.1}})
+track = Channel(0, "camera", "rotation", "LINEAR", key_times, authored)
+save_scene(path, [camera], [Animation("camera path", [track])], bones=False)
+
+# Playback reads the file: the channel's keys are float32 as stored, scalar first.
+[animation] = load_animations(path)
+[channel] = animation.channels
+key_times, keys = channel.times.astype(np.float64), channel.values.astype(np.float64)
+print(f"wrote and read {path.name}: '{animation.name}', {channel.path} of node "
+      f"'{channel.node_name}', {channel.interpolation}, {len(keys)} keys; "
+      f"max |stored - authored| = {np.abs(keys - authored).max():.1e} (float32)")
 
 
 def rotation_angle(p, q):

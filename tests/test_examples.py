@@ -146,3 +146,30 @@ def test_third_person_camera(tmp_path):
     assert len(measured) == 4 and closed[0] == pytest.approx(np.exp(-k * 0.5), abs=1e-6)
     for r in measured:  # toward a still target: exp(-k t) exactly, at every frame rate
         assert r == pytest.approx(np.exp(-k * 0.5), abs=2e-6)
+
+
+# --------------------------------------------------------------------------- camera_playback
+
+
+def test_camera_playback_plays_keys_read_from_a_gltf_file(tmp_path):
+    pytest.importorskip("pygltflib")
+    path = tmp_path / "camera.gltf"
+    out = run_example("camera_playback.py", str(path), cwd=tmp_path)
+    # the file is a real glTF with the authored keys: scipy's extrinsic xyz, as float32
+    from quatbatch.io.gltf import load_animations
+
+    [anim] = load_animations(path)
+    [ch] = anim.channels
+    angles = [[0, 0, 0], [0, 90, 0], [90, 0, 90], [30, -20, 150]]
+    ref = Rotation.from_euler("xyz", angles, degrees=True).as_quat(scalar_first=True)
+    signs = np.sign(np.sum(ch.values * ref, axis=1))[:, None]
+    np.testing.assert_allclose(ch.values * signs, ref, atol=1e-7)
+    assert (ch.path, ch.interpolation, ch.node_name) == ("rotation", "LINEAR", "camera")
+    np.testing.assert_array_equal(ch.times, [0.0, 1.0, 2.0, 3.5])
+    # the lecture's segment: slerp turns 90 deg in 60 equal steps of 1.5 deg at 60 fps; the
+    # Euler lerp covers 116.4 deg with steps from 1.5 to 2.59 deg
+    (seg,) = [ln for ln in out.splitlines() if ln.strip().startswith("[ 0 90  0]->[90  0 90]")]
+    v = numbers(seg)
+    assert v[0] == pytest.approx(1.5, abs=1e-3) and v[1] == pytest.approx(1.5, abs=1e-3)
+    assert v[4] == pytest.approx(1.5, abs=1e-2) and v[5] > 2.5
+    assert v[-2] == pytest.approx(90.0, abs=1e-2) and v[-1] > 110
