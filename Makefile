@@ -5,7 +5,7 @@ PYTHON ?= python3
 DEMO_VENV ?= .venv
 TEST_VENV ?= .venv-test
 
-.PHONY: demo test lint clean
+.PHONY: demo test lint clean clean-cache
 
 $(DEMO_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEMO_VENV)
@@ -28,5 +28,10 @@ test: $(TEST_VENV)/.installed
 lint: $(TEST_VENV)/.installed
 	$(TEST_VENV)/bin/ruff check .
 
-clean:
+# Numba's cache checks only each kernel's own file: after editing a shared helper
+# (quatbatch/kernels/scalar.py), drop the cached machine code.
+clean-cache:
+	find quatbatch -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(DEMO_VENV) $(TEST_VENV) build *.egg-info

@@ -122,6 +122,24 @@ def det3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
 
 
 @jit
+def vector_norm(x, y, z):
+    """``sqrt(x² + y² + z²)`` without underflow or overflow of the squares.
+
+    The plain formula is taken when the sum of squares is a normal number (the
+    rule); otherwise the components are first scaled by the largest, so a
+    rotation by 1e-170 rad still has a unit axis.
+    """
+    s2 = x * x + y * y + z * z
+    if 1e-290 < s2 < 1e290:
+        return sqrt(s2)
+    m = max(abs(x), max(abs(y), abs(z)))
+    if m == 0.0 or not m < 1e308:  # zero, inf or NaN: nothing to rescale
+        return sqrt(s2)
+    x, y, z = x / m, y / m, z / m
+    return m * sqrt(x * x + y * y + z * z)
+
+
+@jit
 def canonical_sign(w, x, y, z):
     """-1.0 when ``-q`` is the canonical representative of the rotation, else 1.0.
 
@@ -143,7 +161,7 @@ def half_angle(w, x, y, z):
     where ``acos(w)`` loses half the digits; it is also scale invariant, so ``q``
     need not be unit.
     """
-    s = sqrt(x * x + y * y + z * z)
+    s = vector_norm(x, y, z)
     return s, atan2(s, abs(w))
 
 
