@@ -28,10 +28,14 @@ CACHE = os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() in ("", "0", "fals
 #: division by zero give inf/NaN like NumPy instead of raising inside a kernel.
 OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"}
 
-#: Rows at which a batch goes to the ``prange`` twin. Measured on the 2-core
-#: development machine with ``benchmarks/threshold.py``: below this the thread
-#: start-up (~3 us on top of ~2 us dispatch) costs more than the work it splits.
-PARALLEL_THRESHOLD = 20_000
+#: Rows at which a batch goes to the ``prange`` twin. Measured with
+#: ``python -m benchmarks.threshold`` on the 2-core development machine (2
+#: threads, float64): the prange twin wins from about 1,250 rows for the
+#: cheapest kernel (multiply; 0.62x the serial time at 5,600 rows, 0.51x at
+#: 30,000) and from under 100 rows for the trigonometric ones (slerp,
+#: from_euler). 4,096 keeps the cheapest kernel clearly ahead and makes a late
+#: thread wake-up on a busy machine a small part of the call.
+PARALLEL_THRESHOLD = 4_096
 
 jit = partial(numba.njit, **OPTIONS)
 
