@@ -635,7 +635,7 @@ def _check_rest_unchanged(src: Path, dst: Path, quantize):
     a, abin = raw_json_and_bin(src)
     b, bbin = raw_json_and_bin(dst)
     for key in set(a) | set(b):
-        if key not in ("animations", "accessors", "bufferViews", "buffers"):
+        if key not in ("animations", "accessors", "bufferViews", "buffers", "extensionsUsed"):
             assert a.get(key) == b.get(key), key
     for key in ("accessors", "bufferViews"):
         assert b[key][: len(a[key])] == a[key]  # the old ones, kept as they were
@@ -662,7 +662,14 @@ def _check_rest_unchanged(src: Path, dst: Path, quantize):
     else:  # .gltf: one new data-URI buffer
         assert b["buffers"][:-1] == a["buffers"]
         assert b["buffers"][-1]["uri"].startswith("data:application/octet-stream;base64,")
-    assert "KHR_mesh_quantization" not in b.get("extensionsUsed", [])
+    rotations = any(
+        c["target"]["path"] == "rotation" for x in b["animations"] for c in x["channels"]
+    )
+    declared = "KHR_mesh_quantization" in b.get("extensionsUsed", [])
+    assert declared == bool(quantize and rotations)  # the issue asks for it with quantize
+    assert b.get("extensionsUsed", [])[: len(a.get("extensionsUsed", []))] == a.get(
+        "extensionsUsed", []
+    )
     assert "KHR_mesh_quantization" not in b.get("extensionsRequired", [])
 
 

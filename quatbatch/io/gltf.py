@@ -813,8 +813,9 @@ def save_animations(
         Store rotations as normalized integers (``c = round(f * 32767)`` or
         ``round(f * 127)``; all components, tangents included, must lie in
         [-1, 1]). Other paths stay float. The core glTF 2.0 spec allows these
-        types for rotation outputs, so no extension is declared
-        (``KHR_mesh_quantization`` concerns mesh attributes only).
+        types for rotation outputs; ``KHR_mesh_quantization`` is declared in
+        ``extensionsUsed`` (not ``extensionsRequired``, so no viewer refuses the
+        file) for tools that look for it before accepting quantized data.
 
     Raises
     ------
@@ -851,6 +852,9 @@ def save_animations(
         kind = "a GLB" if doc.is_glb else "a .gltf (JSON)"
         raise ValueError(f"`dst` ({dst_path}) must be {kind} file like `src` ({src_path}).")
     _write_document(doc, dst_path, animations, quantize, pg)
+
+
+_QUANTIZATION_EXT = "KHR_mesh_quantization"
 
 
 def _write_document(
@@ -891,6 +895,13 @@ def _write_document(
         new["animations"] = anims
     else:
         new.pop("animations", None)
+    if quantize is not None and any(ch.path == "rotation" for a in animations for ch in a.channels):
+        # Declared in extensionsUsed (never extensionsRequired): the core spec already allows
+        # normalized-integer rotation outputs, but tools that predate that reading of the spec
+        # look for this extension before accepting quantized data.
+        used = list(new.get("extensionsUsed", []))
+        if _QUANTIZATION_EXT not in used:
+            new["extensionsUsed"] = [*used, _QUANTIZATION_EXT]
     bin_chunk = doc.bin_chunk
     if blob.size:
         data = blob.bytes()
