@@ -29,6 +29,20 @@ __all__ = [
 ]
 
 
+def _quaternion_map(kernel: Any, q: ArrayLike, out: Any, why: str | None = None) -> np.ndarray:
+    """The wrapper pattern for quaternion-to-quaternion kernels: coerce, allocate, call, check.
+
+    The kernel returns how many rows had a zero norm; ``why`` (for the kernels
+    that need a non-zero quaternion) is the reason given in the error.
+    """
+    q = float_array(q, "q")
+    out = output(out, q.shape, q.dtype)
+    flat = q.reshape(-1, 4)
+    if kernel(flat.shape[0])(flat, out.reshape(-1, 4)) and why:
+        raise_zero_norm(q, "q", why)
+    return out
+
+
 def _float_dtype(dtype: DTypeLike) -> np.dtype:
     dt = np.dtype(dtype)
     if dt not in (np.float32, np.float64):
@@ -153,12 +167,7 @@ def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     >>> qb.normalize([0, 0, 3, 4])
     array([0. , 0. , 0.6, 0.8])
     """
-    q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    if k.normalize(flat.shape[0])(flat, out.reshape(-1, 4)):
-        raise_zero_norm(q, "q", "normalizing needs a non-zero quaternion")
-    return out
+    return _quaternion_map(k.normalize, q, out, "normalizing needs a non-zero quaternion")
 
 
 @dask_aware(q=(4,))
@@ -185,11 +194,7 @@ def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     >>> qb.conjugate([1.0, 2.0, 3.0, 4.0])
     array([ 1., -2., -3., -4.])
     """
-    q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    k.conjugate(flat.shape[0])(flat, out.reshape(-1, 4))
-    return out
+    return _quaternion_map(k.conjugate, q, out)
 
 
 @dask_aware(q=(4,))
@@ -214,12 +219,7 @@ def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray
     >>> qb.inverse([0.0, 2.0, 0.0, 0.0])
     array([ 0. , -0.5, -0. , -0. ])
     """
-    q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    if k.inverse(flat.shape[0])(flat, out.reshape(-1, 4)):
-        raise_zero_norm(q, "q", "the inverse needs a non-zero quaternion")
-    return out
+    return _quaternion_map(k.inverse, q, out, "the inverse needs a non-zero quaternion")
 
 
 @dask_aware(p=(4,), q=(4,))
@@ -325,8 +325,4 @@ def canonicalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> ND
     array([[ 0.5, -0.5, -0.5, -0.5],
            [ 0. ,  1. ,  0. ,  0. ]])
     """
-    q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    k.canonicalize(flat.shape[0])(flat, out.reshape(-1, 4))
-    return out
+    return _quaternion_map(k.canonicalize, q, out)
