@@ -146,6 +146,9 @@ def _run(
         cout = np.empty_like(keys)
         k.squad_controls(keys.shape[0] * tracks)(times, offsets, keys, cont, cin, cout)
         keys = cont
+    elif mode == k.LINEAR:
+        cin = cout = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
+        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, cin)
     elif mode != k.CUBIC:
         cin = cout = keys  # unused by the kernel; same type, so no extra compilation
     zeros = k.sample(n * groups * tracks)(times, offsets, t, mode, keys, cin, cout, out)

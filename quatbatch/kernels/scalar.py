@@ -204,15 +204,14 @@ def power(w, x, y, z, t):
 
 
 @jit
-def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
-    """Spherical linear interpolation between the unit directions of ``a`` and ``b``.
+def slerp_setup(aw, ax, ay, az, bw, bx, by, bz, shortest):
+    """What slerp from ``a`` to ``b`` needs whatever ``t``: the unit ends, the angle, its sine.
 
-    The angle comes from ``2 atan2(|a - b|, |a + b|)``, accurate at every
-    separation, and the weights ``sin((1-t)th)/sin(th)``, ``sin(t th)/sin(th)``
-    are exactly 1 and 0 at ``t = 0`` (and 0 and 1 at ``t = 1``), so the ends are
-    the normalized inputs bit for bit. Coincident ends give the plain linear
-    weights; exact antipodes on the long arc go through a fixed perpendicular
-    quaternion (the arc is any great circle there), so no row is NaN.
+    Returns ``(a, b, th, st)`` with ``a`` and ``b`` normalized (``b`` negated
+    when ``shortest`` and the two are more than 90 degrees apart), ``th`` the
+    angle between them from ``2 atan2(|a - b|, |a + b|)`` (accurate at every
+    separation) and ``st = sin(th)``; ``th = -1`` marks exact antipodes on the
+    long arc. Keyframe tracks compute this once per segment.
     """
     aw, ax, ay, az = unit(aw, ax, ay, az)
     bw, bx, by, bz = unit(bw, bx, by, bz)
@@ -222,6 +221,22 @@ def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
     sw, sx, sy, sz = aw + bw, ax + bx, ay + by, az + bz
     ns = sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
     if ns == 0.0:
+        return aw, ax, ay, az, bw, bx, by, bz, -1.0, 0.0
+    th = 2.0 * atan2(sqrt(dw * dw + dx * dx + dy * dy + dz * dz), ns)
+    return aw, ax, ay, az, bw, bx, by, bz, th, sin(th)
+
+
+@jit
+def slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t):
+    """Slerp at ``t`` from what :func:`slerp_setup` returned.
+
+    The weights ``sin((1-t)th)/sin(th)``, ``sin(t th)/sin(th)`` are exactly 1
+    and 0 at ``t = 0`` (and 0 and 1 at ``t = 1``), so the ends are the
+    normalized inputs bit for bit. Coincident ends give the plain linear
+    weights; exact antipodes on the long arc go through a fixed perpendicular
+    quaternion (the arc is any great circle there), so no row is NaN.
+    """
+    if th < 0.0:
         # b == -a: rotate through p = (-x, w, -z, y), which is orthogonal to a.
         if t == 1.0:  # sin(pi) is not 0 in floating point: keep the end exact
             return bw, bx, by, bz
@@ -234,8 +249,6 @@ def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
             c0 * ay - c1 * az,
             c0 * az + c1 * ay,
         )
-    th = 2.0 * atan2(sqrt(dw * dw + dx * dx + dy * dy + dz * dz), ns)
-    st = sin(th)
     if st == 0.0:
         c0 = 1.0 - t
         c1 = t
@@ -243,6 +256,17 @@ def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
         c0 = sin((1.0 - t) * th) / st
         c1 = sin(t * th) / st
     return c0 * aw + c1 * bw, c0 * ax + c1 * bx, c0 * ay + c1 * by, c0 * az + c1 * bz
+
+
+@jit
+def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
+    """Spherical linear interpolation between the unit directions of ``a`` and ``b``.
+
+    ``slerp_eval(*slerp_setup(a, b, shortest), t)``: see those two for the
+    accuracy, the exact ends and the degenerate cases.
+    """
+    aw, ax, ay, az, bw, bx, by, bz, th, st = slerp_setup(aw, ax, ay, az, bw, bx, by, bz, shortest)
+    return slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t)
 
 
 @jit

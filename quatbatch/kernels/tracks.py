@@ -7,9 +7,12 @@ tracks that share the key times of their group). :func:`sample` with one group
 of ``J`` tracks is ``quatbatch.sample``; with ``T`` groups of one track each it
 is ``quatbatch.sample_tracks``.
 
-Every per-query evaluation goes through :func:`evaluate`, and key reduction
-checks its segments with the same call, so a reduced track sampled by
-``quatbatch.sample`` reproduces bit for bit the error that
+Every per-query evaluation goes through :func:`evaluate`. For LINEAR the
+per-segment part of slerp (unit keys, the glTF sign rule, the angle and its
+sine) is computed once per segment by :func:`linear_segments`, in float64;
+key reduction checks its candidate segments with the same two halves
+(``scalar.slerp_setup`` then ``scalar.slerp_eval``), so a reduced track sampled
+by ``quatbatch.sample`` reproduces bit for bit the error that
 :func:`reduce_keys` measured.
 """
 
@@ -93,12 +96,16 @@ def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
         w, x, y, z = load(keys, k, j)
         w, x, y, z = scalar.unit(w, x, y, z)
         return w, x, y, z, 0
+    if mode == LINEAR:
+        # cin holds linear_segments' setup of the segment from key k (float64, 10 values)
+        w, x, y, z = scalar.slerp_eval(
+            cin[k, j, 0], cin[k, j, 1], cin[k, j, 2], cin[k, j, 3],
+            cin[k, j, 4], cin[k, j, 5], cin[k, j, 6], cin[k, j, 7],
+            cin[k, j, 8], cin[k, j, 9], u,
+        )  # fmt: skip
+        return w, x, y, z, 0
     aw, ax, ay, az = load(keys, k, j)
     bw, bx, by, bz = load(keys, k1, j)
-    if mode == LINEAR:
-        # glTF: the sign of the stored keys' dot product picks the short arc.
-        w, x, y, z = scalar.slerp(aw, ax, ay, az, bw, bx, by, bz, u, True)
-        return w, x, y, z, 0
     if mode == CUBIC:
         # glTF CUBICSPLINE: Hermite on the stored components, tangents times the interval.
         d = times[k1] - times[k]
@@ -180,6 +187,31 @@ def _offset_by(qw, qx, qy, qz, rx, ry, rz):
 
 
 @twins
+def linear_segments(offsets, values, seg):
+    """``seg[k, j]`` = ``scalar.slerp_setup`` of track ``j`` from key ``k`` to key ``k + 1``.
+
+    glTF LINEAR: the sign of the stored keys' dot product picks the short arc.
+    Kept in float64 whatever the keys' dtype, so sampling a segment is exactly
+    what :func:`_fits` computed for it. The last key of each group has no
+    segment (its row is the key with itself, never read past ``u = 0``).
+    """
+    groups = offsets.shape[0] - 1
+    tracks = values.shape[1]
+    for r in prange(groups * tracks):
+        g = r // tracks
+        j = r - g * tracks
+        last = offsets[g + 1] - 1
+        for k in range(offsets[g], last + 1):
+            aw, ax, ay, az = load(values, k, j)
+            bw, bx, by, bz = load(values, min(k + 1, last), j)
+            (
+                seg[k, j, 0], seg[k, j, 1], seg[k, j, 2], seg[k, j, 3],
+                seg[k, j, 4], seg[k, j, 5], seg[k, j, 6], seg[k, j, 7],
+                seg[k, j, 8], seg[k, j, 9],
+            ) = scalar.slerp_setup(aw, ax, ay, az, bw, bx, by, bz, True)  # fmt: skip
+
+
+@twins
 def squad_controls(times, offsets, values, keys, cin, cout):
     """Sign-continuous unit keys and squad's in/out control points, per track.
 
@@ -250,7 +282,7 @@ def squad_controls(times, offsets, values, keys, cin, cout):
 def _fits(times, values, a, b, tol, scratch):
     """Whether slerp from key ``a`` to key ``b`` stays within ``tol`` rad of every key between.
 
-    The interpolant is computed by :func:`evaluate` exactly as ``sample`` does
+    The interpolant is computed exactly as ``sample`` does
     and rounded to the keys' dtype (through ``scratch``) before the geodesic
     rotation angle ``4 atan2(|p - q|, |p + q|)`` (= ``2 acos|p.q|``, accurate at
     every angle; ``p``, ``q`` sign-aligned unit quaternions) is taken.
@@ -260,7 +292,14 @@ def _fits(times, values, a, b, tol, scratch):
     for m in range(a + 1, b):
         u = segment_u(times, a, b, times[m])
         for j in range(tracks):
-            w, x, y, z, _ = evaluate(LINEAR, times, values, values, values, a, b, j, u)
+            aw, ax, ay, az = load(values, a, j)
+            bw, bx, by, bz = load(values, b, j)
+            # exactly what sample computes once a and b are neighbours: linear_segments'
+            # setup of the segment (in float64), then the evaluation at u
+            sa = scalar.slerp_setup(aw, ax, ay, az, bw, bx, by, bz, True)
+            w, x, y, z = scalar.slerp_eval(
+                sa[0], sa[1], sa[2], sa[3], sa[4], sa[5], sa[6], sa[7], sa[8], sa[9], u
+            )
             scratch[0] = w
             scratch[1] = x
             scratch[2] = y
