@@ -23,12 +23,24 @@ a partial file, and an existing output is only replaced with ``--force``.
 ``--jobs N`` spreads the files over N processes; a progress bar is drawn on
 stderr for work that takes more than a moment when stderr is a terminal (or
 always, with ``--progress``).
+
+``resample``, ``reduce`` and ``convert`` can also spread the files over the
+workers of a Dask cluster: ``--scheduler ADDRESS`` connects to a running one
+(its workers must see the same files, by the same absolute paths, and have
+quatbatch installed; ``--jobs`` is then ignored, with a note), ``--dask``
+starts a local one for the run (``--jobs`` worker processes, default 2, one
+thread each) and closes it at the end. Each file is one task running the same
+per-file function as ``--jobs`` (inside a worker, every kernel runs its serial
+twin: the workers are the parallelism), with the same outputs, progress,
+reports and exit status. Dask's ``distributed`` package is an optional extra,
+imported only when one of these options is given.
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import glob
 import multiprocessing
 import os
@@ -37,7 +49,7 @@ import sys
 import time
 import traceback
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
@@ -51,6 +63,10 @@ GLTF_SUFFIXES = (".glb", ".gltf")
 _FRAME_SLACK = 1e-6
 #: Largest frame rate picked from the keys of a glTF file for a BVH (``--fps`` overrides).
 _MAX_AUTO_FPS = 240.0
+#: Worker processes of the ``--dask`` cluster when ``--jobs`` is not given.
+_DASK_WORKERS = 2
+#: Seconds to wait for the ``--scheduler`` to answer.
+_CONNECT_TIMEOUT = 10
 
 
 class CliError(Exception):
@@ -705,6 +721,170 @@ def _execute(task: Task) -> Result:
     return res
 
 
+def _execute_on_worker(task: Task) -> Result:
+    """:func:`_execute` in a Dask worker: serial kernel twins (the workers are the parallelism).
+
+    A worker may run several tasks at once in threads, and Numba's ``prange``
+    threads on top of them would oversubscribe the cores (and the
+    ``workqueue`` threading layer does not allow parallel kernels launched
+    from several threads at once). The twins compute each row alike.
+    """
+    from quatbatch import _jit
+
+    with _jit.serial_only():
+        return _execute(task)
+
+
+def _distributed(option: str) -> Any:
+    """The ``distributed`` module, or a one-line CliError saying how to install it."""
+    try:
+        import distributed
+    except ImportError:
+        raise CliError(
+            f"{option} needs Dask's distributed scheduler, which is not installed: "
+            'install quatbatch[dask] (or pip install "dask[distributed]")'
+        ) from None
+    return distributed
+
+
+def _check_address(address: str) -> None:
+    """A CliError for an address no scheduler can have (a Client built on one hangs at exit)."""
+    from distributed.comm import parse_address, registry
+
+    try:
+        scheme, loc = parse_address(address)
+        backend = registry.get_backend(scheme)
+        with contextlib.suppress(NotImplementedError):  # inproc:// has no host and port
+            backend.get_address_host_port(loc)
+    except ValueError as exc:
+        raise CliError(
+            f"--scheduler {address}: not a scheduler address ({' '.join(str(exc).split())}; "
+            "expected e.g. tcp://HOST:8786)"
+        ) from None
+
+
+@contextlib.contextmanager
+def _dask_client(args: argparse.Namespace) -> Iterator[Callable[[int], Any] | None]:
+    """For ``--scheduler`` / ``--dask``: ``client(n_files)`` gives a ``distributed.Client``.
+
+    None without these options. ``--scheduler`` connects at once (a bad address
+    fails before any output folder is made). ``--dask`` starts its LocalCluster
+    on the first call, with ``--jobs`` (default 2) single-threaded worker
+    processes but no more than the files; the cluster is closed when the block
+    ends, on success, error or interrupt alike.
+    """
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is None and not getattr(args, "dask", False):
+        yield None
+        return
+    distributed = _distributed("--scheduler" if scheduler is not None else "--dask")
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None:
+            _check_address(scheduler)
+            try:
+                client = distributed.Client(
+                    scheduler, timeout=_CONNECT_TIMEOUT, set_as_default=False
+                )
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                why = " ".join(str(exc).split()) or type(exc).__name__
+                raise CliError(f"--scheduler {scheduler}: cannot connect ({why})") from None
+            stack.enter_context(client)
+            if not client.scheduler_info().get("workers"):
+                print(
+                    f"{PROG}: note: the scheduler at {scheduler} has no workers yet: "
+                    "the files wait for some",
+                    file=sys.stderr,
+                )
+            yield lambda n_files: client
+            return
+        started: list[Any] = []
+
+        def local(n_files: int) -> Any:
+            if not started:
+                jobs = _DASK_WORKERS if args.jobs is None else args.jobs
+                n = min(jobs if jobs > 0 else (os.cpu_count() or 1), max(n_files, 1))
+                cluster = stack.enter_context(
+                    distributed.LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
+                    )
+                )
+                started.append(
+                    stack.enter_context(distributed.Client(cluster, set_as_default=False))
+                )
+            return started[0]
+
+        yield local
+
+
+def _absolute(task: Task, cwd: str) -> tuple[Task, list[tuple[str, str]]]:
+    """The task with absolute paths (a worker's working folder may differ), and the way back."""
+    back = []
+    paths = []
+    for p in (task.src, task.dst):
+        if p is None or os.path.isabs(p):
+            paths.append(p)
+            continue
+        full = str(Path(cwd, p))
+        back.append((full, p))
+        paths.append(full)
+    back.sort(key=lambda pair: -len(pair[0]))  # a path that contains another goes first
+    return Task(task.command, paths[0], paths[1], task.options), back
+
+
+def _relabel(res: Result, src: str, back: list[tuple[str, str]]) -> Result:
+    """The result with the paths as the user gave them (as :func:`_execute` here prints them)."""
+
+    def text(s: str) -> str:
+        for full, given in back:
+            s = s.replace(full, given)
+        return s
+
+    return Result(
+        src,
+        lines=[text(x) for x in res.lines],
+        warnings=[text(x) for x in res.warnings],
+        error=None if res.error is None else text(res.error),
+        trace=None if res.trace is None else text(res.trace),
+    )
+
+
+def _run_dask(
+    client: Any,
+    tasks: list[tuple[int, Task]],
+    items: list[Task | Result],
+    results: dict[int, Result],
+    flush: Callable[[], None],
+) -> None:
+    """One Dask task per file; each result goes through ``flush`` as it completes."""
+    import distributed
+
+    cwd = os.getcwd()
+    token = os.urandom(4).hex()
+    futures = {}
+    for i, t in tasks:
+        job, back = _absolute(t, cwd)
+        fut = client.submit(
+            _execute_on_worker, job, key=f"quatbatch-{t.command}-{i}-{token}", pure=False
+        )
+        futures[fut] = (i, back)
+    try:
+        for fut in distributed.as_completed(list(futures), loop=client.loop):
+            i, back = futures[fut]
+            try:
+                res = fut.result()
+            except distributed.KilledWorker:
+                error = f"{items[i].src}: the Dask worker running it died (see the workers' logs)"
+                res = Result(items[i].src, error=error, trace=traceback.format_exc())
+            except Exception as exc:  # the task could not run (a worker without quatbatch...)
+                res = Result(items[i].src, error=_one_line(exc, items[i].src))
+            results[i] = _relabel(res, items[i].src, back)
+            flush()
+    except BaseException:  # an interrupt: nothing left queued on a shared cluster
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures))
+        raise
+
+
 class Progress:
     """A one-line progress bar on a stream (stderr), shown after half a second or when forced."""
 
@@ -744,9 +924,17 @@ class Progress:
             self.shown = False
 
 
-def _run(items: list[Task | Result], args: argparse.Namespace) -> int:
-    """Run the tasks (in processes with --jobs), print results in input order; the exit status."""
-    jobs = args.jobs if args.jobs > 0 else (os.cpu_count() or 1)
+def _run(
+    items: list[Task | Result],
+    args: argparse.Namespace,
+    dask: Callable[[int], Any] | None = None,
+) -> int:
+    """Run the tasks (in processes with --jobs; on Dask workers with ``dask``, see _dask_client).
+
+    The results are printed in input order; returns the exit status.
+    """
+    jobs = 1 if args.jobs is None else args.jobs
+    jobs = jobs if jobs > 0 else (os.cpu_count() or 1)
     tasks = [(i, it) for i, it in enumerate(items) if isinstance(it, Task)]
     results: dict[int, Result] = {i: it for i, it in enumerate(items) if isinstance(it, Result)}
     progress = Progress(len(items), force=args.progress)
@@ -771,7 +959,9 @@ def _run(items: list[Task | Result], args: argparse.Namespace) -> int:
         progress.update(len(results), items[printed - 1].src if printed else "")
 
     flush()
-    if jobs > 1 and len(tasks) > 1:
+    if dask is not None and tasks:
+        _run_dask(dask(len(tasks)), tasks, items, results, flush)
+    elif jobs > 1 and len(tasks) > 1:
         ctx = multiprocessing.get_context("spawn")  # fork is unsafe after threads/JIT
         with concurrent.futures.ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=ctx) as pool:
             futures = {pool.submit(_execute, t): i for i, t in tasks}
@@ -987,6 +1177,7 @@ def build_parser() -> argparse.ArgumentParser:
         "  quatbatch info walk.bvh scenes/\n"
         "  quatbatch resample walk.bvh --fps 30 -o walk30.bvh\n"
         "  quatbatch reduce anims/ --tolerance 0.5 -o reduced/ --jobs 2\n"
+        "  quatbatch resample mocap/ --fps 30 -o baked/ --scheduler tcp://10.0.0.5:8786\n"
         "  quatbatch convert walk.bvh walk.glb\n"
         "  quatbatch demo\n"
         "run 'quatbatch COMMAND --help' for the options of each command",
@@ -1001,7 +1192,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         "-j",
         type=int,
-        default=1,
+        default=None,
         metavar="N",
         help="spread the files over N processes (0: one per CPU; default 1)",
     )
@@ -1019,6 +1210,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="output file (one input file) or folder (several, or a folder)",
     )
     writes.add_argument("--force", "-f", action="store_true", help="replace existing outputs")
+    cluster = argparse.ArgumentParser(add_help=False)
+    where = cluster.add_mutually_exclusive_group()
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="spread the files over the workers of the running Dask cluster at ADDRESS "
+        "(e.g. tcp://10.0.0.5:8786); the workers must see the files at the same absolute "
+        "paths and have quatbatch installed; --jobs is ignored (with a note)",
+    )
+    where.add_argument(
+        "--dask",
+        action="store_true",
+        help="spread the files over a local Dask cluster started for the run: --jobs "
+        "worker processes (default 2) of one thread each, closed at the end",
+    )
     gltf_out = argparse.ArgumentParser(add_help=False)
     gltf_out.add_argument(
         "--quantize",
@@ -1053,8 +1259,10 @@ def build_parser() -> argparse.ArgumentParser:
         "BVH: rotations resampled by slerp, positions linearly, written with the new\n"
         "frame time (the clip ends at the last whole frame).\n\n"
         "examples:\n  quatbatch resample walk.bvh --fps 30 -o walk30.bvh\n"
-        "  quatbatch resample scenes/ --fps 60 -o baked/ --jobs 2",
-        [writes, gltf_out],
+        "  quatbatch resample scenes/ --fps 60 -o baked/ --jobs 2\n"
+        "  quatbatch resample mocap/ --fps 30 -o baked/ --dask --jobs 4\n"
+        "  quatbatch resample mocap/ --fps 30 -o baked/ --scheduler tcp://10.0.0.5:8786",
+        [writes, gltf_out, cluster],
     )
     p.add_argument("inputs", nargs="+", metavar="FILE", help="files, folders or glob patterns")
     p.add_argument("--fps", type=_positive, required=True, help="frames per second")
@@ -1069,8 +1277,9 @@ def build_parser() -> argparse.ArgumentParser:
         "before and after and the max error measured by resampling the kept keys at\n"
         "every original key time.\n\n"
         "examples:\n  quatbatch reduce walk.glb --tolerance 0.5 -o walk-reduced.glb\n"
-        "  quatbatch reduce walk.bvh --tolerance 0.25 -o walk.glb",
-        [writes, gltf_out, scene],
+        "  quatbatch reduce walk.bvh --tolerance 0.25 -o walk.glb\n"
+        "  quatbatch reduce mocap/ --tolerance 0.5 -o reduced/ --dask",
+        [writes, gltf_out, scene, cluster],
     )
     p.add_argument("inputs", nargs="+", metavar="FILE", help="files, folders or glob patterns")
     p.add_argument("--tolerance", "-t", type=_nonnegative, required=True, metavar="DEG",
@@ -1088,8 +1297,9 @@ def build_parser() -> argparse.ArgumentParser:
         "examples:\n  quatbatch convert walk.bvh walk.glb\n"
         "  quatbatch convert CesiumMan.glb cesium.bvh --order ZXY\n"
         "  quatbatch convert walk.bvh walk_zxy.bvh --order ZXY\n"
-        "  quatbatch convert mocap/ -o gltf/ --to glb --jobs 2",
-        [batch, gltf_out, scene],
+        "  quatbatch convert mocap/ -o gltf/ --to glb --jobs 2\n"
+        "  quatbatch convert mocap/ -o gltf/ --scheduler tcp://10.0.0.5:8786",
+        [batch, gltf_out, scene, cluster],
     )
     p.add_argument(
         "inputs",
@@ -1167,6 +1377,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             if len(inputs) < 2:
                 raise CliError("convert needs an output: convert IN OUT (or -o OUT)")
             output = inputs.pop()
+        if args.scheduler is not None and args.jobs is not None:
+            print(
+                f"{PROG}: note: --jobs is ignored with --scheduler (the cluster's workers "
+                "set the parallelism)",
+                file=sys.stderr,
+            )
         options: dict[str, Any] = {
             k: getattr(args, k, None)
             for k in ("fps", "tolerance", "order", "animation", "quantize", "scale", "bones")
@@ -1177,8 +1393,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             suffix = _suffix_reduce
         else:
             suffix = _suffix_convert(args.to, args.order)
-        items = _plan(args.command, _expand(inputs), output, suffix, options, args.force)
-        return _run(items, args)
+        with _dask_client(args) as dask:
+            items = _plan(args.command, _expand(inputs), output, suffix, options, args.force)
+            return _run(items, args, dask)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
