@@ -173,3 +173,22 @@ def test_camera_playback_plays_keys_read_from_a_gltf_file(tmp_path):
     assert v[0] == pytest.approx(1.5, abs=1e-3) and v[1] == pytest.approx(1.5, abs=1e-3)
     assert v[4] == pytest.approx(1.5, abs=1e-2) and v[5] > 2.5
     assert v[-2] == pytest.approx(90.0, abs=1e-2) and v[-1] > 110
+
+
+# --------------------------------------------------------------------------- out_of_core
+
+
+def test_out_of_core_small_store(tmp_path):
+    pytest.importorskip("zarr")
+    pytest.importorskip("dask.array")
+    import json
+
+    out = run_example(
+        "out_of_core.py", "--rows", "2e5", "--chunk", "3e4", "--in-memory-rows", "1e5",
+        "--threads", "2", "--dir", str(tmp_path), cwd=tmp_path,
+    )  # fmt: skip
+    report = json.loads(out[out.index("{") :])
+    assert report["rows"] == 200_000 and report["chunk"] == 30_000
+    assert report["checked"].startswith("first and last chunk equal to the NumPy path")
+    assert report["convert"]["rows_per_s"] > 0 and report["in_memory_numpy"]["rows_per_s"] > 0
+    assert list(tmp_path.iterdir()) == []  # the temporary stores were removed
