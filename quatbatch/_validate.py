@@ -74,7 +74,10 @@ def _asarray(x: Any, name: str) -> np.ndarray:
 def same_dtype(*arrays: np.ndarray) -> list[np.ndarray]:
     """Cast operands to one dtype: float32 only when every one of them is float32."""
     first = arrays[0].dtype
-    if all(a.dtype is first for a in arrays):
+    for a in arrays:  # (a loop, not all() over a generator: this runs on every call)
+        if a.dtype is not first:
+            break
+    else:
         return list(arrays)
     dtype = np.result_type(*arrays)
     return [a if a.dtype == dtype else a.astype(dtype) for a in arrays]
