@@ -262,7 +262,7 @@ def test_a_bad_scheduler_address_is_one_line_and_writes_nothing(capsys, work, ad
 
 
 def test_an_unreachable_scheduler_is_one_line(capsys, work, monkeypatch):
-    monkeypatch.setattr(cli, "_CONNECT_TIMEOUT", 0.5)
+    monkeypatch.setattr("quatbatch.cli._runner._CONNECT_TIMEOUT", 0.5)
     code, out, err = run(capsys, "resample", "in", "--fps", "30", "-o", "out", "--scheduler",
                          "tcp://127.0.0.1:1")  # fmt: skip
     assert code == 1 and out == "" and not (work / "out").exists()
