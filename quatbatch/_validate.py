@@ -95,6 +95,11 @@ def broadcast_rows(
     nothing). Only operands that need a true broadcast in the middle of their
     leading shape are materialized.
     """
+    if len(operands) == 2:  # the common case, without the general loop (N = 1 overhead)
+        (a, ca), (b, cb) = operands
+        lead = a.shape[: a.ndim - ca]
+        if len(lead) == 1 and lead == b.shape[: b.ndim - cb]:
+            return lead, [a, b]
     leads = [a.shape[: a.ndim - c] for a, c in operands]
     shape = leads[0]
     same = True
