@@ -192,3 +192,20 @@ def test_out_of_core_small_store(tmp_path):
     assert report["checked"].startswith("first and last chunk equal to the NumPy path")
     assert report["convert"]["rows_per_s"] > 0 and report["in_memory_numpy"]["rows_per_s"] > 0
     assert list(tmp_path.iterdir()) == []  # the temporary stores were removed
+
+
+# --------------------------------------------------------------------------- the README
+
+
+def test_readme_quick_start_runs_and_steps_are_equal():
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    code = re.search(r"## Quick start\n\n```python\n(.*?)```", text, re.S).group(1)
+    scope: dict = {}
+    exec(compile(code, "README.md quick start", "exec"), scope)
+    # (0, 90, 0) -> (90, 0, 90) extrinsic xyz is a 90-degree turn (scipy): four equal steps
+    total = Rotation.from_euler("xyz", [[0, 90, 0], [90, 0, 90]], degrees=True)
+    angle = (total[0].inv() * total[1]).magnitude()
+    assert angle == pytest.approx(np.pi / 2)
+    import quatbatch as qb
+
+    np.testing.assert_allclose(qb.angle_between(scope["mid"][:-1], scope["mid"][1:]), angle / 4)
