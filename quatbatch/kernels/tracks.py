@@ -7,10 +7,11 @@ tracks that share the key times of their group). :func:`sample` with one group
 of ``J`` tracks is ``quatbatch.sample``; with ``T`` groups of one track each it
 is ``quatbatch.sample_tracks``.
 
-Every per-query evaluation goes through :func:`evaluate`. For LINEAR the
-per-segment part of slerp (unit keys, the glTF sign rule, the angle and its
-sine) is computed once per segment by :func:`linear_segments`, in float64;
-key reduction checks its candidate segments with the same two halves
+STEP, CUBIC and SQUAD queries go through :func:`evaluate`; LINEAR, the hot
+path, is written out in :func:`sample`: the per-segment part of slerp (unit
+keys, the glTF sign rule, the angle and its sine) is computed once per
+segment by :func:`linear_segments`, in float64; key reduction checks its
+candidate segments with the same two halves
 (``scalar.slerp_setup`` then ``scalar.slerp_eval``), so a reduced track sampled
 by ``quatbatch.sample`` reproduces bit for bit the error that
 :func:`reduce_keys` measured.
@@ -90,19 +91,12 @@ def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
     Returns ``(w, x, y, z, zero)``: a unit quaternion, and 1 where a cubic blend
     came out exactly zero (the quaternion is then NaN). ``u == 0`` returns key
     ``k`` normalized, for every mode. ``cin``/``cout`` are the in/out tangents
-    (cubic) or the squad control points of each key; unused otherwise.
+    (cubic) or the squad control points of each key; unused otherwise. LINEAR
+    is not handled here (see :func:`sample` and :func:`linear_segments`).
     """
     if u == 0.0 or mode == STEP:
         w, x, y, z = load(keys, k, j)
         w, x, y, z = scalar.unit(w, x, y, z)
-        return w, x, y, z, 0
-    if mode == LINEAR:
-        # cin holds linear_segments' setup of the segment from key k (float64, 10 values)
-        w, x, y, z = scalar.slerp_eval(
-            cin[k, j, 0], cin[k, j, 1], cin[k, j, 2], cin[k, j, 3],
-            cin[k, j, 4], cin[k, j, 5], cin[k, j, 6], cin[k, j, 7],
-            cin[k, j, 8], cin[k, j, 9], u,
-        )  # fmt: skip
         return w, x, y, z, 0
     aw, ax, ay, az = load(keys, k, j)
     bw, bx, by, bz = load(keys, k1, j)
@@ -159,6 +153,17 @@ def sample(times, offsets, t, mode, keys, cin, cout, out):
                     out[i, g, j, 1] = np.nan
                     out[i, g, j, 2] = np.nan
                     out[i, g, j, 3] = np.nan
+            elif mode == LINEAR:
+                # the hot path, written out: going through evaluate() costs ~2.5x here
+                hint = k
+                for j in range(tracks):
+                    out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
+                        scalar.slerp_eval(
+                            cin[k, j, 0], cin[k, j, 1], cin[k, j, 2], cin[k, j, 3],
+                            cin[k, j, 4], cin[k, j, 5], cin[k, j, 6], cin[k, j, 7],
+                            cin[k, j, 8], cin[k, j, 9], u,
+                        )
+                    )  # fmt: skip
             else:
                 hint = k
                 for j in range(tracks):
