@@ -151,7 +151,13 @@ def _run(
         k.linear_segments(keys.shape[0] * tracks)(offsets, keys, cin)
     elif mode != k.CUBIC:
         cin = cout = keys  # unused by the kernel; same type, so no extra compilation
-    zeros = k.sample(n * groups * tracks)(times, offsets, t, mode, keys, cin, cout, out)
+    # the bucket index pays for its O(keys) pass once the queries outnumber the keys / 8
+    if 8 * n >= times.shape[0]:
+        buckets = np.empty(times.shape[0], np.int64)
+        k.bucket_index(times.shape[0])(times, offsets, buckets)
+    else:
+        buckets = np.empty(0, np.int64)
+    zeros = k.sample(n * groups * tracks)(times, offsets, buckets, t, mode, keys, cin, cout, out)
     if zeros:
         raise ValueError(
             f"The cubic spline of `values` and the tangents is the zero quaternion at {zeros} "

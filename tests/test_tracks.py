@@ -969,3 +969,25 @@ def test_bad_resample_and_reduce_arguments():
         qb.reduce_keys([0, 1, 2], KEYS, "1")
     with pytest.raises(ValueError, match=r"`values` to have shape \(K, \.\.\., 4\) with K = 3"):
         qb.reduce_keys([0, 1, 2], KEYS[:1], 0.1)
+
+
+def test_bucket_search_agrees_with_binary_search_on_uneven_keys():
+    """The bucket index (used when queries outnumber keys / 8) finds the same segments as the
+    plain binary search, also for clustered key times where a bucket holds many keys."""
+    from quatbatch.kernels import tracks as kt
+
+    rng = np.random.default_rng(5)
+    times = np.sort(np.concatenate([rng.uniform(0, 1, 300), rng.uniform(0, 1e-3, 300), [5.0]]))
+    times = np.unique(times)
+    offsets = np.array([0, len(times)])
+    buckets = np.empty(len(times), np.int64)
+    kt.bucket_index.serial(times, offsets, buckets)
+    t = np.concatenate([rng.uniform(-1, 6, 5000), times, np.nextafter(times, np.inf)])
+    for tv in t:
+        with_b = kt.locate(times, 0, len(times), tv, -1, buckets)
+        without = kt.locate(times, 0, len(times), tv, -1, np.empty(0, np.int64))
+        assert with_b == without
+        k, u = without
+        # independent check: numpy's searchsorted and the glTF clamp
+        ref = min(max(np.searchsorted(times, tv, side="right") - 1, 0), len(times) - 1)
+        assert k == ref and 0.0 <= u < 1.0

@@ -39,15 +39,17 @@ CHUNK = 2048
 
 
 @jit
-def locate(times, lo, hi, tv, hint):
+def locate(times, lo, hi, tv, hint, buckets):
     """Segment ``(k, u)`` of ``tv`` among ``times[lo:hi]`` (strictly increasing, ``hi > lo``).
 
     ``times[k] <= tv < times[k + 1]`` and ``u = (tv - times[k]) / (times[k + 1] - times[k])``.
     Before the first key and from the last key on, ``u = 0`` at the end key (the
     glTF clamp); a query equal to a key time gives that key with ``u = 0``. NaN
     gives ``k = -1``. The segment ``hint`` and the one after it are tried first
-    (a merged scan when queries are sorted), then a branch-free binary search;
-    the answer does not depend on the hint.
+    (a merged scan when queries are sorted); then, when ``buckets`` (see
+    :func:`bucket_index`) is not empty, the search starts from the bucket of
+    ``tv`` (one or two keys for evenly spread keys); then a branch-free binary
+    search. The answer does not depend on the hint or the buckets.
     """
     if tv != tv:
         return -1, 0.0
@@ -62,13 +64,44 @@ def locate(times, lo, hi, tv, hint):
             return hint, segment_u(times, hint, hint + 1, tv)
         if hint + 2 <= last and tv < times[hint + 2]:
             return hint + 1, segment_u(times, hint + 1, hint + 2, tv)
-    a = lo  # invariant: times[a] <= tv; the answer is among a .. a + size - 1
+    a = lo  # invariant: times[a] <= tv < times[a + size]
     size = last - lo
+    if buckets.shape[0] > 0:
+        n = last - lo  # buckets of the group: as many as segments
+        b = int((tv - times[lo]) / (times[last] - times[lo]) * n)
+        b = min(max(b, 0), n - 1)
+        start = buckets[lo + b]
+        stop = buckets[lo + b + 1] + 1 if b + 1 < n else last
+        # rounding may put tv just outside its bucket's keys: then search the whole group
+        if times[start] <= tv and (stop == last or tv < times[stop]):
+            a = start
+            size = stop - start
     while size > 1:
         half = size >> 1
         a = a + half if times[a + half] <= tv else a
         size -= half
     return a, segment_u(times, a, a + 1, tv)
+
+
+@twins
+def bucket_index(times, offsets, buckets):
+    """``buckets[lo + b]``: the last key at or before the start of bucket ``b`` of its group.
+
+    A group with keys ``lo .. last`` gets ``last - lo`` equal buckets over
+    ``[times[lo], times[last]]``, so for evenly spread keys a query's segment is
+    found in its bucket's one or two keys instead of by a binary search over all
+    of them (random queries over many keys: most of the sampling time).
+    """
+    for g in prange(offsets.shape[0] - 1):
+        lo = offsets[g]
+        last = offsets[g + 1] - 1
+        n = last - lo
+        k = lo
+        for b in range(n):
+            edge = times[lo] + (times[last] - times[lo]) * (b / n)
+            while k + 1 < last and times[k + 1] <= edge:
+                k += 1
+            buckets[lo + b] = k
 
 
 @jit
@@ -128,7 +161,7 @@ def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
 
 
 @twins
-def sample(times, offsets, t, mode, keys, cin, cout, out):
+def sample(times, offsets, buckets, t, mode, keys, cin, cout, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``; returns the zero-blend count.
 
     Rows run group by group (all queries of one group's keys, then the next), in
@@ -146,7 +179,7 @@ def sample(times, offsets, t, mode, keys, cin, cout, out):
         for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
             g = r // n
             i = r - g * n
-            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint)
+            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
             if k < 0:
                 for j in range(tracks):
                     out[i, g, j, 0] = np.nan
