@@ -48,7 +48,7 @@ def rotate(q, v, out):
 @twins
 def norm(q, out):
     for i in prange(q.shape[0]):
-        out[i] = sqrt(q[i, 0] * q[i, 0] + q[i, 1] * q[i, 1] + q[i, 2] * q[i, 2] + q[i, 3] * q[i, 3])
+        out[i] = sqrt(scalar.norm2(q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
 
 
 @twins
