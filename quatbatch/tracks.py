@@ -26,8 +26,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import float_array, raise_zero_norm
 from .kernels import tracks as k
+from .storage import as_stored
 
-__all__ = ["reduce_keys", "resample", "sample", "sample_tracks"]
+__all__ = [
+    "frame_count",
+    "frame_times",
+    "reduce_keys",
+    "resample",
+    "sample",
+    "sample_tracks",
+]
 
 _MODES = {
     "step": k.STEP,
@@ -343,6 +351,60 @@ def sample_tracks(
     return out.reshape((*t.shape, len(parsed), 4))
 
 
+def _frame_slack(duration: float, fps: float) -> float:
+    """How far (in frames) the last key may sit off a whole frame and still count as one.
+
+    Key times in files are often a frame time printed with 6 or 7 digits
+    times a frame index (BVH ``Frame Time: 0.0333333``), which drifts from the
+    true frame grid by up to about 1e-5 of the clip's duration: that much
+    (at least 1e-6 of a frame, at most 1 % of a frame) is rounding, not time.
+    """
+    return min(0.01, max(1e-6, 1e-5 * duration * fps))
+
+
+def frame_count(duration: float, fps: float, *, cover: bool = False) -> int:
+    """Frames at `fps` from the start of a clip of `duration` seconds.
+
+    The frames up to the last key (the clip ends at the last whole frame), or
+    with ``cover=True`` the fewest that reach the last key; a last key within
+    rounding of a whole frame (:func:`_frame_slack`) falls on that frame.
+
+    Examples
+    --------
+    >>> from quatbatch.tracks import frame_count
+    >>> frame_count(68 * 0.0333333, 30.0)    # 69 BVH frames, frame time rounded in the file
+    69
+    >>> frame_count(1.01, 30.0), frame_count(1.01, 30.0, cover=True)
+    (31, 32)
+    """
+    frames = duration * fps
+    slack = _frame_slack(duration, fps)
+    whole = np.ceil(frames - slack) if cover else np.floor(frames + slack)
+    return int(whole) + 1
+
+
+def frame_times(t0: float, t1: float, fps: float) -> NDArray[np.float64]:
+    """Times ``t0 + i / fps`` up to `t1`, ending exactly at `t1` (the last key is kept).
+
+    A frame within rounding of `t1` (:func:`frame_count`) becomes `t1`;
+    otherwise `t1` is appended after the last whole frame.
+
+    Examples
+    --------
+    >>> from quatbatch.tracks import frame_times
+    >>> frame_times(0.0, 1.0, 4.0)
+    array([0.  , 0.25, 0.5 , 0.75, 1.  ])
+    >>> frame_times(0.0, 0.6, 4.0)
+    array([0.  , 0.25, 0.5 , 0.6 ])
+    """
+    times = t0 + np.arange(frame_count(t1 - t0, fps)) / fps
+    if abs(t1 - times[-1]) * fps <= _frame_slack(t1 - t0, fps):
+        times[-1] = t1
+    else:
+        times = np.append(times, t1)
+    return times
+
+
 def resample(
     times: ArrayLike,
     values: ArrayLike,
@@ -397,14 +459,7 @@ def resample(
         rate = float(fps)
         if not (np.isfinite(rate) and rate > 0.0):
             raise ValueError(f"Expected `fps` to be positive and finite, got {fps!r}.")
-        t0 = key_times[0]
-        t1 = key_times[-1]
-        frames = int(np.floor((t1 - t0) * rate + 1e-6)) + 1
-        new_times = t0 + np.arange(frames) / rate
-        if (t1 - new_times[-1]) * rate < 1e-6:
-            new_times[-1] = t1
-        else:
-            new_times = np.append(new_times, t1)
+        new_times = frame_times(float(key_times[0]), float(key_times[-1]), rate)
     else:
         new_times = _key_times(t, "t")
     new_values = sample(
@@ -419,23 +474,38 @@ def resample(
 
 
 def reduce_keys(
-    times: ArrayLike, values: ArrayLike, tolerance: float, *, degrees: bool = False
+    times: ArrayLike,
+    values: ArrayLike,
+    tolerance: float,
+    *,
+    degrees: bool = False,
+    max_segment_angle: float | None = None,
+    storage: str | None = None,
 ) -> NDArray[np.intp]:
     """Indices of a small subset of keys that linear sampling reproduces within ``tolerance``.
 
-    Guarantee: with ``idx = reduce_keys(times, values, tol)``,
-    ``sample(times[idx], values[idx], times)`` differs from ``values`` by at
-    most ``tol`` at every key time and for every track in the middle axes (one
-    index set shared by all tracks), measured as the rotation angle
-    ``4 atan2(|p - q|, |p + q|)`` of sign-aligned unit quaternions ``p``, ``q``
-    (``2 acos|p·q|``, computed accurately). The first and last keys are always
-    kept.
+    Guarantee: with ``idx = reduce_keys(times, values, tol, storage=s)`` and
+    ``kt``, ``kv`` the key times and values as a reader decodes them once
+    stored as ``s`` (:func:`quatbatch.storage.as_stored`; times as float32
+    unless ``s`` is ``"float64"``), ``sample(kt[idx], kv[idx], times)``
+    differs from ``values`` by at most ``tol`` at every key time and for every
+    track in the middle axes (one index set shared by all tracks), measured as
+    the rotation angle ``4 atan2(|p - q|, |p + q|)`` of sign-aligned unit
+    quaternions ``p``, ``q`` (``2 acos|p·q|``, computed accurately). So a file
+    never exceeds the tolerance it was written with, float32 rounding and
+    quantization included. The first and last keys are always kept.
+
+    No kept segment spans ``max_segment_angle`` or more (120 degrees by
+    default) unless it joins two neighbouring keys of the input: near 180
+    degrees the direction of slerp between two keys is decided by the sign of
+    a dot product close to 0, which a reader computing in float32 may get the
+    other way, turning the whole segment.
 
     The method is greedy maximal segments: from each kept key, the farthest
     key whose slerp segment (glTF sign rule) still fits every key in between,
     found by galloping and bisection, ``O(K J log K)`` for smooth data (well
     under a second for 1e5 keys). The error check is made on the interpolant
-    rounded to the dtype of ``values``, exactly as :func:`sample` returns it.
+    computed and rounded exactly as :func:`sample` returns it.
 
     Parameters
     ----------
@@ -447,11 +517,28 @@ def reduce_keys(
         Largest rotation angle allowed, finite and ``>= 0``; radians, or
         degrees with ``degrees=True``.
     degrees : bool, default False
+        Whether `tolerance` and `max_segment_angle` are in degrees.
+    max_segment_angle : float, optional
+        The angle a new segment must stay below, in ``(0, 180]`` degrees (or
+        the same in radians); default 120 degrees.
+    storage : {"float64", "float32", "int16", "int8"}, optional
+        How the kept keys will be stored (see :mod:`quatbatch.storage`);
+        default: the dtype of `values` (float32 or float64), with times kept
+        in float64. ``"int16"`` and ``"int8"`` need every component in
+        [-1, 1].
 
     Returns
     -------
     ndarray of int, shape (M,)
         Sorted indices into the keys, ``idx[0] == 0`` and ``idx[-1] == K - 1``.
+
+    Raises
+    ------
+    ValueError
+        Times not strictly increasing (also once rounded to float32 for a
+        float32 or integer storage), a zero key, a tolerance or segment limit
+        out of range, an unknown storage, components outside [-1, 1] for an
+        integer storage.
 
     Examples
     --------
@@ -461,28 +548,62 @@ def reduce_keys(
     >>> keys = np.stack([np.cos(half), 0 * half, 0 * half, np.sin(half)], axis=-1)
     >>> qb.reduce_keys(times, keys, 0.01, degrees=True)
     array([0, 3, 4])
+
+    A steady spin of 100 degrees per key keeps every key: two keys apart
+    would make a 200-degree segment, which slerp would take the short way.
+
+    >>> spin = qb.from_axis_angle([0.0, 0.0, 1.0], np.radians(100.0) * times)
+    >>> qb.reduce_keys(times, spin, 1.0, degrees=True)
+    array([0, 1, 2, 3, 4])
     """
     key_times = _key_times(times, "times")
     n = key_times.shape[0]
     vals = _key_values(values, n, "values")
-    if not _is_real(tolerance):
-        raise TypeError(
-            f"Expected `tolerance` to be a real number, got {type(tolerance).__name__}."
-        )
-    tol = float(tolerance)
+    tol = _angle_argument(tolerance, "tolerance", degrees)
     if not (np.isfinite(tol) and tol >= 0.0):
         raise ValueError(f"Expected `tolerance` to be finite and >= 0, got {tolerance!r}.")
-    if degrees:
-        tol = float(np.radians(tol))
+    if max_segment_angle is None:
+        limit = 2.0 * np.pi / 3.0
+    else:
+        limit = _angle_argument(max_segment_angle, "max_segment_angle", degrees)
+        if not 0.0 < limit <= np.pi * (1.0 + 1e-15):
+            top = "180 degrees" if degrees else "pi"
+            raise ValueError(
+                f"Expected `max_segment_angle` to be in (0, {top}], got {max_segment_angle!r}."
+            )
     tracks = prod(vals.shape[1:-1])
     if n == 1:
         return np.zeros(1, dtype=np.intp)
     if tracks == 0:
         return np.array([0, n - 1], dtype=np.intp)
+    seg_times, keys = key_times, vals
+    if storage is not None:
+        keys = as_stored(vals, storage)
+        if storage != "float64":
+            seg_times = key_times.astype(np.float32).astype(np.float64)
+            if not np.all(np.diff(seg_times) > 0.0):
+                raise ValueError(
+                    "Expected `times` to stay strictly increasing once rounded to float32 "
+                    f"(storage {storage!r})."
+                )
     keep = np.empty(n, dtype=np.intp)
     # A hair under the tolerance, so that a checker computing the same angle
     # with different rounding still finds the bound kept.
     count = k.reduce_keys(
-        key_times, vals.reshape(n, tracks, 4), tol * (1.0 - 1e-10), np.empty(4, vals.dtype), keep
+        key_times,
+        seg_times,
+        vals.reshape(n, tracks, 4),
+        keys.reshape(n, tracks, 4),
+        tol * (1.0 - 1e-10),
+        limit,
+        np.empty(4, keys.dtype),
+        keep,
     )
     return keep[:count].copy()
+
+
+def _angle_argument(value: Any, name: str, degrees: bool) -> float:
+    """A real angle in radians (converted from degrees if asked); callers check its range."""
+    if not _is_real(value):
+        raise TypeError(f"Expected `{name}` to be a real number, got {type(value).__name__}.")
+    return float(np.radians(float(value))) if degrees else float(value)

@@ -270,16 +270,59 @@ def test_gltf_without_skeleton_to_bvh_is_a_clear_error(capsys, tmp_path):
     assert not (tmp_path / "m.bvh").exists()
 
 
-def test_gltf_to_gltf_is_not_a_conversion(capsys, walk_bvh, tmp_path):
+def test_glb_to_gltf_and_back_changes_only_the_container(capsys, walk_bvh, tmp_path):
     glb = tmp_path / "w.glb"
     assert main(capsys, "convert", str(walk_bvh), str(glb))[0] == 0
-    code, _, err = main(capsys, "convert", str(glb), str(tmp_path / "w2.glb"))
-    assert code == 1 and "converts to .bvh" in one_error_line(err)
+    code, out, _ = main(capsys, "convert", str(glb), str(tmp_path / "w2.gltf"))
+    assert code == 0 and "GLB -> glTF (JSON)" in out
+    assert (tmp_path / "w2.bin").is_file()  # the BIN chunk, beside the .gltf
+    code, out, _ = main(capsys, "convert", str(tmp_path / "w2.gltf"), str(tmp_path / "w3.glb"))
+    assert code == 0 and "glTF (JSON) -> GLB" in out
+    [a] = gltf.load_animations(glb)
+    for path in (tmp_path / "w2.gltf", tmp_path / "w3.glb"):
+        [b] = gltf.load_animations(path)
+        assert len(a.channels) == len(b.channels)
+        for x, y in zip(a.channels, b.channels):
+            assert (x.node, x.path) == (y.node, y.path)
+            np.testing.assert_array_equal(x.times, y.times)
+            np.testing.assert_array_equal(x.values, y.values)
 
 
-def test_bvh_to_bvh_needs_an_order(capsys, walk_bvh, tmp_path):
-    code, _, err = main(capsys, "convert", str(walk_bvh), str(tmp_path / "x.bvh"))
-    assert code == 1 and "give --order" in one_error_line(err)
+MIXED_ORDERS_BVH = """HIERARCHY
+ROOT hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT knee
+  {
+    OFFSET 0 -4 0
+    CHANNELS 3 Yrotation Xrotation Zrotation
+    End Site
+    {
+      OFFSET 0 -4 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 2 3 10 20 30 -40 50 60
+1.5 2 3 11 -21 31 41 52 -63
+"""
+
+
+def test_bvh_to_bvh_without_order_keeps_every_joints_order(capsys, tmp_path):
+    src = tmp_path / "mixed.bvh"
+    src.write_text(MIXED_ORDERS_BVH)
+    code, out, _ = main(capsys, "convert", str(src), str(tmp_path / "copy.bvh"))
+    assert code == 0 and "rotation orders" in out and "kept" in out
+    text = (tmp_path / "copy.bvh").read_text()
+    channels = [line.split() for line in text.splitlines() if "CHANNELS" in line]
+    assert channels == [line.split() for line in MIXED_ORDERS_BVH.splitlines() if "CHANNELS" in line]
+    motion = text.split("Frame Time:")[1].splitlines()[1:]
+    written = np.array([[float(x) for x in line.split()] for line in motion if line.strip()])
+    source = np.array([[1, 2, 3, 10, 20, 30, -40, 50, 60], [1.5, 2, 3, 11, -21, 31, 41, 52, -63]])
+    np.testing.assert_allclose(written, source, atol=1e-9)  # the numbers of the source file
 
 
 # --------------------------------------------------------------------------- outputs

@@ -662,15 +662,9 @@ def _check_rest_unchanged(src: Path, dst: Path, quantize):
     else:  # .gltf: one new data-URI buffer
         assert b["buffers"][:-1] == a["buffers"]
         assert b["buffers"][-1]["uri"].startswith("data:application/octet-stream;base64,")
-    rotations = any(
-        c["target"]["path"] == "rotation" for x in b["animations"] for c in x["channels"]
-    )
-    declared = "KHR_mesh_quantization" in b.get("extensionsUsed", [])
-    assert declared == bool(quantize and rotations)  # the issue asks for it with quantize
-    assert b.get("extensionsUsed", [])[: len(a.get("extensionsUsed", []))] == a.get(
-        "extensionsUsed", []
-    )
-    assert "KHR_mesh_quantization" not in b.get("extensionsRequired", [])
+    # normalized-integer rotation outputs are core glTF 2.0: no extension is declared
+    assert b.get("extensionsUsed") == a.get("extensionsUsed")
+    assert b.get("extensionsRequired") == a.get("extensionsRequired")
 
 
 @needs_data
@@ -743,8 +737,6 @@ def test_save_errors(tmp_path):
         save_animations(src, tmp_path / "x.gltf", anims, quantize="int4")
     with pytest.raises(ValueError, match="`dst` must differ from `src`"):
         save_animations(src, src, anims)
-    with pytest.raises(ValueError, match=r"`dst` \(.*x\.glb\) must be a \.gltf \(JSON\) file"):
-        save_animations(src, tmp_path / "x.glb", anims)
     bad = [Animation("a", [Channel(7, None, "scale", "LINEAR", np.arange(2.0), np.ones((2, 3)))])]
     with pytest.raises(ValueError, match=r"`animations\[0\].channels\[0\]`: node 7 is not in"):
         save_animations(src, tmp_path / "x.gltf", bad)
@@ -1132,12 +1124,15 @@ def test_save_refuses_resources_outside_the_folder(tmp_path):
     (tmp_path / "a" / "shared.bin").write_bytes((src.parent / "synth data.bin").read_bytes())
     doc["buffers"][0]["uri"] = "../shared.bin"
     src.write_text(json.dumps(doc))
-    anims = load_animations(src)
+    with pytest.raises(ValueError, match=r"buffers\[0\]: uri '\.\./shared\.bin' leads outside"):
+        load_animations(src)  # not without the opt-in
+    anims = load_animations(src, allow_outside_paths=True)
     (tmp_path / "b").mkdir()
     with pytest.raises(ValueError, match=r"buffers\[0\] uri '\.\./shared\.bin' points outside"):
-        save_animations(src, tmp_path / "b" / "c.gltf", anims)
+        save_animations(src, tmp_path / "b" / "c.gltf", anims, allow_outside_paths=True)
     # From a sibling folder the same relative URI reaches the same file: nothing to copy.
     (tmp_path / "a" / "y").mkdir()
-    save_animations(src, tmp_path / "a" / "y" / "c.gltf", anims)
+    save_animations(src, tmp_path / "a" / "y" / "c.gltf", anims, allow_outside_paths=True)
     assert sorted(p.name for p in (tmp_path / "a" / "y").iterdir()) == ["c.gltf"]
-    _assert_same_channels(load_animations(tmp_path / "a" / "y" / "c.gltf"), anims)
+    out = load_animations(tmp_path / "a" / "y" / "c.gltf", allow_outside_paths=True)
+    _assert_same_channels(out, anims)

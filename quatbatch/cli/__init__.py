@@ -87,6 +87,12 @@ def _bench(extra: list[str]) -> int:
     return subprocess.call([sys.executable, "-m", "benchmarks.report", *extra], cwd=root)
 
 
+#: The parsed options that reach the per-file functions.
+_OPTIONS = (
+    "fps", "tolerance", "order", "animation", "quantize", "scale", "bones", "allow_outside_paths",
+)  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 1 a file failed, 2 usage)."""
     parser = build_parser()
@@ -104,8 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return demo.run(args)
         if args.command == "info":
+            outside = {"allow_outside_paths": args.allow_outside_paths}
             items: list[Task | Result] = [
-                x if isinstance(x, Result) else Task("info", str(x[0]), None, {})
+                x if isinstance(x, Result) else Task("info", str(x[0]), None, outside)
                 for x in _expand(args.inputs)
             ]
             return _run(items, args)
@@ -121,10 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "set the parallelism)",
                 file=sys.stderr,
             )
-        options: dict[str, Any] = {
-            k: getattr(args, k, None)
-            for k in ("fps", "tolerance", "order", "animation", "quantize", "scale", "bones")
-        }
+        options: dict[str, Any] = {k: getattr(args, k, None) for k in _OPTIONS}
         if args.command == "resample":
             suffix = _suffix_same
         elif args.command == "reduce":

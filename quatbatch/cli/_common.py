@@ -11,8 +11,6 @@ import numpy as np
 PROG = "quatbatch"
 SUFFIXES = (".bvh", ".glb", ".gltf")
 GLTF_SUFFIXES = (".glb", ".gltf")
-#: Keys closer than this (in frames) to a whole number of frames count as whole.
-_FRAME_SLACK = 1e-6
 
 
 class CliError(Exception):
@@ -60,21 +58,23 @@ def _kind(path: Path) -> str:
     )
 
 
-def _frames(t0: float, t1: float, fps: float) -> np.ndarray:
-    """Key times at ``fps`` from ``t0``, the last one at ``t1`` (as :func:`quatbatch.resample`)."""
-    count = int(np.floor((t1 - t0) * fps + _FRAME_SLACK)) + 1
-    times = t0 + np.arange(count) / fps
-    if (t1 - times[-1]) * fps < _FRAME_SLACK:
-        times[-1] = t1
-    else:
-        times = np.append(times, t1)
-    return times
+def _reduced(
+    times: np.ndarray, values: np.ndarray, tolerance: float, quantize: str | None
+) -> tuple[np.ndarray, float]:
+    """Kept key indices for a LINEAR rotation track, and the max error in degrees.
 
+    The keys are checked as a reader decodes them from the glTF file: float32
+    times, and float32 or normalized-integer values (``quantize``); the error is
+    measured the same way, at every original key time.
+    """
+    import quatbatch as qb
+    from quatbatch.storage import as_stored
 
-def _uniform_frames(t0: float, t1: float, fps: float) -> np.ndarray:
-    """Uniform frame times ``t0 + i / fps`` covering ``[t0, t1]`` (the last one may pass t1)."""
-    count = int(np.ceil((t1 - t0) * fps - _FRAME_SLACK)) + 1
-    return t0 + np.arange(max(count, 1)) / fps
+    storage = quantize or "float32"
+    idx = qb.reduce_keys(times, values, tolerance, degrees=True, storage=storage)
+    stored_times = np.asarray(times, dtype=np.float32).astype(np.float64)
+    back = qb.sample(stored_times[idx], as_stored(np.asarray(values)[idx], storage), times)
+    return idx, _max_angle_deg(back, qb.normalize(values))
 
 
 def _max_angle_deg(p: np.ndarray, q: np.ndarray) -> float:

@@ -114,9 +114,7 @@ def _suffix_same(src: Path, requested: str | None) -> str:
     suffix = src.suffix.lower()
     if requested is not None and _kind(Path("x" + requested)) != kind:
         raise CliError(f"{src}: resample keeps the format ({suffix}); use convert to change it")
-    if requested is not None and kind == "gltf" and requested != suffix:
-        raise CliError(f"{src}: a {suffix} file resamples to a {suffix} file, not {requested}")
-    return suffix
+    return requested or suffix  # .gltf <-> .glb: the container changes, the content not
 
 
 def _suffix_reduce(src: Path, requested: str | None) -> str:
@@ -137,8 +135,6 @@ def _suffix_convert(to: str | None, order: str | None) -> Callable[[Path, str | 
         want = requested or (f".{to}" if to else None)
         if want is None:
             want = ".bvh" if kind == "gltf" or order else ".glb"
-        if kind == "gltf" and want != ".bvh":
-            raise CliError(f"{src}: a glTF file converts to .bvh, not {want}")
         return want
 
     return suffix

@@ -75,6 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--debug", action="store_true", help="print tracebacks on errors")
     batch = argparse.ArgumentParser(add_help=False, parents=[common])
     batch.add_argument(
+        "--allow-outside-paths",
+        action="store_true",
+        help="glTF: read buffer and image URIs that lead outside the file's folder "
+        "(refused by default; use only for trusted asset libraries)",
+    )
+    batch.add_argument(
         "--jobs",
         "-j",
         type=int,

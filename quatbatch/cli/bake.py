@@ -7,17 +7,16 @@ from pathlib import Path
 import numpy as np
 
 from quatbatch.cli._common import (
-    _FRAME_SLACK,
     CliError,
     _check_fps,
     _fmt_int,
     _fmt_num,
     _fmt_seconds,
-    _frames,
     _kind,
-    _max_angle_deg,
+    _reduced,
 )
 from quatbatch.cli.convert import _motion_to_scene
+from quatbatch.tracks import frame_count, frame_times
 
 
 def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
@@ -26,7 +25,7 @@ def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
         return _resample_bvh(src, dst, fps)
     from quatbatch.io import gltf
 
-    anims = gltf.load_animations(src)
+    anims = gltf.load_animations(src, allow_outside_paths=opts.get("allow_outside_paths", False))
     if not anims:
         raise CliError(f"{src}: the file has no animations to resample")
     before = after = 0
@@ -41,7 +40,7 @@ def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
                 channels.append(ch)
                 after += 1
                 continue
-            new_t = _frames(float(t[0]), float(t[-1]), fps)
+            new_t = frame_times(float(t[0]), float(t[-1]), fps)
             interp = "STEP" if ch.interpolation == "STEP" else "LINEAR"
             if ch.interpolation != interp:
                 changed[ch.interpolation] = changed.get(ch.interpolation, 0) + 1
@@ -50,7 +49,10 @@ def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
             )
             after += len(new_t)
         out.append(gltf.Animation(anim.name, channels))
-    gltf.save_animations(src, dst, out, quantize=opts.get("quantize"))
+    gltf.save_animations(
+        src, dst, out, quantize=opts.get("quantize"),
+        allow_outside_paths=opts.get("allow_outside_paths", False),
+    )  # fmt: skip
     n_ch = sum(len(a.channels) for a in out)
     note = "".join(f", {v} {k} sampled and now LINEAR" for k, v in changed.items())
     return [
@@ -68,8 +70,7 @@ def _resample_bvh(src: Path, dst: Path, fps: float) -> list[str]:
         raise CliError(f"{src}: {m.n_frames} frame(s): nothing to resample")
     old_t = np.arange(m.n_frames) * m.frame_time
     duration = float(old_t[-1])
-    count = int(np.floor(duration * fps + _FRAME_SLACK)) + 1
-    new_t = np.arange(count) / fps
+    new_t = np.arange(frame_count(duration, fps)) / fps  # the last ones clamp to the last key
     rot = qb.sample(old_t, m.rotations, new_t)  # slerp per segment
     u = np.clip(new_t / m.frame_time, 0.0, m.n_frames - 1)
     i = np.minimum(np.floor(u).astype(np.intp), m.n_frames - 2)
@@ -88,7 +89,6 @@ def _resample_bvh(src: Path, dst: Path, fps: float) -> list[str]:
 
 
 def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
-    import quatbatch as qb
     from quatbatch.io import bvh, gltf
 
     tol = opts["tolerance"]
@@ -96,8 +96,10 @@ def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
         raise CliError(f"--tolerance must be a number of degrees >= 0, got {tol}")
     if _kind(src) == "bvh":
         m = bvh.load(src)
-        nodes, anim, st = _motion_to_scene(m, src.stem, scale=opts.get("scale") or 1.0,
-                                           tolerance=tol)  # fmt: skip
+        nodes, anim, st = _motion_to_scene(
+            m, src.stem, scale=opts.get("scale") or 1.0, tolerance=tol,
+            quantize=opts.get("quantize"),
+        )  # fmt: skip
         gltf.save_scene(dst, nodes, [anim], bones=opts.get("bones", True),
                         quantize=opts.get("quantize"))  # fmt: skip
         return [
@@ -108,7 +110,7 @@ def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
             f"error {st['error']:.4g} deg (the kept keys resampled at every frame); "
             f"{st['translation_channels']} translation channel(s) keep every frame"
         ]
-    anims = gltf.load_animations(src)
+    anims = gltf.load_animations(src, allow_outside_paths=opts.get("allow_outside_paths", False))
     if not anims:
         raise CliError(f"{src}: the file has no animations")
     before = after = reduced = 0
@@ -126,17 +128,18 @@ def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
                 channels.append(ch)
                 continue
             t = np.asarray(ch.times, dtype=np.float64)
-            v = np.asarray(ch.values, dtype=np.float64)
-            idx = qb.reduce_keys(ch.times, ch.values, tol, degrees=True)
-            back = qb.sample(t[idx], v[idx], t)
-            error = max(error, _max_angle_deg(back, qb.normalize(v)))
+            idx, err = _reduced(t, ch.values, tol, opts.get("quantize"))
+            error = max(error, err)
             before += len(t)
             after += len(idx)
             reduced += 1
             channels.append(gltf.Channel(ch.node, ch.node_name, ch.path, "LINEAR",
                                          ch.times[idx], ch.values[idx]))  # fmt: skip
         out.append(gltf.Animation(anim.name, channels))
-    gltf.save_animations(src, dst, out, quantize=opts.get("quantize"))
+    gltf.save_animations(
+        src, dst, out, quantize=opts.get("quantize"),
+        allow_outside_paths=opts.get("allow_outside_paths", False),
+    )  # fmt: skip
     left = ", ".join(f"{v} {k}" for k, v in kept.items())
     return [
         f"{src} -> {dst}: rotation keys {_fmt_int(before)} -> {_fmt_int(after)}"

@@ -13,8 +13,9 @@ from quatbatch.cli._common import (
     _fmt_num,
     _kind,
     _max_angle_deg,
-    _uniform_frames,
+    _reduced,
 )
+from quatbatch.tracks import frame_count
 
 #: Largest frame rate picked from the keys of a glTF file for a BVH (``--fps`` overrides).
 _MAX_AUTO_FPS = 240.0
@@ -23,13 +24,20 @@ _MAX_AUTO_FPS = 240.0
 # --------------------------------------------------------------------------- BVH <-> glTF
 
 
-def _motion_to_scene(motion: Any, name: str, *, scale: float = 1.0, tolerance: float | None = None):
+def _motion_to_scene(
+    motion: Any,
+    name: str,
+    *,
+    scale: float = 1.0,
+    tolerance: float | None = None,
+    quantize: str | None = None,
+):
     """glTF nodes and one animation for a BVH motion; with ``tolerance``, reduced rotation keys.
 
     Returns (nodes, animation, stats) where stats has the key counts and the
-    measured error of the reduction (degrees).
+    error of the reduction (degrees) measured on the keys as stored
+    (float32, or ``quantize``).
     """
-    import quatbatch as qb
     from quatbatch.io import gltf
 
     nj = motion.n_joints
@@ -52,9 +60,8 @@ def _motion_to_scene(motion: Any, name: str, *, scale: float = 1.0, tolerance: f
         rot = rotations[:, j]
         keep = slice(None)
         if tolerance is not None and motion.n_frames > 1:
-            keep = qb.reduce_keys(times, rot, tolerance, degrees=True)
-            back = qb.sample(times[keep], rot[keep], times)
-            error = max(error, _max_angle_deg(back, rot))
+            keep, err = _reduced(times, rot, tolerance, quantize)
+            error = max(error, err)
         before += motion.n_frames
         after += len(times[keep])
         channels.append(
@@ -147,8 +154,10 @@ def _gltf_to_motion(src: Path, opts: dict, notes: list[str]):
     import quatbatch as qb
     from quatbatch.io import bvh, gltf
 
-    index, anim = _pick_animation(gltf.load_animations(src), opts.get("animation"), src)
-    nodes = gltf.load_nodes(src)
+    outside = bool(opts.get("allow_outside_paths"))
+    index, anim = _pick_animation(gltf.load_animations(src, allow_outside_paths=outside),
+                                  opts.get("animation"), src)  # fmt: skip
+    nodes = gltf.load_nodes(src, allow_outside_paths=outside)
     by_node: dict[int, dict[str, Any]] = {}
     for ch in anim.channels:
         by_node.setdefault(ch.node, {})[ch.path] = ch
@@ -199,7 +208,7 @@ def _gltf_to_motion(src: Path, opts: dict, notes: list[str]):
     fps = opts.get("fps") or _fps_from_keys(used)
     t0 = min(float(ch.times[0]) for ch in used)
     t1 = max(float(ch.times[-1]) for ch in used)
-    times = _uniform_frames(t0, t1, fps)
+    times = t0 + np.arange(frame_count(t1 - t0, fps, cover=True)) / fps
     first = np.asarray(used[0].times)
     if not opts.get("fps") and all(np.array_equal(ch.times, first) for ch in used):
         if first.shape == times.shape:  # evenly spaced shared keys: sample exactly at them
@@ -290,6 +299,7 @@ def _convert(src: Path, dst: Path, opts: dict) -> list[str]:
 
     a, b = _kind(src), _kind(dst)
     order = opts.get("order")
+    outside = bool(opts.get("allow_outside_paths"))
     if a == "bvh" and b == "gltf":
         m = bvh.load(src)
         nodes, anim, st = _motion_to_scene(m, src.stem, scale=opts.get("scale") or 1.0)
@@ -312,15 +322,25 @@ def _convert(src: Path, dst: Path, opts: dict) -> list[str]:
             f"t = {info['start']:.4g} s, rotation order {motion.orders[0]}"
         ] + [f"  note: {n}" for n in notes]
     if a == "bvh" and b == "bvh":
-        if order is None:
-            raise CliError(f"{src} -> {dst}: BVH to BVH changes the rotation order: give --order")
         m = bvh.load(src)
         bvh.save(dst, m, order=order)
         back = bvh.load(dst)
         err = _max_angle_deg(back.rotations, m.rotations) if m.n_frames else 0.0
         olds = ", ".join(sorted(set(m.orders)))
+        change = f"rotation order {olds} -> {order}" if order else f"rotation orders {olds} kept"
         return [
-            f"{src} -> {dst}: rotation order {olds} -> {order}, {m.n_joints} joints x "
+            f"{src} -> {dst}: {change}, {m.n_joints} joints x "
             f"{_fmt_int(m.n_frames)} frames; max rotation change {err:.2g} deg"
         ]
-    raise CliError(f"{src} -> {dst}: glTF to glTF is not a conversion (use resample or reduce)")
+    anims = gltf.load_animations(src, allow_outside_paths=outside)
+    gltf.save_animations(src, dst, anims, quantize=opts.get("quantize"),
+                         allow_outside_paths=outside)  # fmt: skip
+    n_ch = sum(len(x.channels) for x in anims)
+    return [
+        f"{src} -> {dst}: {_container(src)} -> {_container(dst)}, {len(anims)} animation(s), "
+        f"{n_ch} channels" + (f", rotations as {opts['quantize']}" if opts.get("quantize") else "")
+    ]
+
+
+def _container(path: Path) -> str:
+    return "GLB" if path.suffix.lower() == ".glb" else "glTF (JSON)"

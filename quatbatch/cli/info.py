@@ -12,7 +12,7 @@ from quatbatch.cli._common import _fmt_int, _fmt_num, _fmt_seconds, _kind, _tabl
 def _info(src: Path, opts: dict) -> list[str]:
     if _kind(src) == "bvh":
         return _info_bvh(src)
-    return _info_gltf(src)
+    return _info_gltf(src, bool(opts.get("allow_outside_paths")))
 
 
 def _info_bvh(src: Path) -> list[str]:
@@ -39,11 +39,11 @@ def _info_bvh(src: Path) -> list[str]:
     return lines + _table(["#", "joint", "parent", "channels", "order", "channel list"], rows)
 
 
-def _info_gltf(src: Path) -> list[str]:
+def _info_gltf(src: Path, outside: bool = False) -> list[str]:
     from quatbatch.io import gltf
 
-    anims = gltf.load_animations(src)
-    nodes = gltf.load_nodes(src)
+    anims = gltf.load_animations(src, allow_outside_paths=outside)
+    nodes = gltf.load_nodes(src, allow_outside_paths=outside)
     kind = "GLB (binary glTF)" if src.read_bytes()[:4] == b"glTF" else "glTF (JSON)"
     n_ch = sum(len(a.channels) for a in anims)
     lines = [f"{src}: {kind}, {len(nodes)} nodes, {len(anims)} animation(s), {n_ch} channels"]

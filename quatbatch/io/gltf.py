@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import tracks as _tracks
 from ..convert import from_matrix, from_xyzw, to_xyzw
+from ..storage import check_quantize, decode_normalized, encode_normalized
 from ._atomic import atomic_write
 
 __all__ = [
@@ -78,7 +79,8 @@ _OUTPUT_COMPONENTS = {
     "translation": (_FLOAT,),
     "scale": (_FLOAT,),
 }
-_QUANTIZE = {"int16": (_SHORT, 32767.0), "int8": (_BYTE, 127.0)}
+#: glTF componentType of each normalized-integer storage (``quatbatch.storage``).
+_QUANTIZED_TYPE = {"int16": _SHORT, "int8": _BYTE}
 _GLB_MAGIC, _CHUNK_JSON, _CHUNK_BIN = b"glTF", 0x4E4F534A, 0x004E4942
 #: A bufferView-less accessor is all zeros (plus sparse values): refuse absurd sizes.
 _MAX_ZERO_FILL_BYTES = 1 << 30
@@ -263,8 +265,9 @@ def _real_array(x, what):
 class _Document:
     """A parsed glTF file: the JSON dict, the GLB chunks, lazily loaded buffers."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, allow_outside_paths: bool = False):
         self.path = path
+        self.allow_outside_paths = bool(allow_outside_paths)
         data = path.read_bytes()
         self.is_glb = data[:4] == _GLB_MAGIC
         self.bin_chunk: bytes | None = None
@@ -289,6 +292,7 @@ class _Document:
         """An in-memory document (for writing a new file): a GLB iff `path` ends in .glb."""
         self = cls.__new__(cls)
         self.path = path
+        self.allow_outside_paths = False
         self.is_glb = path.suffix.lower() == ".glb"
         self.bin_chunk = bin_chunk if self.is_glb else None
         self.extra_chunks = []
@@ -368,6 +372,26 @@ class _Document:
 
     # -- binary data
 
+    def resolve_uri(self, uri: str, where: str) -> Path | None:
+        """The file a relative URI names (None for a scheme or an absolute path).
+
+        A URI that leads outside the folder of the file (``../x.bin``, or a
+        link out of it) is refused unless the document allows outside paths: a
+        batch tool run on other people's files must not read elsewhere.
+        """
+        parts = urllib.parse.urlsplit(uri)
+        if parts.scheme or parts.netloc or uri.startswith("/"):
+            return None
+        file = self.path.parent / urllib.parse.unquote(parts.path)
+        if not self.allow_outside_paths:
+            folder = self.path.parent.resolve()
+            if not file.resolve().is_relative_to(folder):
+                raise self.error(
+                    f"{where}: uri {_short(uri)} leads outside the file's folder; refused "
+                    "(allow_outside_paths=True or --allow-outside-paths for trusted files)"
+                )
+        return file
+
     def buffer(self, index: int, where: str) -> memoryview:
         if index in self._buffers:
             return self._buffers[index]
@@ -388,7 +412,7 @@ class _Document:
             except (binascii.Error, ValueError) as exc:
                 raise self.error(f"{here}: bad base64 data URI ({exc})") from None
         else:
-            file = _resolve_uri(uri, self.path)
+            file = self.resolve_uri(uri, here)
             if file is None:
                 raise self.error(
                     f"{here}: cannot read buffer URI {_short(uri)} (not a relative path)"
@@ -448,10 +472,7 @@ class _Document:
         if ctype == _FLOAT:
             return acc, raw.astype(np.float32, copy=False)
         scale, signed = _NORMALIZED[ctype]
-        out = raw.astype(np.float64) / scale
-        if signed:
-            np.maximum(out, -1.0, out=out)
-        return acc, out.astype(np.float32)
+        return acc, decode_normalized(raw, scale, signed=signed)
 
     def _view(self, view_index: int, where: str) -> tuple[memoryview, int | None]:
         bv = self.item("bufferViews", view_index, where)
@@ -544,14 +565,6 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _resolve_uri(uri: str, gltf_path: Path) -> Path | None:
-    """The file a relative URI names, or None for a URI with a scheme or an absolute path."""
-    parts = urllib.parse.urlsplit(uri)
-    if parts.scheme or parts.netloc or uri.startswith("/"):
-        return None
-    return gltf_path.parent / urllib.parse.unquote(parts.path)
-
-
 def _read_channel(doc: _Document, anim: dict, a: int, c: int) -> Channel | None:
     where = f"animations[{a}].channels[{c}]"
     ch = doc.typed(anim, "channels", "list", f"animations[{a}]", _REQUIRED)[c]
@@ -638,7 +651,9 @@ def _morph_target_count(doc: _Document, node_obj: dict) -> int | None:
     return None
 
 
-def load_animations(path: str | os.PathLike) -> list[Animation]:
+def load_animations(
+    path: str | os.PathLike, *, allow_outside_paths: bool = False
+) -> list[Animation]:
     """Read every animation of a glTF 2.0 file.
 
     Parameters
@@ -646,6 +661,10 @@ def load_animations(path: str | os.PathLike) -> list[Animation]:
     path : str or path-like
         A ``.gltf`` (buffers in ``.bin`` files beside it or in base64 ``data:``
         URIs) or a ``.glb`` (recognized by its magic bytes).
+    allow_outside_paths : bool, default False
+        Read buffer URIs that lead outside the file's folder (``../x.bin``);
+        by default they are a ValueError, so that a batch run on files from
+        others never reads elsewhere on the machine.
 
     Returns
     -------
@@ -670,7 +689,7 @@ def load_animations(path: str | os.PathLike) -> list[Animation]:
     --------
     See :func:`save_animations`.
     """
-    doc = _Document(Path(path))
+    doc = _Document(Path(path), allow_outside_paths)
     result = []
     for a, anim in enumerate(doc.array("animations")):
         if not isinstance(anim, dict):
@@ -720,15 +739,6 @@ class _Blob:
         return b"".join(self.parts)
 
 
-def _quantize(x: np.ndarray, scale: float, dtype: str, where: str) -> np.ndarray:
-    if not np.all(np.abs(x) <= 1.0):
-        raise ValueError(
-            f"{where}: rotation values must lie in [-1, 1] to be quantized "
-            "(cubic-spline tangents often do not); save them as float."
-        )
-    return np.round(x.astype(np.float64) * scale).astype(dtype)
-
-
 def _encode_channel(
     ch: Channel, where: str, quantize: str | None, blob: _Blob, view: int, first_accessor: int, pg
 ) -> tuple[list[dict], dict]:
@@ -747,8 +757,8 @@ def _encode_channel(
     normalized = False
     ctype = pg.FLOAT
     if quantize is not None and ch.path == "rotation":
-        ctype, scale = _QUANTIZE[quantize]
-        out = _quantize(out, scale, "<i2" if ctype == _SHORT else "i1", where)
+        ctype = _QUANTIZED_TYPE[quantize]
+        out = encode_normalized(out, quantize, f"{where}: rotation values")  # type: ignore[arg-type]
         normalized = True
     else:
         out = out.astype("<f4")
@@ -787,41 +797,54 @@ def save_animations(
     animations: Sequence[Animation],
     *,
     quantize: Literal["int16", "int8"] | None = None,
+    allow_outside_paths: bool = False,
 ) -> None:
     """Write `dst` as a copy of `src` whose animations are `animations`.
 
     Every property of `src` other than ``animations`` keeps its value; the new
-    key data is appended: for a ``.glb``, as one new bufferView at the end of
-    its BIN chunk (``buffers[0].byteLength`` grows); for a ``.gltf`` (or a
-    ``.glb`` without a BIN chunk), as one new buffer stored as a base64
-    ``data:`` URI, so that `dst` is a single file written in one step and
-    `src`'s ``.bin`` files are never touched. The accessors of the old
-    animations stay in the file, unreferenced. Input (time) accessors get the
-    ``min``/``max`` the spec requires. If `dst` is in another folder than
-    `src`, the buffer and image files that `src` names by relative URI are
-    copied beside `dst` (an existing different file there is an error).
-    `dst` is written to a temporary name, then moved into place.
+    key data is appended. The container follows `dst`'s suffix:
+
+    - ``.glb`` from a ``.glb``: one new bufferView at the end of its BIN chunk
+      (``buffers[0].byteLength`` grows).
+    - ``.gltf`` from a ``.gltf``: one new buffer stored as a base64 ``data:``
+      URI, so that `dst` is a single file and `src`'s ``.bin`` files are never
+      touched.
+    - ``.glb`` from a ``.gltf``: every buffer (external ``.bin`` files and
+      ``data:`` URIs) is merged into the one BIN chunk (bufferView offsets
+      moved accordingly) and every image with a URI is embedded as a
+      bufferView with its ``mimeType``.
+    - ``.gltf`` from a ``.glb``: the BIN chunk, with the new keys appended, is
+      written as ``<dst stem>.bin`` beside `dst`, and every image held in a
+      bufferView as ``<dst stem>_image<i>.<ext>`` (its bytes stay in the
+      ``.bin`` too, unreferenced). Both are replaced if they exist.
+
+    The accessors of the old animations stay in the file, unreferenced. Input
+    (time) accessors get the ``min``/``max`` the spec requires. If `dst` is in
+    another folder than `src`, the buffer and image files that `src` names by
+    relative URI are copied beside `dst` (an existing different file there is
+    an error). Every file is written to a temporary name, then moved into
+    place, `dst` last.
 
     Parameters
     ----------
     src, dst : str or path-like
-        The file to copy and the file to write (same container: ``.glb`` iff
-        `src` is a GLB); `dst` must not be `src`.
+        The file to copy and the file to write; `dst` must not be `src`.
     animations : sequence of Animation
         Each needs at least one channel; channel nodes must exist in `src`.
     quantize : {"int16", "int8"} or None
         Store rotations as normalized integers (``c = round(f * 32767)`` or
         ``round(f * 127)``; all components, tangents included, must lie in
-        [-1, 1]). Other paths stay float. The core glTF 2.0 spec allows these
-        types for rotation outputs; ``KHR_mesh_quantization`` is declared in
-        ``extensionsUsed`` (not ``extensionsRequired``, so no viewer refuses the
-        file) for tools that look for it before accepting quantized data.
+        [-1, 1]). Other paths stay float. Core glTF 2.0 allows these types for
+        rotation outputs of animation samplers, so no extension is declared.
+    allow_outside_paths : bool, default False
+        Read buffer and image URIs of `src` that lead outside its folder
+        (``../shared/x.bin``); by default they are refused.
 
     Raises
     ------
     ValueError
-        For a malformed `src`, an invalid channel, a bad `quantize`, or `dst`
-        equal to `src`.
+        For a malformed `src`, an invalid channel, a bad `quantize`, a URI
+        outside `src`'s folder, or `dst` equal to `src`.
 
     Examples
     --------
@@ -833,8 +856,8 @@ def save_animations(
     >>> _ = src.write_text(json.dumps({"asset": {"version": "2.0"}, "nodes": [{"name": "box"}]}))
     >>> q = qb.from_axis_angle([0.0, 0.0, 1.0], [0.0, np.pi / 2])   # (w, x, y, z)
     >>> spin = Channel(0, "box", "rotation", "LINEAR", np.array([0.0, 1.0]), q)
-    >>> save_animations(src, folder / "spin.gltf", [Animation("spin", [spin])])
-    >>> [anim] = load_animations(folder / "spin.gltf")
+    >>> save_animations(src, folder / "spin.glb", [Animation("spin", [spin])])
+    >>> [anim] = load_animations(folder / "spin.glb")
     >>> anim.name, anim.channels[0].node_name, anim.channels[0].values.dtype
     ('spin', 'box', dtype('float32'))
     >>> np.round(anim.channels[0].values, 4)
@@ -842,33 +865,27 @@ def save_animations(
            [0.7071, 0.    , 0.    , 0.7071]], dtype=float32)
     """
     pg = _pygltflib()
-    if quantize is not None and quantize not in _QUANTIZE:
-        raise ValueError(f"`quantize` must be None, 'int16' or 'int8', got {quantize!r}.")
+    check_quantize(quantize)
     src_path, dst_path = Path(src), Path(dst)
-    doc = _Document(src_path)
+    doc = _Document(src_path, allow_outside_paths)
     if dst_path.resolve() == src_path.resolve():
         raise ValueError(f"`dst` must differ from `src` ({src_path}): src is never modified.")
-    if (dst_path.suffix.lower() == ".glb") != doc.is_glb:
-        kind = "a GLB" if doc.is_glb else "a .gltf (JSON)"
-        raise ValueError(f"`dst` ({dst_path}) must be {kind} file like `src` ({src_path}).")
     _write_document(doc, dst_path, animations, quantize, pg)
 
 
-_QUANTIZATION_EXT = "KHR_mesh_quantization"
+def _with_animations(
+    doc: _Document, animations: Sequence[Animation], quantize: str | None, pg
+) -> tuple[dict, bytes]:
+    """`doc`'s JSON with `animations` in place of its own, and the new key bytes.
 
-
-def _write_document(
-    doc: _Document, dst_path: Path, animations: Sequence[Animation], quantize: str | None, pg
-) -> None:
-    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically."""
-    src_path = doc.path
+    The new accessors refer to one new bufferView, index ``len(bufferViews)``,
+    which the container writer appends (where its bytes go depends on it).
+    """
     new = dict(doc.json)
     accessors = list(doc.array("accessors"))
-    views = list(doc.array("bufferViews"))
-    buffers = list(doc.array("buffers"))
     nodes = doc.array("nodes")
     blob = _Blob()
-    view = len(views)
+    view = len(doc.array("bufferViews"))
     anims = []
     for a, anim in enumerate(animations):
         if not isinstance(anim, Animation):
@@ -880,7 +897,7 @@ def _write_document(
             where = f"`animations[{a}].channels[{c}]`"
             if not _is_int(ch.node) or not 0 <= ch.node < len(nodes):
                 raise ValueError(
-                    f"{where}: node {ch.node!r} is not in {src_path} ({len(nodes)} nodes)."
+                    f"{where}: node {ch.node!r} is not in {doc.path} ({len(nodes)} nodes)."
                 )
             accs, sampler = _encode_channel(ch, where, quantize, blob, view, len(accessors), pg)
             accessors += accs
@@ -895,43 +912,296 @@ def _write_document(
         new["animations"] = anims
     else:
         new.pop("animations", None)
-    if quantize is not None and any(ch.path == "rotation" for a in animations for ch in a.channels):
-        # Declared in extensionsUsed (never extensionsRequired): the core spec already allows
-        # normalized-integer rotation outputs, but tools that predate that reading of the spec
-        # look for this extension before accepting quantized data.
-        used = list(new.get("extensionsUsed", []))
-        if _QUANTIZATION_EXT not in used:
-            new["extensionsUsed"] = [*used, _QUANTIZATION_EXT]
-    bin_chunk = doc.bin_chunk
     if blob.size:
-        data = blob.bytes()
-        glb_bin = (
-            doc.is_glb
-            and bin_chunk is not None
-            and buffers
-            and isinstance(buffers[0], dict)
-            and "uri" not in buffers[0]
-        )
-        if glb_bin:
-            start = len(bin_chunk) + (-len(bin_chunk) % 4)
-            bin_chunk = bin_chunk + b"\0" * (start - len(bin_chunk)) + data
-            buffers[0] = {**buffers[0], "byteLength": len(bin_chunk)}
-            target_buffer = 0
-        else:
-            start = 0
-            uri = pg.DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
-            buffers.append(_as_dict(pg.Buffer(byteLength=len(data), uri=uri)))
-            target_buffer = len(buffers) - 1
-        views.append(
-            _as_dict(pg.BufferView(buffer=target_buffer, byteOffset=start, byteLength=len(data)))
-        )
-        new["accessors"], new["bufferViews"], new["buffers"] = accessors, views, buffers
-    _copy_resources(doc, dst_path)
-    if doc.is_glb:
-        payload = _glb_bytes(new, bin_chunk, doc.extra_chunks)
+        new["accessors"] = accessors
+    return new, blob.bytes()
+
+
+def _write_document(
+    doc: _Document, dst_path: Path, animations: Sequence[Animation], quantize: str | None, pg
+) -> None:
+    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically.
+
+    Resource files are written first and `dst_path` last, so a failure never
+    leaves a `dst_path` that refers to missing files.
+    """
+    new, data = _with_animations(doc, animations, quantize, pg)
+    to_glb = dst_path.suffix.lower() == ".glb"
+    files: dict[Path, bytes] = {}
+    if to_glb and doc.is_glb:
+        payload = _glb_bytes(*_appended_to_bin(doc, new, data), doc.extra_chunks)
+    elif to_glb:
+        payload = _glb_bytes(*_embedded(doc, new, data), [])
+    elif doc.is_glb:
+        new = _externalized(doc, new, data, dst_path, files)
+        payload = _json_bytes(new)
     else:
-        payload = json.dumps(new, indent=2, ensure_ascii=False).encode("utf-8")
+        payload = _json_bytes(_as_data_uri(new, data, pg))
+    copies = _resource_copies(doc, dst_path)
+    for target in files.keys() & copies.keys():
+        raise ValueError(f"{target} would hold two different files; choose another `dst` name.")
+    for target, content in {**copies, **files}.items():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(target, content)
     atomic_write(dst_path, payload)
+
+
+def _json_bytes(doc: dict) -> bytes:
+    return json.dumps(doc, indent=2, ensure_ascii=False).encode("utf-8")
+
+
+def _new_view(new: dict, buffer: int, offset: int, length: int) -> None:
+    new["bufferViews"] = [
+        *new.get("bufferViews", []),
+        {"buffer": buffer, "byteOffset": offset, "byteLength": length},
+    ]
+
+
+def _as_data_uri(new: dict, data: bytes, pg) -> dict:
+    """``.gltf`` to ``.gltf``: the new bytes in one more buffer, a base64 data URI."""
+    if data:
+        uri = pg.DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
+        new["buffers"] = [*new.get("buffers", []), {"byteLength": len(data), "uri": uri}]
+        _new_view(new, len(new["buffers"]) - 1, 0, len(data))
+    return new
+
+
+def _bin_is_buffer0(doc: _Document) -> bool:
+    buffers = doc.array("buffers")
+    return (
+        doc.bin_chunk is not None
+        and bool(buffers)
+        and isinstance(buffers[0], dict)
+        and "uri" not in buffers[0]
+    )
+
+
+def _appended_to_bin(doc: _Document, new: dict, data: bytes) -> tuple[dict, bytes | None]:
+    """``.glb`` to ``.glb``: the new bytes at the end of the BIN chunk (or a data URI)."""
+    bin_chunk = doc.bin_chunk
+    if not data:
+        return new, bin_chunk
+    if bin_chunk is None or not _bin_is_buffer0(doc):
+        return _as_data_uri(new, data, _pygltflib()), bin_chunk
+    start = len(bin_chunk) + (-len(bin_chunk) % 4)
+    bin_chunk = bin_chunk + b"\0" * (start - len(bin_chunk)) + data
+    buffers = list(new["buffers"])
+    buffers[0] = {**buffers[0], "byteLength": len(bin_chunk)}
+    new["buffers"] = buffers
+    _new_view(new, 0, start, len(data))
+    return new, bin_chunk
+
+
+#: Image types by their first bytes (glTF core: PNG, JPEG; extensions: WebP, KTX2).
+_IMAGE_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "image/png", ".png"),
+    (b"\xff\xd8\xff", "image/jpeg", ".jpg"),
+    (b"\xabKTX 20\xbb", "image/ktx2", ".ktx2"),
+)
+
+
+def _image_type(data: bytes) -> tuple[str, str] | None:
+    """(mimeType, file suffix) of image bytes, or None when unknown."""
+    for magic, mime, suffix in _IMAGE_MAGIC:
+        if data.startswith(magic):
+            return mime, suffix
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        return "image/webp", ".webp"
+    return None
+
+
+def _embedded(doc: _Document, new: dict, data: bytes) -> tuple[dict, bytes | None]:
+    """``.gltf`` to ``.glb``: every buffer, image and the new bytes in one BIN chunk."""
+    parts: list[bytes] = []
+    size = 0
+
+    def put(chunk: bytes) -> int:
+        nonlocal size
+        pad = -size % 8  # 8: aligned for every component type and for the GLB chunk
+        parts.append(b"\0" * pad)
+        start = size + pad
+        parts.append(chunk)
+        size = start + len(chunk)
+        return start
+
+    buffers = doc.array("buffers")
+    base = [put(bytes(doc.buffer(i, f"buffers[{i}]"))) for i in range(len(buffers))]
+    views = []
+    for v, view in enumerate(doc.array("bufferViews")):
+        where = f"bufferViews[{v}]"
+        if not isinstance(view, dict):
+            raise doc.error(f"{where} must be an object")
+        b = doc.typed(view, "buffer", "int>=0", where, _REQUIRED)
+        doc.item("buffers", b, where)
+        offset = base[b] + doc.typed(view, "byteOffset", "int>=0", where, 0)
+        views.append({**view, "buffer": 0, "byteOffset": offset})
+    new["bufferViews"] = views
+    if data:
+        _new_view(new, 0, put(data), len(data))
+    images = []
+    for i, image in enumerate(doc.array("images")):
+        uri = image.get("uri") if isinstance(image, dict) else None
+        content = _image_bytes(doc, uri, f"images[{i}]") if isinstance(uri, str) else None
+        kind = _image_type(content) if content is not None else None
+        if content is None or kind is None:
+            images.append(image)  # no readable image of a known type: its URI is kept
+            continue
+        _new_view(new, 0, put(content), len(content))
+        rest = {k: v for k, v in image.items() if k != "uri"}
+        images.append({**rest, "bufferView": len(new["bufferViews"]) - 1, "mimeType": kind[0]})
+    if images:
+        new["images"] = images
+    if not size:
+        new.pop("buffers", None)
+        return new, None
+    new["buffers"] = [{"byteLength": size}]
+    return new, b"".join(parts)
+
+
+def _image_bytes(doc: _Document, uri: str, where: str) -> bytes | None:
+    """The bytes an image URI names (data URI or relative file), None if not readable."""
+    if uri.startswith("data:"):
+        head, sep, payload = uri.partition(",")
+        if not sep or not head.endswith(";base64"):
+            return None
+        try:
+            return base64.b64decode(payload, validate=True)
+        except (binascii.Error, ValueError):
+            return None
+    file = doc.resolve_uri(uri, where)
+    if file is None or not file.is_file():
+        return None
+    return file.read_bytes()
+
+
+def _externalized(
+    doc: _Document, new: dict, data: bytes, dst: Path, files: dict[Path, bytes]
+) -> dict:
+    """``.glb`` to ``.gltf``: embedded images as files, the BIN chunk (and new bytes) as a .bin.
+
+    An image's bytes leave the ``.bin`` when nothing else refers to its
+    bufferView; the later bufferViews of that buffer move down by a multiple of
+    8 bytes, so every accessor keeps its alignment.
+    """
+    bin_chunk = doc.bin_chunk if _bin_is_buffer0(doc) else None
+    images = list(doc.array("images"))
+    cuts: list[tuple[int, int]] = []  # (start, length) cut from the BIN chunk
+    dropped: set[int] = set()
+    for i, image in enumerate(images):
+        if not isinstance(image, dict) or "bufferView" not in image or "uri" in image:
+            continue
+        v = image["bufferView"]
+        content = _view_bytes(doc, v, f"images[{i}]")
+        kind = _image_type(content)
+        name = f"{dst.stem}_image{i}{kind[1] if kind else '.bin'}"
+        files[dst.with_name(name)] = content
+        images[i] = {**{k: x for k, x in image.items() if k != "bufferView"}, "uri": name}
+        if bin_chunk is not None and new["bufferViews"][v].get("buffer") == 0:
+            dropped.add(v)
+    if images:
+        new["images"] = images
+    if dropped:
+        bin_chunk = _without_views(new, bin_chunk, dropped, cuts)
+    if bin_chunk is not None or data:
+        if bin_chunk is None:
+            new["buffers"] = [*new.get("buffers", []), {"byteLength": 0}]
+            target, content = len(new["buffers"]) - 1, b""
+        else:
+            target, content = 0, bin_chunk
+        if data:
+            start = len(content) + (-len(content) % 4)
+            content = content + b"\0" * (start - len(content)) + data
+            _new_view(new, target, start, len(data))
+        bin_name = dst.with_suffix(".bin").name
+        buffers = list(new["buffers"])
+        buffers[target] = {**buffers[target], "uri": bin_name, "byteLength": len(content)}
+        new["buffers"] = buffers
+        files[dst.with_name(bin_name)] = content
+    return new
+
+
+def _view_refs(obj: Any, counts: dict[int, int]) -> None:
+    """Count every ``bufferView`` reference in a JSON tree (extensions included)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if k == "bufferView" and _is_int(v):
+                counts[v] = counts.get(v, 0) + 1
+            else:
+                _view_refs(v, counts)
+    elif isinstance(obj, list):
+        for v in obj:
+            _view_refs(v, counts)
+
+
+def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> bytes:
+    """`bin_chunk` without `views` (bufferViews of buffer 0 that only an image used).
+
+    A view is removed when nothing else refers to it (references are found
+    anywhere in the JSON, extensions included, and renumbered there); its bytes
+    are cut when no other bufferView overlaps them, in a whole multiple of 8
+    bytes, and the later bufferViews move down by as much, so every accessor
+    keeps its alignment.
+    """
+    counts: dict[int, int] = {}
+    _view_refs(new, counts)
+    table = new["bufferViews"]
+    spans = [
+        (v.get("byteOffset", 0), v.get("byteOffset", 0) + v.get("byteLength", 0))
+        if v.get("buffer") == 0
+        else None
+        for v in table
+    ]
+    gone = {v for v in views if not counts.get(v)}
+    for v in sorted(gone, key=lambda v: spans[v][0]):  # type: ignore[index]
+        start, end = spans[v]  # type: ignore[misc]
+        others = [s for u, s in enumerate(spans) if s is not None and u not in gone]
+        length = -(-(end - start) // 8) * 8
+        if any(s[0] < start + length and s[1] > start for s in others):
+            length = (end - start) // 8 * 8
+        if length and not any(s[0] < start + length and s[1] > start for s in others):
+            cuts.append((start, length))
+    out, pos = [], 0
+    for start, length in sorted(cuts):
+        out.append(bin_chunk[pos:start])
+        pos = start + length
+    out.append(bin_chunk[pos:])
+    number, kept = {}, []
+    for u, view in enumerate(table):
+        if u in gone:
+            continue
+        number[u] = len(kept)
+        if spans[u] is not None:
+            shift = sum(n for start, n in cuts if start + n <= spans[u][0])  # type: ignore[index]
+            view = {**view, "byteOffset": spans[u][0] - shift}  # type: ignore[index]
+        kept.append(view)
+    number[len(table)] = len(kept)  # the view of the new keys, appended next
+    new.update(_renumbered({k: v for k, v in new.items() if k != "bufferViews"}, number))
+    new["bufferViews"] = kept
+    return b"".join(out)
+
+
+def _renumbered(obj: Any, number: dict[int, int]) -> Any:
+    """A copy of a JSON tree with every ``bufferView`` reference mapped through `number`."""
+    if isinstance(obj, dict):
+        return {
+            k: number.get(v, v) if k == "bufferView" and _is_int(v) else _renumbered(v, number)
+            for k, v in obj.items()
+        }
+    if isinstance(obj, list):
+        return [_renumbered(v, number) for v in obj]
+    return obj
+
+
+def _view_bytes(doc: _Document, index: Any, where: str) -> bytes:
+    """The bytes of bufferView `index`, checked against its buffer."""
+    view = doc.item("bufferViews", index, where)
+    here = f"bufferViews[{index}]"
+    data = doc.buffer(doc.typed(view, "buffer", "int>=0", here, _REQUIRED), here)
+    offset = doc.typed(view, "byteOffset", "int>=0", here, 0)
+    length = doc.typed(view, "byteLength", "int>=1", here, _REQUIRED)
+    if offset + length > len(data):
+        raise doc.error(f"{here} runs past the end of its buffer ({len(data)} bytes)")
+    return bytes(data[offset : offset + length])
 
 
 def _glb_bytes(doc: dict, bin_chunk: bytes | None, extra: list[tuple[int, bytes]]) -> bytes:
@@ -944,17 +1214,21 @@ def _glb_bytes(doc: dict, bin_chunk: bytes | None, extra: list[tuple[int, bytes]
     return struct.pack("<4sII", _GLB_MAGIC, 2, 12 + len(body)) + body
 
 
-def _copy_resources(doc: _Document, dst: Path) -> None:
-    """Copy the files `doc` names by relative URI next to `dst`, when `dst` is elsewhere."""
+def _resource_copies(doc: _Document, dst: Path) -> dict[Path, bytes]:
+    """The files `doc` names by relative URI, to copy beside `dst` when `dst` is elsewhere.
+
+    A GLB written from a ``.gltf`` embeds them instead (nothing to copy).
+    """
     src_dir, dst_dir = doc.path.parent.resolve(), dst.parent.resolve()
-    if src_dir == dst_dir:
-        return
+    if src_dir == dst_dir or (dst.suffix.lower() == ".glb" and not doc.is_glb):
+        return {}
+    out: dict[Path, bytes] = {}
     for key in ("buffers", "images"):
         for i, obj in enumerate(doc.array(key)):
             uri = obj.get("uri") if isinstance(obj, dict) else None
             if not isinstance(uri, str) or uri.startswith("data:"):
                 continue
-            source = _resolve_uri(uri, doc.path)
+            source = doc.resolve_uri(uri, f"{key}[{i}]")
             if source is None or not source.is_file():
                 continue  # absolute or missing in src too: the copy refers to it the same way
             target = (dst_dir / source.relative_to(doc.path.parent)).resolve()
@@ -966,15 +1240,14 @@ def _copy_resources(doc: _Document, dst: Path) -> None:
                     f"folder; save {dst.name} next to {doc.path.name} instead."
                 )
             content = source.read_bytes()
-            if target.exists():
-                if target.read_bytes() != content:
-                    raise ValueError(
-                        f"{target} exists and differs from {source} ({key}[{i}]); "
-                        "refusing to overwrite it."
-                    )
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write(target, content)
+            if not target.exists():
+                out[target] = content
+            elif target.read_bytes() != content:
+                raise ValueError(
+                    f"{target} exists and differs from {source} ({key}[{i}]); "
+                    "refusing to overwrite it."
+                )
+    return out
 
 
 # --------------------------------------------------------------------------- new files
@@ -1036,13 +1309,16 @@ def _decompose(matrix: Any, where: str) -> tuple[np.ndarray, np.ndarray, np.ndar
     return t, from_matrix(u @ vt), s
 
 
-def load_nodes(path: str | os.PathLike) -> list[Node]:
+def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) -> list[Node]:
     """Read the node hierarchy of a glTF 2.0 file: names, parents, rest transforms.
 
     Parameters
     ----------
     path : str or path-like
         A ``.gltf`` or ``.glb`` file.
+    allow_outside_paths : bool, default False
+        As for :func:`load_animations` (nodes need no buffers; the rule holds
+        for the same file wherever it is read).
 
     Returns
     -------
@@ -1065,7 +1341,7 @@ def load_nodes(path: str | os.PathLike) -> list[Node]:
     --------
     See :func:`save_scene`: ``load_nodes`` reads back its nodes.
     """
-    doc = _Document(Path(path))
+    doc = _Document(Path(path), allow_outside_paths)
     items = doc.array("nodes")
     out: list[Node] = []
     for i in range(len(items)):
@@ -1289,8 +1565,7 @@ def save_scene(
     [('shoulder', -1, 0), ('elbow', 0, 1), ('hand', 1, None)]
     """
     pg = _pygltflib()
-    if quantize is not None and quantize not in _QUANTIZE:
-        raise ValueError(f"`quantize` must be None, 'int16' or 'int8', got {quantize!r}.")
+    check_quantize(quantize)
     if isinstance(nodes, (str, bytes)) or not hasattr(nodes, "__iter__"):
         raise TypeError("`nodes` must be a sequence of Node.")
     nodes = list(nodes)

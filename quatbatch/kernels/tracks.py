@@ -317,21 +317,50 @@ def squad_controls(times, offsets, values, keys, cin, cout):
 
 
 @jit
-def _fits(times, values, a, b, tol, scratch):
+def _angle(pw, px, py, pz, qw, qx, qy, qz):
+    """Rotation angle between unit ``p`` and ``q`` on the short arc: ``4 atan2(|p - q|, |p + q|)``.
+
+    Equal to ``2 acos|p.q|`` and accurate at every angle (``q`` is sign-aligned
+    with ``p`` first).
+    """
+    if pw * qw + px * qx + py * qy + pz * qz < 0.0:
+        qw, qx, qy, qz = -qw, -qx, -qy, -qz
+    dw, dx, dy, dz = pw - qw, px - qx, py - qy, pz - qz
+    sw, sx, sy, sz = pw + qw, px + qx, py + qy, pz + qz
+    return 4.0 * atan2(
+        sqrt(dw * dw + dx * dx + dy * dy + dz * dz), sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
+    )
+
+
+@jit
+def _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
     """Whether slerp from key ``a`` to key ``b`` stays within ``tol`` rad of every key between.
 
-    The interpolant is computed exactly as ``sample`` does
-    and rounded to the keys' dtype (through ``scratch``) before the geodesic
-    rotation angle ``4 atan2(|p - q|, |p + q|)`` (= ``2 acos|p.q|``, accurate at
-    every angle; ``p``, ``q`` sign-aligned unit quaternions) is taken.
+    ``keys`` are the key values as a reader decodes them from the file and
+    ``seg_times`` the key times as stored; ``ref`` and ``times`` are the
+    original values and times the error is measured against. The interpolant
+    is computed exactly as ``sample`` does from ``keys`` and rounded to their
+    dtype (through ``scratch``) before the rotation angle to the unit ``ref``
+    key is taken. A new segment (``b > a + 1``) whose own angle is ``limit`` or
+    more never fits: near 180 degrees the direction of slerp is decided by
+    rounding, and a reader computing in float32 may spin the other way.
     NaN never fits.
     """
-    tracks = values.shape[1]
-    for m in range(a + 1, b):
-        u = segment_u(times, a, b, times[m])
+    tracks = keys.shape[1]
+    f = np.float64
+    if b > a + 1:
         for j in range(tracks):
-            aw, ax, ay, az = load(values, a, j)
-            bw, bx, by, bz = load(values, b, j)
+            aw, ax, ay, az = load(keys, a, j)
+            bw, bx, by, bz = load(keys, b, j)
+            aw, ax, ay, az = scalar.unit(aw, ax, ay, az)
+            bw, bx, by, bz = scalar.unit(bw, bx, by, bz)
+            if not _angle(aw, ax, ay, az, bw, bx, by, bz) < limit:
+                return False
+    for m in range(a + 1, b):
+        u = segment_u(seg_times, a, b, times[m])
+        for j in range(tracks):
+            aw, ax, ay, az = load(keys, a, j)
+            bw, bx, by, bz = load(keys, b, j)
             # exactly what sample computes once a and b are neighbours: linear_segments'
             # setup of the segment (in float64), then the evaluation at u
             sa = scalar.slerp_setup(aw, ax, ay, az, bw, bx, by, bz, True)
@@ -342,34 +371,25 @@ def _fits(times, values, a, b, tol, scratch):
             scratch[1] = x
             scratch[2] = y
             scratch[3] = z
-            f = np.float64
             pw, px, py, pz = scalar.unit(f(scratch[0]), f(scratch[1]), f(scratch[2]), f(scratch[3]))
-            qw, qx, qy, qz = load(values, m, j)
+            qw, qx, qy, qz = load(ref, m, j)
             qw, qx, qy, qz = scalar.unit(qw, qx, qy, qz)
-            if pw * qw + px * qx + py * qy + pz * qz < 0.0:
-                qw, qx, qy, qz = -qw, -qx, -qy, -qz
-            dw, dx, dy, dz = pw - qw, px - qx, py - qy, pz - qz
-            sw, sx, sy, sz = pw + qw, px + qx, py + qy, pz + qz
-            angle = 4.0 * atan2(
-                sqrt(dw * dw + dx * dx + dy * dy + dz * dz),
-                sqrt(sw * sw + sx * sx + sy * sy + sz * sz),
-            )
-            if not angle <= tol:
+            if not _angle(pw, px, py, pz, qw, qx, qy, qz) <= tol:
                 return False
     return True
 
 
 @jit
-def reduce_keys(times, values, tol, scratch, keep):
+def reduce_keys(times, seg_times, ref, keys, tol, limit, scratch, keep):
     """Greedy maximal segments: from each kept key, the farthest key that still fits.
 
     The reach from key ``a`` is found by galloping (``a + 2, a + 4, a + 8, ...``)
     until a segment fails, then bisecting between the last fit and the first
     failure, so a segment of length ``L`` costs ``O(L log L)`` interpolations.
-    Every kept segment was checked to fit, so the bound holds even where the
-    error is not monotone in the segment length (the search may then stop short
-    of the true farthest key, never beyond a failing one). Writes the kept
-    indices to ``keep`` and returns how many there are.
+    Every kept segment was checked to fit (:func:`_fits`), so the bound holds
+    even where the error is not monotone in the segment length (the search may
+    then stop short of the true farthest key, never beyond a failing one).
+    Writes the kept indices to ``keep`` and returns how many there are.
     """
     n = times.shape[0]
     keep[0] = 0
@@ -381,7 +401,7 @@ def reduce_keys(times, values, tol, scratch, keep):
         step = 1
         while good < n - 1:
             b = min(a + 2 * step, n - 1)
-            if _fits(times, values, a, b, tol, scratch):
+            if _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
                 good = b
                 step *= 2
             else:
@@ -389,7 +409,7 @@ def reduce_keys(times, values, tol, scratch, keep):
                 break
         while bad - good > 1:
             mid = (good + bad) >> 1
-            if _fits(times, values, a, mid, tol, scratch):
+            if _fits(times, seg_times, ref, keys, a, mid, tol, limit, scratch):
                 good = mid
             else:
                 bad = mid
