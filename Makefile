@@ -5,7 +5,10 @@ PYTHON ?= python3
 DEMO_VENV ?= .venv
 TEST_VENV ?= .venv-test
 
-.PHONY: demo test lint clean clean-cache
+NODE_DIR ?= .node
+GLTF_VALIDATOR ?= gltf-validator@2.0.0-dev.3.10
+
+.PHONY: demo test lint clean clean-cache node-tools
 
 $(DEMO_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEMO_VENV)
@@ -22,7 +25,16 @@ $(TEST_VENV)/.installed: pyproject.toml
 demo: $(DEMO_VENV)/.installed
 	$(DEMO_VENV)/bin/quatbatch demo
 
-test: $(TEST_VENV)/.installed
+# The Khronos glTF-Validator (npm) for the tests that validate what quatbatch writes;
+# without Node/npm those tests skip with the reason.
+$(NODE_DIR)/.installed:
+	@if command -v npm >/dev/null 2>&1; then \
+		npm install --silent --no-audit --no-fund --prefix $(NODE_DIR) $(GLTF_VALIDATOR) && touch $@; \
+	else echo "npm not found: the glTF-Validator tests will skip"; fi
+
+node-tools: $(NODE_DIR)/.installed
+
+test: $(TEST_VENV)/.installed node-tools
 	$(TEST_VENV)/bin/python -m pytest
 
 lint: $(TEST_VENV)/.installed
@@ -34,4 +46,4 @@ clean-cache:
 	find quatbatch -name '*.nbi' -delete -o -name '*.nbc' -delete
 
 clean: clean-cache
-	rm -rf $(DEMO_VENV) $(TEST_VENV) build *.egg-info
+	rm -rf $(DEMO_VENV) $(TEST_VENV) $(NODE_DIR) build *.egg-info

@@ -69,7 +69,7 @@ def encode_normalized(x: ArrayLike, quantize: Quantize, where: str = "`values`")
     Examples
     --------
     >>> encode_normalized([1.0, -0.5, 0.0], "int8")
-    array([ 127,  -64,    0], dtype=int8)
+    array([127, -64,   0], dtype=int8)
     """
     dtype, scale = QUANTIZED[check_quantize(quantize)]
     a = np.asarray(x, dtype=np.float64)

@@ -586,20 +586,41 @@ def reduce_keys(
                     "Expected `times` to stay strictly increasing once rounded to float32 "
                     f"(storage {storage!r})."
                 )
+    # A little under the tolerance, so that a reader computing the same slerp with
+    # other rounding still finds the bound kept: a hair for float64 keys; for float32
+    # keys 8 float32 eps (5e-5 degrees), the rounding of a reader that interpolates
+    # in float64 but not its final float32 result, or in float32 throughout.
+    margin = 8.0 * float(np.finfo(np.float32).eps) if keys.dtype == np.float32 else 0.0
+    budget = tol * (1.0 - 1e-10) - margin
+    if storage is not None:
+        own = float(np.max(_stored_error(vals, keys)))
+        if not own <= max(budget, 0.0) and own > 0.0:
+            raise ValueError(
+                f"Expected `tolerance` to exceed the error of storing the keys as {storage!r} "
+                f"({np.degrees(own):.3g} degrees, plus 8 float32 eps): use a larger tolerance "
+                "or a finer storage."
+            )
     keep = np.empty(n, dtype=np.intp)
-    # A hair under the tolerance, so that a checker computing the same angle
-    # with different rounding still finds the bound kept.
     count = k.reduce_keys(
         key_times,
         seg_times,
         vals.reshape(n, tracks, 4),
         keys.reshape(n, tracks, 4),
-        tol * (1.0 - 1e-10),
+        max(budget, 0.0),
         limit,
         np.empty(4, keys.dtype),
         keep,
     )
     return keep[:count].copy()
+
+
+def _stored_error(values: np.ndarray, stored: np.ndarray) -> np.ndarray:
+    """Rotation angle between each key and its stored version (``4 atan2(|p - q|, |p + q|)``)."""
+    p = values / np.linalg.norm(values, axis=-1, keepdims=True)
+    q = stored.astype(np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(np.sum(p * q, axis=-1, keepdims=True) < 0.0, -q, q)
+    return 4.0 * np.arctan2(np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1))
 
 
 def _angle_argument(value: Any, name: str, degrees: bool) -> float:

@@ -318,7 +318,8 @@ def test_bvh_to_bvh_without_order_keeps_every_joints_order(capsys, tmp_path):
     assert code == 0 and "rotation orders" in out and "kept" in out
     text = (tmp_path / "copy.bvh").read_text()
     channels = [line.split() for line in text.splitlines() if "CHANNELS" in line]
-    assert channels == [line.split() for line in MIXED_ORDERS_BVH.splitlines() if "CHANNELS" in line]
+    source = MIXED_ORDERS_BVH.splitlines()
+    assert channels == [line.split() for line in source if "CHANNELS" in line]
     motion = text.split("Frame Time:")[1].splitlines()[1:]
     written = np.array([[float(x) for x in line.split()] for line in motion if line.strip()])
     source = np.array([[1, 2, 3, 10, 20, 30, -40, 50, 60], [1.5, 2, 3, 11, -21, 31, 41, 52, -63]])
