@@ -335,7 +335,8 @@ def run(args: argparse.Namespace) -> int:
 
     # 4. Keyframe reduction, per joint.
     def reduce() -> list[np.ndarray]:
-        return [qb.reduce_keys(t30, rot30[:, k], TOLERANCE_DEG, degrees=True) for k in range(j)]
+        return [qb.reduce_keys(t30, rot30[:, k], TOLERANCE_DEG, degrees=True, storage="float32")
+                for k in range(j)]  # fmt: skip  (checked on the float32 keys the .glb holds)
 
     first, best, kept = _timed(reduce, 1)
     n_kept = sum(len(k) for k in kept)
