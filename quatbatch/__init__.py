@@ -37,7 +37,8 @@ from .kinematics import (
     integrate_angular_velocity,
     unwrap_euler,
 )
-from .tracks import reduce_keys, resample, sample, sample_tracks
+from .reduction import reduce_keys
+from .tracks import resample, sample, sample_tracks
 
 __version__ = "0.1.0"
 

@@ -186,3 +186,58 @@ def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion 
     if q.ndim > 1 and flat.size:
         at = f" at index {tuple(int(i) for i in np.unravel_index(flat[0], zero.shape))}"
     raise ValueError(f"`{name}` has a zero-norm quaternion{at}: {why}.")
+
+
+def is_real(x: Any) -> bool:
+    """A real scalar (Python or NumPy), not a bool."""
+    if isinstance(x, (bool, np.bool_)):
+        return False
+    return isinstance(x, (int, float, np.integer, np.floating))
+
+
+def time_order_problem(times: np.ndarray) -> tuple[str, int] | None:
+    """Where 1-D key times break the rule "finite and strictly increasing", first.
+
+    ``("finite", i)`` for a NaN or infinite ``times[i]``, ``("increasing", i)``
+    for ``times[i + 1] <= times[i]``, None when the rule holds. The one test of
+    the rule: each caller words its own message.
+    """
+    bad = np.flatnonzero(~np.isfinite(times))
+    if bad.size:
+        return "finite", int(bad[0])
+    bad = np.flatnonzero(np.diff(times) <= 0.0)
+    if bad.size:
+        return "increasing", int(bad[0])
+    return None
+
+
+def key_times(times: Any, name: str) -> np.ndarray:
+    """Float64 key times: 1-D, at least one, finite, strictly increasing."""
+    arr = float_array(times, name, core=(), dtype=np.float64)
+    if arr.ndim != 1:
+        raise ValueError(f"Expected `{name}` to have shape (K,), got {arr.shape}.")
+    if arr.shape[0] == 0:
+        raise ValueError(f"Expected `{name}` to hold at least one key time, got none.")
+    problem = time_order_problem(arr)
+    if problem is not None:
+        kind, i = problem
+        if kind == "finite":
+            raise ValueError(f"Expected `{name}` to be finite, got {arr[i]} at index {i}.")
+        raise ValueError(
+            f"Expected `{name}` to be strictly increasing, got {name}[{i}] = {float(arr[i])!r} "
+            f"followed by {name}[{i + 1}] = {float(arr[i + 1])!r}."
+        )
+    return arr
+
+
+def key_quaternions(values: Any, n: int, name: str, dtype: Any = None) -> np.ndarray:
+    """Key quaternions of shape (n, ..., 4), none of them zero."""
+    arr = float_array(values, name, dtype=dtype)
+    if arr.ndim < 2 or arr.shape[0] != n:
+        raise ValueError(
+            f"Expected `{name}` to have shape (K, ..., 4) with K = {n} (one quaternion per "
+            f"key time), got {arr.shape}."
+        )
+    if arr.size and not np.all(np.any(arr != 0.0, axis=-1)):
+        raise_zero_norm(arr, name, "a key must be a rotation")
+    return arr

@@ -14,7 +14,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import broadcast_rows, check_axis, float_array, raise_zero_norm, same_dtype
+from ._validate import (
+    broadcast_rows,
+    check_axis,
+    float_array,
+    raise_zero_norm,
+    same_dtype,
+    time_order_problem,
+)
 from .euler import _check_seq
 from .kernels import kinematics as k
 
@@ -276,7 +283,7 @@ def _times(times: Any, n: int) -> np.ndarray:
         raise ValueError(
             f"Expected `times` to have shape ({n},), one time per frame of `q`, got {shape}."
         )
-    if n and not bool(np.all(np.diff(t) > 0)):
+    if n and time_order_problem(t) is not None:
         raise ValueError("Expected `times` to be strictly increasing (and not NaN).")
     return t
 

@@ -24,16 +24,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import float_array, raise_zero_norm
+from ._validate import float_array, is_real, key_quaternions, key_times
 from .kernels import tracks as k
-from .storage import as_stored
 
 __all__ = [
     "frame_count",
     "frame_times",
-    "reduce_keys",
     "resample",
     "sample",
+    "sample_components",
     "sample_tracks",
 ]
 
@@ -47,13 +46,6 @@ _MODES = {
 
 
 # --------------------------------------------------------------------------- validation
-
-
-def _is_real(x: Any) -> bool:
-    """A real scalar (Python or NumPy), not a bool."""
-    if isinstance(x, (bool, np.bool_)):
-        return False
-    return isinstance(x, (int, float, np.integer, np.floating))
 
 
 def _mode(interpolation: Any) -> int:
@@ -71,42 +63,13 @@ def _float64(x: Any, name: str) -> np.ndarray:
     return float_array(x, name, core=(), dtype=np.float64)
 
 
-def _key_times(times: Any, name: str) -> np.ndarray:
-    """Float64 key times: 1-D, at least one, finite, strictly increasing."""
-    arr = _float64(times, name)
-    if arr.ndim != 1:
-        raise ValueError(f"Expected `{name}` to have shape (K,), got {arr.shape}.")
-    if arr.shape[0] == 0:
-        raise ValueError(f"Expected `{name}` to hold at least one key time, got none.")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"Expected `{name}` to be finite, got {arr[i]} at index {i}.")
-    bad = np.flatnonzero(np.diff(arr) <= 0.0)
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(
-            f"Expected `{name}` to be strictly increasing, got {name}[{i}] = {float(arr[i])!r} "
-            f"followed by {name}[{i + 1}] = {float(arr[i + 1])!r}."
-        )
-    return arr
-
-
-def _key_values(values: Any, n: int, name: str, dtype: Any = None) -> np.ndarray:
-    """Key quaternions of shape (n, ..., 4), none of them zero."""
-    arr = float_array(values, name, dtype=dtype)
-    if arr.ndim < 2 or arr.shape[0] != n:
-        raise ValueError(
-            f"Expected `{name}` to have shape (K, ..., 4) with K = {n} (one quaternion per "
-            f"key time), got {arr.shape}."
-        )
-    if arr.size and not np.all(np.any(arr != 0.0, axis=-1)):
-        raise_zero_norm(arr, name, "a key must be a rotation")
-    return arr
-
-
 def _tangents(
-    mode: int, in_tangents: Any, out_tangents: Any, values: np.ndarray, names: tuple[str, str]
+    mode: int,
+    in_tangents: Any,
+    out_tangents: Any,
+    values: np.ndarray,
+    names: tuple[str, str],
+    core: tuple[int, ...] = (4,),
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     if mode != k.CUBIC:
         for arg, name in zip((in_tangents, out_tangents), names, strict=True):
@@ -122,7 +85,7 @@ def _tangents(
                 f"interpolation='cubic' needs `{name}` (glTF CUBICSPLINE in/out tangents, "
                 f"shape {values.shape} like the values)."
             )
-        tan = float_array(arg, name, dtype=values.dtype)
+        tan = float_array(arg, name, core=core, dtype=values.dtype)
         if tan.shape != values.shape:
             raise ValueError(
                 f"Expected `{name}` to have the shape of the values {values.shape}, "
@@ -132,13 +95,17 @@ def _tangents(
     return given[0], given[1]
 
 
+#: What a mode does not use: arrays of the used ones' types, so nothing compiles twice.
+_NO_SEGMENTS = np.empty((0, 0, 10))
+
+
 def _run(
     mode: int,
     times: np.ndarray,
     offsets: np.ndarray,
     keys: np.ndarray,
-    cin: np.ndarray | None,
-    cout: np.ndarray | None,
+    in_tangents: np.ndarray | None,
+    out_tangents: np.ndarray | None,
     t: np.ndarray,
 ) -> np.ndarray:
     """Sample ``keys`` (rows, J, 4) grouped by ``offsets`` at ``t`` (n,): shape (n, G, J, 4)."""
@@ -148,24 +115,28 @@ def _run(
     out = np.empty((n, groups, tracks, 4), dtype=keys.dtype)
     if out.size == 0:
         return out
+    segments = _NO_SEGMENTS
+    into = out_of = keys  # the controls of CUBIC (tangents) and SQUAD (control points)
     if mode == k.SQUAD:
         cont = np.empty_like(keys)
-        cin = np.empty_like(keys)
-        cout = np.empty_like(keys)
-        k.squad_controls(keys.shape[0] * tracks)(times, offsets, keys, cont, cin, cout)
+        into = np.empty_like(keys)
+        out_of = np.empty_like(keys)
+        k.squad_controls(keys.shape[0] * tracks)(times, offsets, keys, cont, into, out_of)
         keys = cont
     elif mode == k.LINEAR:
-        cin = cout = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
-        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, cin)
-    elif mode != k.CUBIC:
-        cin = cout = keys  # unused by the kernel; same type, so no extra compilation
+        segments = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
+        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, segments)
+    elif mode == k.CUBIC and in_tangents is not None and out_tangents is not None:
+        into, out_of = in_tangents, out_tangents
     # the bucket index pays for its O(keys) pass once the queries outnumber the keys / 8
     if 8 * n >= times.shape[0]:
         buckets = np.empty(times.shape[0], np.int64)
         k.bucket_index(times.shape[0])(times, offsets, buckets)
     else:
         buckets = np.empty(0, np.int64)
-    zeros = k.sample(n * groups * tracks)(times, offsets, buckets, t, mode, keys, cin, cout, out)
+    zeros = k.sample(n * groups * tracks)(
+        times, offsets, buckets, t, mode, keys, segments, into, out_of, out
+    )
     if zeros:
         raise ValueError(
             f"The cubic spline of `values` and the tangents is the zero quaternion at {zeros} "
@@ -253,19 +224,19 @@ def sample(
     array([1., 0., 0., 0.])
     """
     mode = _mode(interpolation)
-    times = _key_times(times, "times")
-    values = _key_values(values, times.shape[0], "values")
-    cin, cout = _tangents(mode, in_tangents, out_tangents, values, ("in_tangents", "out_tangents"))
+    times = key_times(times, "times")
+    values = key_quaternions(values, times.shape[0], "values")
+    a, b = _tangents(mode, in_tangents, out_tangents, values, ("in_tangents", "out_tangents"))
     t = _float64(t, "t")
     n = times.shape[0]
     trail = values.shape[1:-1]
     tracks = prod(trail)
     keys = values.reshape(n, tracks, 4)
-    if cin is not None and cout is not None:
-        cin = cin.reshape(n, tracks, 4)
-        cout = cout.reshape(n, tracks, 4)
+    if a is not None and b is not None:
+        a = a.reshape(n, tracks, 4)
+        b = b.reshape(n, tracks, 4)
     offsets = np.array([0, n], dtype=np.int64)
-    out = _run(mode, times, offsets, keys, cin, cout, t.reshape(-1))
+    out = _run(mode, times, offsets, keys, a, b, t.reshape(-1))
     return out.reshape((*t.shape, *trail, 4))
 
 
@@ -320,7 +291,7 @@ def sample_tracks(
                 f"{'tuple' if width == 4 else 'pair'}, got {type(track).__name__}"
                 + (f" of length {len(track)}." if hasattr(track, "__len__") else ".")
             )
-        ti = _key_times(track[0], f"tracks[{i}][0]")
+        ti = key_times(track[0], f"tracks[{i}][0]")
         vi = float_array(track[1], f"tracks[{i}][1]")
         if vi.ndim != 2 or vi.shape[0] != ti.shape[0]:
             raise ValueError(
@@ -330,7 +301,7 @@ def sample_tracks(
         parsed.append([ti, vi, *track[2:]])
     dtype = np.result_type(*[p[1] for p in parsed]) if parsed else np.dtype(np.float64)
     for i, p in enumerate(parsed):
-        p[1] = _key_values(p[1], p[0].shape[0], f"tracks[{i}][1]", dtype=dtype)
+        p[1] = key_quaternions(p[1], p[0].shape[0], f"tracks[{i}][1]", dtype=dtype)
         if width == 4:
             p[2], p[3] = _tangents(mode, p[2], p[3], p[1], (f"tracks[{i}][2]", f"tracks[{i}][3]"))
     t = _float64(t, "t")
@@ -343,11 +314,11 @@ def sample_tracks(
     else:
         times_all = np.empty(0)
         keys = np.empty((0, 1, 4), dtype=dtype)
-    cin = cout = None
+    a = b = None
     if width == 4 and parsed:
-        cin = np.concatenate([p[2] for p in parsed]).reshape(-1, 1, 4)
-        cout = np.concatenate([p[3] for p in parsed]).reshape(-1, 1, 4)
-    out = _run(mode, times_all, offsets, keys, cin, cout, t.reshape(-1))
+        a = np.concatenate([p[2] for p in parsed]).reshape(-1, 1, 4)
+        b = np.concatenate([p[3] for p in parsed]).reshape(-1, 1, 4)
+    out = _run(mode, times_all, offsets, keys, a, b, t.reshape(-1))
     return out.reshape((*t.shape, len(parsed), 4))
 
 
@@ -452,18 +423,18 @@ def resample(
     """
     if (fps is None) == (t is None):
         raise ValueError("Give exactly one of `fps` and `t`.")
-    key_times = _key_times(times, "times")
+    knots = key_times(times, "times")
     if fps is not None:
-        if not _is_real(fps):
+        if not is_real(fps):
             raise TypeError(f"Expected `fps` to be a real number, got {type(fps).__name__}.")
         rate = float(fps)
         if not (np.isfinite(rate) and rate > 0.0):
             raise ValueError(f"Expected `fps` to be positive and finite, got {fps!r}.")
-        new_times = frame_times(float(key_times[0]), float(key_times[-1]), rate)
+        new_times = frame_times(float(knots[0]), float(knots[-1]), rate)
     else:
-        new_times = _key_times(t, "t")
+        new_times = key_times(t, "t")
     new_values = sample(
-        key_times,
+        knots,
         values,
         new_times,
         interpolation=interpolation,
@@ -473,158 +444,61 @@ def resample(
     return new_times, new_values
 
 
-def reduce_keys(
+def sample_components(
     times: ArrayLike,
     values: ArrayLike,
-    tolerance: float,
+    t: ArrayLike,
     *,
-    degrees: bool = False,
-    max_segment_angle: float | None = None,
-    storage: str | None = None,
-) -> NDArray[np.intp]:
-    """Indices of a small subset of keys that linear sampling reproduces within ``tolerance``.
+    interpolation: str = "linear",
+    in_tangents: ArrayLike | None = None,
+    out_tangents: ArrayLike | None = None,
+) -> NDArray[np.floating]:
+    """Componentwise keyframe sampling with glTF semantics (translation, scale, weights).
 
-    Guarantee: with ``idx = reduce_keys(times, values, tol, storage=s)`` and
-    ``kt``, ``kv`` the key times and values as a reader decodes them once
-    stored as ``s`` (:func:`quatbatch.storage.as_stored`; times as float32
-    unless ``s`` is ``"float64"``), ``sample(kt[idx], kv[idx], times)``
-    differs from ``values`` by at most ``tol`` at every key time and for every
-    track in the middle axes (one index set shared by all tracks), measured as
-    the rotation angle ``4 atan2(|p - q|, |p + q|)`` of sign-aligned unit
-    quaternions ``p``, ``q`` (``2 acos|p·q|``, computed accurately). So a file
-    never exceeds the tolerance it was written with, float32 rounding and
-    quantization included. The first and last keys are always kept.
-
-    No kept segment spans ``max_segment_angle`` or more (120 degrees by
-    default) unless it joins two neighbouring keys of the input: near 180
-    degrees the direction of slerp between two keys is decided by the sign of
-    a dot product close to 0, which a reader computing in float32 may get the
-    other way, turning the whole segment.
-
-    The method is greedy maximal segments: from each kept key, the farthest
-    key whose slerp segment (glTF sign rule) still fits every key in between,
-    found by galloping and bisection, ``O(K J log K)`` for smooth data (well
-    under a second for 1e5 keys). The error check is made on the interpolant
-    computed and rounded exactly as :func:`sample` returns it.
+    ``"step"``, ``"linear"`` (``(1 - u) v_k + u v_{k+1}``) or ``"cubic"`` (glTF
+    CUBICSPLINE, the same Hermite basis as the rotation sampler in
+    :func:`sample`, without the normalization); times outside the keys clamp to
+    the end keys; NaN times give NaN rows. Computed in float64, returned in
+    the dtype of `values`.
 
     Parameters
     ----------
     times : array_like, shape (K,)
         Key times, finite and strictly increasing.
-    values : array_like, shape (K, ..., 4)
-        Key quaternions (not necessarily unit), tracks in the middle axes.
-    tolerance : float
-        Largest rotation angle allowed, finite and ``>= 0``; radians, or
-        degrees with ``degrees=True``.
-    degrees : bool, default False
-        Whether `tolerance` and `max_segment_angle` are in degrees.
-    max_segment_angle : float, optional
-        The angle a new segment must stay below, in ``(0, 180]`` degrees (or
-        the same in radians); default 120 degrees.
-    storage : {"float64", "float32", "int16", "int8"}, optional
-        How the kept keys will be stored (see :mod:`quatbatch.storage`);
-        default: the dtype of `values` (float32 or float64), with times kept
-        in float64. ``"int16"`` and ``"int8"`` need every component in
-        [-1, 1].
+    values : array_like, shape (K, C)
+        Key values: C components each.
+    t : array_like, shape (...)
+        Query times.
+    interpolation : {"step", "linear", "cubic"}
+    in_tangents, out_tangents : array_like, shape (K, C), optional
+        The CUBICSPLINE tangents ``a_k`` and ``b_k``; only with ``"cubic"``.
 
     Returns
     -------
-    ndarray of int, shape (M,)
-        Sorted indices into the keys, ``idx[0] == 0`` and ``idx[-1] == K - 1``.
-
-    Raises
-    ------
-    ValueError
-        Times not strictly increasing (also once rounded to float32 for a
-        float32 or integer storage), a zero key, a tolerance or segment limit
-        out of range, an unknown storage, components outside [-1, 1] for an
-        integer storage.
+    ndarray, shape (..., C)
 
     Examples
     --------
-    >>> import numpy as np, quatbatch as qb
-    >>> times = np.arange(5.0)
-    >>> half = np.radians([0, 10, 20, 30, 30]) / 2     # constant speed, then stop
-    >>> keys = np.stack([np.cos(half), 0 * half, 0 * half, np.sin(half)], axis=-1)
-    >>> qb.reduce_keys(times, keys, 0.01, degrees=True)
-    array([0, 3, 4])
-
-    A steady spin of 100 degrees per key keeps every key: two keys apart
-    would make a 200-degree segment, which slerp would take the short way.
-
-    >>> spin = qb.from_axis_angle([0.0, 0.0, 1.0], np.radians(100.0) * times)
-    >>> qb.reduce_keys(times, spin, 1.0, degrees=True)
-    array([0, 1, 2, 3, 4])
+    >>> from quatbatch.tracks import sample_components
+    >>> sample_components([0.0, 2.0], [[0.0, 0.0, 0.0], [4.0, 2.0, 0.0]], [-1.0, 0.5, 3.0])
+    array([[0. , 0. , 0. ],
+           [1. , 0.5, 0. ],
+           [4. , 2. , 0. ]])
     """
-    key_times = _key_times(times, "times")
-    n = key_times.shape[0]
-    vals = _key_values(values, n, "values")
-    tol = _angle_argument(tolerance, "tolerance", degrees)
-    if not (np.isfinite(tol) and tol >= 0.0):
-        raise ValueError(f"Expected `tolerance` to be finite and >= 0, got {tolerance!r}.")
-    if max_segment_angle is None:
-        limit = 2.0 * np.pi / 3.0
-    else:
-        limit = _angle_argument(max_segment_angle, "max_segment_angle", degrees)
-        if not 0.0 < limit <= np.pi * (1.0 + 1e-15):
-            top = "180 degrees" if degrees else "pi"
-            raise ValueError(
-                f"Expected `max_segment_angle` to be in (0, {top}], got {max_segment_angle!r}."
-            )
-    tracks = prod(vals.shape[1:-1])
-    if n == 1:
-        return np.zeros(1, dtype=np.intp)
-    if tracks == 0:
-        return np.array([0, n - 1], dtype=np.intp)
-    seg_times, keys = key_times, vals
-    if storage is not None:
-        keys = as_stored(vals, storage)
-        if storage != "float64":
-            seg_times = key_times.astype(np.float32).astype(np.float64)
-            if not np.all(np.diff(seg_times) > 0.0):
-                raise ValueError(
-                    "Expected `times` to stay strictly increasing once rounded to float32 "
-                    f"(storage {storage!r})."
-                )
-    # A little under the tolerance, so that a reader computing the same slerp with
-    # other rounding still finds the bound kept: a hair for float64 keys; for float32
-    # keys 8 float32 eps (5e-5 degrees), the rounding of a reader that interpolates
-    # in float64 but not its final float32 result, or in float32 throughout.
-    margin = 8.0 * float(np.finfo(np.float32).eps) if keys.dtype == np.float32 else 0.0
-    budget = tol * (1.0 - 1e-10) - margin
-    if storage is not None:
-        own = float(np.max(_stored_error(vals, keys)))
-        if not own <= max(budget, 0.0) and own > 0.0:
-            raise ValueError(
-                f"Expected `tolerance` to exceed the error of storing the keys as {storage!r} "
-                f"({np.degrees(own):.3g} degrees, plus 8 float32 eps): use a larger tolerance "
-                "or a finer storage."
-            )
-    keep = np.empty(n, dtype=np.intp)
-    count = k.reduce_keys(
-        key_times,
-        seg_times,
-        vals.reshape(n, tracks, 4),
-        keys.reshape(n, tracks, 4),
-        max(budget, 0.0),
-        limit,
-        np.empty(4, keys.dtype),
-        keep,
-    )
-    return keep[:count].copy()
-
-
-def _stored_error(values: np.ndarray, stored: np.ndarray) -> np.ndarray:
-    """Rotation angle between each key and its stored version (``4 atan2(|p - q|, |p + q|)``)."""
-    p = values / np.linalg.norm(values, axis=-1, keepdims=True)
-    q = stored.astype(np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    q = np.where(np.sum(p * q, axis=-1, keepdims=True) < 0.0, -q, q)
-    return 4.0 * np.arctan2(np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1))
-
-
-def _angle_argument(value: Any, name: str, degrees: bool) -> float:
-    """A real angle in radians (converted from degrees if asked); callers check its range."""
-    if not _is_real(value):
-        raise TypeError(f"Expected `{name}` to be a real number, got {type(value).__name__}.")
-    return float(np.radians(float(value))) if degrees else float(value)
+    mode = _mode(interpolation)
+    if mode == k.SQUAD:
+        raise ValueError("Expected `interpolation` to be 'step', 'linear' or 'cubic', got 'squad'.")
+    times = key_times(times, "times")
+    vals = float_array(values, "values", core=())
+    if vals.ndim != 2 or vals.shape[0] != times.shape[0]:
+        raise ValueError(
+            f"Expected `values` to have shape (K, C) with K = {times.shape[0]}, got {vals.shape}."
+        )
+    a, b = _tangents(mode, in_tangents, out_tangents, vals, ("in_tangents", "out_tangents"), ())
+    tt = _float64(t, "t")
+    out = np.empty((tt.size, vals.shape[1]), dtype=vals.dtype)
+    if out.size:
+        into = vals if a is None else a
+        out_of = vals if b is None else b
+        k.sample_components(out.size)(times, tt.reshape(-1), mode, vals, into, out_of, out)
+    return out.reshape((*tt.shape, vals.shape[1]))

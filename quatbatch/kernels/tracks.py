@@ -118,14 +118,28 @@ def load(a, k, j):
 
 
 @jit
-def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
+def hermite(u, d):
+    """glTF CUBICSPLINE weights of ``(v_k, b_k, v_k1, a_k1)`` at ``u`` on an interval ``d`` long.
+
+    The cubic Hermite basis of the spec's Appendix C, with the tangents' weights
+    times the interval: the one formula behind rotation and componentwise cubic
+    sampling.
+    """
+    u2 = u * u
+    u3 = u2 * u
+    return 2.0 * u3 - 3.0 * u2 + 1.0, (u3 - 2.0 * u2 + u) * d, 3.0 * u2 - 2.0 * u3, (u3 - u2) * d
+
+
+@jit
+def evaluate(mode, times, keys, into, out_of, k, k1, j, u):
     """Track ``j`` at normalized time ``u`` of the segment from key ``k`` to key ``k1``.
 
     Returns ``(w, x, y, z, zero)``: a unit quaternion, and 1 where a cubic blend
     came out exactly zero (the quaternion is then NaN). ``u == 0`` returns key
-    ``k`` normalized, for every mode. ``cin``/``cout`` are the in/out tangents
-    (cubic) or the squad control points of each key; unused otherwise. LINEAR
-    is not handled here (see :func:`sample` and :func:`linear_segments`).
+    ``k`` normalized, for every mode. ``into``/``out_of`` are each key's
+    incoming and outgoing control: the in/out tangents (CUBIC) or squad's
+    control points (SQUAD); unused by STEP. LINEAR is not handled here (see
+    :func:`sample` and :func:`linear_segments`).
     """
     if u == 0.0 or mode == STEP:
         w, x, y, z = load(keys, k, j)
@@ -133,17 +147,11 @@ def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
         return w, x, y, z, 0
     aw, ax, ay, az = load(keys, k, j)
     bw, bx, by, bz = load(keys, k1, j)
+    ow, ox, oy, oz = load(out_of, k, j)
+    iw, ix, iy, iz = load(into, k1, j)
     if mode == CUBIC:
-        # glTF CUBICSPLINE: Hermite on the stored components, tangents times the interval.
-        d = times[k1] - times[k]
-        u2 = u * u
-        u3 = u2 * u
-        h00 = 2.0 * u3 - 3.0 * u2 + 1.0
-        h10 = (u3 - 2.0 * u2 + u) * d
-        h01 = 3.0 * u2 - 2.0 * u3
-        h11 = (u3 - u2) * d
-        ow, ox, oy, oz = load(cout, k, j)
-        iw, ix, iy, iz = load(cin, k1, j)
+        # glTF CUBICSPLINE: Hermite on the stored components, then normalized
+        h00, h10, h01, h11 = hermite(u, times[k1] - times[k])
         w = h00 * aw + h10 * ow + h01 * bw + h11 * iw
         x = h00 * ax + h10 * ox + h01 * bx + h11 * ix
         y = h00 * ay + h10 * oy + h01 * by + h11 * iy
@@ -153,20 +161,21 @@ def evaluate(mode, times, keys, cin, cout, k, k1, j, u):
         return w, x, y, z, zero
     # SQUAD on sign-continuous unit keys: slerp(slerp(q_k, q_k1), slerp(a_k, b_k1), 2u(1-u)).
     pw, px, py, pz = scalar.slerp(aw, ax, ay, az, bw, bx, by, bz, u, False)
-    ow, ox, oy, oz = load(cout, k, j)
-    iw, ix, iy, iz = load(cin, k1, j)
     sw, sx, sy, sz = scalar.slerp(ow, ox, oy, oz, iw, ix, iy, iz, u, False)
     w, x, y, z = scalar.slerp(pw, px, py, pz, sw, sx, sy, sz, 2.0 * u * (1.0 - u), False)
     return w, x, y, z, 0
 
 
 @twins
-def sample(times, offsets, buckets, t, mode, keys, cin, cout, out):
+def sample(times, offsets, buckets, t, mode, keys, segments, into, out_of, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``; returns the zero-blend count.
 
-    Rows run group by group (all queries of one group's keys, then the next), in
-    tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
-    the ``J`` tracks of the group. NaN queries give NaN rows.
+    ``segments`` is LINEAR's per-segment slerp set-up (:func:`linear_segments`),
+    ``into``/``out_of`` the CUBIC and SQUAD controls of :func:`evaluate`; the
+    arguments a mode does not use may be any array of the same type. Rows run
+    group by group (all queries of one group's keys, then the next), in tasks
+    of ``CHUNK`` rows; one interval search per (query, group), shared by the
+    ``J`` tracks of the group. NaN queries give NaN rows.
     """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
@@ -190,17 +199,17 @@ def sample(times, offsets, buckets, t, mode, keys, cin, cout, out):
                 # the hot path, written out: going through evaluate() costs ~2.5x here
                 hint = k
                 for j in range(tracks):
+                    s = segments
                     out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
                         scalar.slerp_eval(
-                            cin[k, j, 0], cin[k, j, 1], cin[k, j, 2], cin[k, j, 3],
-                            cin[k, j, 4], cin[k, j, 5], cin[k, j, 6], cin[k, j, 7],
-                            cin[k, j, 8], cin[k, j, 9], u,
+                            s[k, j, 0], s[k, j, 1], s[k, j, 2], s[k, j, 3], s[k, j, 4],
+                            s[k, j, 5], s[k, j, 6], s[k, j, 7], s[k, j, 8], s[k, j, 9], u,
                         )
                     )  # fmt: skip
             else:
                 hint = k
                 for j in range(tracks):
-                    w, x, y, z, zero = evaluate(mode, times, keys, cin, cout, k, k + 1, j, u)
+                    w, x, y, z, zero = evaluate(mode, times, keys, into, out_of, k, k + 1, j, u)
                     found += zero
                     out[i, g, j, 0] = w
                     out[i, g, j, 1] = x
@@ -208,6 +217,39 @@ def sample(times, offsets, buckets, t, mode, keys, cin, cout, out):
                     out[i, g, j, 3] = z
         zeros += found
     return zeros
+
+
+@twins
+def sample_components(times, t, mode, values, into, out_of, out):
+    """``out[i]`` = the componentwise glTF interpolant of ``values`` (K, C) at ``t[i]``.
+
+    STEP, LINEAR (``(1 - u) v_k + u v_k1``) or CUBIC (:func:`hermite`, with
+    ``into``/``out_of`` the in/out tangents), computed in float64 and stored in
+    the dtype of ``out``; clamped to the end keys; NaN times give NaN rows.
+    For translations, scales and morph weights (no normalization).
+    """
+    n = t.shape[0]
+    width = values.shape[1]
+    no_buckets = np.empty(0, np.int64)
+    f = np.float64
+    for i in prange(n):
+        k, u = locate(times, 0, times.shape[0], t[i], -1, no_buckets)
+        if k < 0:
+            for c in range(width):
+                out[i, c] = np.nan
+        elif u == 0.0 or mode == STEP:
+            for c in range(width):
+                out[i, c] = values[k, c]
+        elif mode == LINEAR:
+            for c in range(width):
+                out[i, c] = (1.0 - u) * f(values[k, c]) + u * f(values[k + 1, c])
+        else:
+            h00, h10, h01, h11 = hermite(u, times[k + 1] - times[k])
+            for c in range(width):
+                out[i, c] = (
+                    h00 * f(values[k, c]) + h10 * f(out_of[k, c])
+                    + h01 * f(values[k + 1, c]) + h11 * f(into[k + 1, c])
+                )  # fmt: skip
 
 
 @jit
@@ -250,7 +292,7 @@ def linear_segments(offsets, values, seg):
 
 
 @twins
-def squad_controls(times, offsets, values, keys, cin, cout):
+def squad_controls(times, offsets, values, keys, into, out_of):
     """Sign-continuous unit keys and squad's in/out control points, per track.
 
     ``keys[k]`` is ``values[k]`` normalized, negated where its dot product with
@@ -259,8 +301,8 @@ def squad_controls(times, offsets, values, keys, cin, cout):
     ``d_n`` the key intervals, the control points are (time-weighted Shoemake,
     as in numpy-quaternion's ``squad``)::
 
-        cout[k] = q_k exp((R_p d_n / d_p - R_n) / 8)   # out of key k
-        cin[k]  = q_k exp((R_p - R_n d_p / d_n) / 8)   # into key k
+        out_of[k] = q_k exp((R_p d_n / d_p - R_n) / 8)
+        into[k]   = q_k exp((R_p - R_n d_p / d_n) / 8)
 
     which gives key ``k`` the angular velocity ``(R_p / d_p + R_n / d_n) / 2``
     from both sides (C1 in time, also for uneven key spacing). End keys are
@@ -306,14 +348,14 @@ def squad_controls(times, offsets, values, keys, cin, cout):
                     qw, qx, qy, qz,
                     (px_ - nx_ * fi) * 0.25, (py_ - ny_ * fi) * 0.25, (pz_ - nz_ * fi) * 0.25,
                 )  # fmt: skip
-            cout[k, j, 0] = aw
-            cout[k, j, 1] = ax
-            cout[k, j, 2] = ay
-            cout[k, j, 3] = az
-            cin[k, j, 0] = bw
-            cin[k, j, 1] = bx
-            cin[k, j, 2] = by
-            cin[k, j, 3] = bz
+            out_of[k, j, 0] = aw
+            out_of[k, j, 1] = ax
+            out_of[k, j, 2] = ay
+            out_of[k, j, 3] = az
+            into[k, j, 0] = bw
+            into[k, j, 1] = bx
+            into[k, j, 2] = by
+            into[k, j, 3] = bz
 
 
 @jit
