@@ -67,14 +67,51 @@ def sign_align(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return q * s
 
 
+def assert_finite_where_ref_is(got, ref, what="output"):
+    """Fail, naming the rows, where ``got`` has a NaN/inf and ``ref`` is finite.
+
+    NaN is an accepted answer only where the reference itself is not finite (NaN
+    input, exact antipodes): Python's ``max`` and a finite-mask both drop NaN, so
+    every comparison helper calls this first.
+    """
+    got = np.asarray(got, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    got, ref = np.broadcast_arrays(got, ref)
+    if got.ndim == 0:
+        got, ref = got.reshape(1, 1), ref.reshape(1, 1)
+    elif got.ndim == 1:
+        got, ref = got[:, None], ref[:, None]
+    g = np.isfinite(got).reshape(*got.shape[:-1], -1).all(axis=-1)
+    r = np.isfinite(ref).reshape(*ref.shape[:-1], -1).all(axis=-1)
+    bad = np.argwhere(~g & r)
+    if bad.size:
+        rows = [tuple(int(i) for i in b) for b in bad[:10]]
+        first = tuple(bad[0])
+        raise AssertionError(
+            f"{what} is not finite where the array it is compared with is, at "
+            f"{len(bad)} row(s), first {rows}: got {got[first]}, reference {ref[first]}"
+        )
+
+
 def assert_same_rotation(q, ref, atol):
-    """Assert two quaternion arrays encode the same rotations, up to sign, componentwise."""
+    """Assert two quaternion arrays encode the same rotations, up to sign, componentwise.
+
+    A NaN/inf row of ``q`` where ``ref`` is finite fails with its index, and so does a
+    finite row where ``ref`` is NaN; rows NaN in both are accepted.
+    """
     q = np.asarray(q, dtype=np.float64)
     ref = np.asarray(ref, dtype=np.float64)
     assert q.shape == ref.shape, (q.shape, ref.shape)
+    assert_finite_where_ref_is(q, ref)
+    assert_finite_where_ref_is(ref, q, what="the reference")
     err = np.abs(sign_align(q, ref) - ref)
+    err = np.where(np.isfinite(ref), err, 0.0)
     worst = float(err.max()) if err.size else 0.0
-    assert worst <= atol, f"max component error {worst:.3e} > {atol:.3e}"
+    if worst > atol:
+        row = np.unravel_index(int(np.argmax(err)), err.shape)[:-1]
+        raise AssertionError(
+            f"max component error {worst:.3e} > {atol:.3e} at row {tuple(map(int, row))}"
+        )
 
 
 @pytest.fixture(params=[np.float64, np.float32], ids=["f64", "f32"])

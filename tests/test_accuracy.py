@@ -101,7 +101,13 @@ def mp_from_euler(angles, seq):
 
 
 def err_q(ours, ref):
-    """Max component error of ``ours`` against mp quaternion ``ref``, up to sign, in eps."""
+    """Max component error of ``ours`` against mp quaternion ``ref``, up to sign, in eps.
+
+    NaN (or inf) if any component of ``ours`` is not finite: Python's ``max`` would
+    otherwise drop a NaN component unless it came first.
+    """
+    if not np.all(np.isfinite(np.asarray(ours, dtype=np.float64))):
+        return float("nan")
     ours = [M(c) for c in ours]
     d1 = max(abs(a - b) for a, b in zip(ours, ref))
     d2 = max(abs(a + b) for a, b in zip(ours, ref))
@@ -109,7 +115,17 @@ def err_q(ours, ref):
 
 
 def err_v(ours, ref):
+    if not np.all(np.isfinite(np.asarray(ours, dtype=np.float64))):
+        return float("nan")
     return float(max(abs(M(a) - b) for a, b in zip(np.ravel(ours), ref))) / EPS64
+
+
+def worst(errors, what="output") -> float:
+    """The largest per-row error; a NaN or inf row (the mp reference is finite) fails, by row."""
+    e = np.array(list(errors), dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(e))
+    assert bad.size == 0, f"{what}: not finite at {bad.size} row(s), first {bad[:10].tolist()}"
+    return float(e.max()) if e.size else 0.0
 
 
 def record(name, ours_err, scipy_err, bound):
@@ -133,8 +149,8 @@ def test_multiply():
     refs_unit = [mp_mul(mp_unit(mp_q(a)), mp_unit(mp_q(b))) for a, b in zip(p, q)]
     record(
         "multiply",
-        max(err_q(o, r) for o, r in zip(ours, refs)),
-        max(err_q(o, r) for o, r in zip(theirs, refs_unit)),
+        worst(err_q(o, r) for o, r in zip(ours, refs)),
+        worst(err_q(o, r) for o, r in zip(theirs, refs_unit)),
         4,
     )
 
@@ -150,8 +166,8 @@ def test_rotate():
         refs.append([sum(R[i][j] * M(b[j]) for j in range(3)) for i in range(3)])
     record(
         "rotate",
-        max(err_v(o, r) for o, r in zip(ours, refs)),
-        max(err_v(o, r) for o, r in zip(theirs, refs)),
+        worst(err_v(o, r) for o, r in zip(ours, refs)),
+        worst(err_v(o, r) for o, r in zip(theirs, refs)),
         4,
     )
 
@@ -163,8 +179,8 @@ def test_to_matrix():
     refs = [[c for row in mp_matrix(mp_q(a)) for c in row] for a in q]
     record(
         "to_matrix",
-        max(err_v(o, r) for o, r in zip(ours, refs)),
-        max(err_v(o, r) for o, r in zip(theirs, refs)),
+        worst(err_v(o, r) for o, r in zip(ours, refs)),
+        worst(err_v(o, r) for o, r in zip(theirs, refs)),
         4,
     )
 
@@ -177,8 +193,8 @@ def test_from_matrix():
     theirs = Rotation.from_matrix(m).as_quat(scalar_first=True)
     record(
         "from_matrix",
-        max(err_q(o, r) for o, r in zip(ours, exact)),
-        max(err_q(o, r) for o, r in zip(theirs, exact)),
+        worst(err_q(o, r) for o, r in zip(ours, exact)),
+        worst(err_q(o, r) for o, r in zip(theirs, exact)),
         4,
     )
 
@@ -191,8 +207,8 @@ def test_normalize():
     refs = [mp_unit(mp_q(a)) for a in q]
     record(
         "normalize",
-        max(err_q(o, r) for o, r in zip(ours, refs)),
-        max(err_q(o, r) for o, r in zip(theirs, refs)),
+        worst(err_q(o, r) for o, r in zip(ours, refs)),
+        worst(err_q(o, r) for o, r in zip(theirs, refs)),
         4,
     )
 
@@ -204,8 +220,8 @@ def test_rotvec_both_ways():
     refs = [mp_rotvec(mp_unit(mp_q(a))) for a in q]
     record(
         "to_rotvec",
-        max(err_v(o, r) for o, r in zip(ours, refs)),
-        max(err_v(o, r) for o, r in zip(theirs, refs)),
+        worst(err_v(o, r) for o, r in zip(ours, refs)),
+        worst(err_v(o, r) for o, r in zip(theirs, refs)),
         16,
     )
     rng = np.random.default_rng(9)
@@ -217,8 +233,8 @@ def test_rotvec_both_ways():
     refs = [mp_from_rotvec([M(c) for c in a]) for a in r]
     record(
         "from_rotvec",
-        max(err_q(o, rr) for o, rr in zip(ours, refs)),
-        max(err_q(o, rr) for o, rr in zip(theirs, refs)),
+        worst(err_q(o, rr) for o, rr in zip(ours, refs)),
+        worst(err_q(o, rr) for o, rr in zip(theirs, refs)),
         16,
     )
 
@@ -237,10 +253,16 @@ def test_euler_both_ways(seq):
     q = np.concatenate([random_quaternions(120, seed=21), edge_quaternions()])
     ours = qb.to_euler(q, seq)
     theirs = Rotation.from_quat(q, scalar_first=True).as_euler(seq)
-    keep = (_gimbal_distance(ours, seq) > 1e-4) & (_gimbal_distance(theirs, seq) > 1e-4)
+    # written as "not near lock" so that a NaN row of ours is kept (and fails), not dropped
+    keep = ~(_gimbal_distance(ours, seq) <= 1e-4) & ~(_gimbal_distance(theirs, seq) <= 1e-4)
     exact = [mp_unit(mp_q(a)) for a in q]
-    e_ours = max(err_q(mp_from_euler_f(a, seq), r) for a, r, k in zip(ours, exact, keep) if k)
-    e_theirs = max(err_q(mp_from_euler_f(a, seq), r) for a, r, k in zip(theirs, exact, keep) if k)
+    # rows near gimbal lock count as 0 (not dropped), so a failure names the input row
+    e_ours = worst(
+        err_q(mp_from_euler_f(a, seq), r) if k else 0.0 for a, r, k in zip(ours, exact, keep)
+    )
+    e_theirs = worst(
+        err_q(mp_from_euler_f(a, seq), r) if k else 0.0 for a, r, k in zip(theirs, exact, keep)
+    )
     record(f"to_euler {seq}", e_ours, e_theirs, 16)
 
     lo, hi = (0.0, np.pi) if seq[0].lower() == seq[2].lower() else (-np.pi / 2, np.pi / 2)
@@ -257,8 +279,8 @@ def test_euler_both_ways(seq):
     refs = [mp_from_euler(a, seq) for a in angles]
     record(
         f"from_euler {seq}",
-        max(err_q(o, r) for o, r in zip(ours, refs)),
-        max(err_q(o, r) for o, r in zip(theirs, refs)),
+        worst(err_q(o, r) for o, r in zip(ours, refs)),
+        worst(err_q(o, r) for o, r in zip(theirs, refs)),
         16,
     )
 
@@ -303,8 +325,8 @@ def test_slerp():
     refs = [mp_slerp(mp_q(a), mp_q(b), M(tt)) for a, b, tt in zip(q0, q1, t)]
     record(
         "slerp",
-        max(err_q(o, r) for o, r in zip(ours, refs)),
-        max(err_q(o, r) for o, r in zip(theirs, refs)),
+        worst(err_q(o, r) for o, r in zip(ours, refs)),
+        worst(err_q(o, r) for o, r in zip(theirs, refs)),
         16,
     )
 
@@ -328,8 +350,8 @@ def test_angle_between_and_axis_angle():
     ]
     record(
         "angle_between",
-        max(err_v([o], [r]) for o, r in zip(ours, refs)),
-        max(err_v([o], [r]) for o, r in zip(theirs, refs)),
+        worst(err_v([o], [r]) for o, r in zip(ours, refs)),
+        worst(err_v([o], [r]) for o, r in zip(theirs, refs)),
         16,
     )
     _, angle = qb.to_axis_angle(p)
@@ -337,8 +359,8 @@ def test_angle_between_and_axis_angle():
     refs = [mp_angle(mp_q(a)) for a in p]
     record(
         "axis-angle angle",
-        max(err_v([o], [r]) for o, r in zip(angle, refs)),
-        max(err_v([o], [r]) for o, r in zip(theirs, refs)),
+        worst(err_v([o], [r]) for o, r in zip(angle, refs)),
+        worst(err_v([o], [r]) for o, r in zip(theirs, refs)),
         16,
     )
 
@@ -348,7 +370,7 @@ def test_textbook_formulas_are_ruled_out():
     q = _q_inputs()
     refs = [mp_angle(mp_q(a)) for a in q]
     acos_angle = 2 * np.arccos(np.clip(np.abs(q[:, 0]), -1, 1))
-    acos_err = max(err_v([o], [r]) for o, r in zip(acos_angle, refs))
+    acos_err = worst(err_v([o], [r]) for o, r in zip(acos_angle, refs))
     assert acos_err > 16  # 2 acos(w) loses half the digits at small angles
     FIGURES["(textbook 2 acos(w) angle)"] = (acos_err, None, 16)
     # m00 = 1 - 2(y^2 + z^2) assumes |q| = 1 exactly; on input that is unit only to rounding
@@ -356,12 +378,31 @@ def test_textbook_formulas_are_ruled_out():
     q32 = q.astype(np.float32).astype(np.float64)
     y, z = q32[:, 2], q32[:, 3]
     naive = 1 - 2 * (y * y + z * z)
-    naive_err = max(err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(naive, q32))
-    ours_err = max(
+    naive_err = worst(err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(naive, q32))
+    ours_err = worst(
         err_v([o], [mp_matrix(mp_q(a))[0][0]]) for o, a in zip(qb.to_matrix(q32)[:, 0, 0], q32)
     )
     assert naive_err > 4 >= ours_err
     FIGURES["(textbook 1-2(y2+z2))"] = (naive_err, None, 4)
+
+
+def test_helpers_fail_on_one_nan_row():
+    """A NaN row in our output must fail (and be named), wherever it sits among the rows."""
+    refs = [mp_unit(mp_q(a)) for a in random_quaternions(5, seed=3)]
+    good = [[float(c) for c in r] for r in refs]
+    assert worst(err_q(o, r) for o, r in zip(good, refs)) <= 1
+    for row in (0, 3):
+        for comp in (0, 2):  # a NaN that Python's max would keep (first) or drop (later)
+            bad = [list(g) for g in good]
+            bad[row][comp] = float("nan")
+            with pytest.raises(AssertionError, match=rf"not finite at 1 row\(s\), first \[{row}\]"):
+                worst(err_q(o, r) for o, r in zip(bad, refs))
+            with pytest.raises(AssertionError, match=rf"first \[{row}\]"):
+                worst(err_v(o, r[:3]) for o, r in zip(bad, refs))
+    inf = [list(g) for g in good]
+    inf[4][1] = float("inf")
+    with pytest.raises(AssertionError, match=r"first \[4\]"):
+        worst(err_q(o, r) for o, r in zip(inf, refs))
 
 
 def teardown_module(module):

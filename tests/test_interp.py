@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import EPS32, EPS64, assert_same_rotation, edge_quaternions, random_quaternions
+from conftest import (
+    EPS32,
+    EPS64,
+    assert_finite_where_ref_is,
+    assert_same_rotation,
+    edge_quaternions,
+    random_quaternions,
+)
 from scipy.spatial.transform import Rotation as R
 from scipy.spatial.transform import Slerp
 
@@ -107,11 +114,40 @@ def pair_sets():
 
 
 def err_over(x, ref, tol_scale):
-    """Max of |x - ref| / tol_scale (per row, or one number) over finite reference rows."""
+    """Max of |x - ref| / tol_scale (per row, or one number) over the finite reference rows.
+
+    A row where ``x`` is NaN/inf but the reference is finite is a failure (with its
+    index): only a NaN reference row (exact antipodes, NaN input) may be left out.
+    """
     rows = np.shape(x)[:-1]
     assert np.broadcast_shapes(np.shape(tol_scale), rows) == rows
+    ref = np.broadcast_to(np.asarray(ref, LD), np.shape(x))
+    assert_finite_where_ref_is(np.asarray(x, np.float64), np.asarray(ref, np.float64))
     e = np.abs(np.asarray(x, LD) - ref).max(axis=-1) / tol_scale
-    return float(e[np.isfinite(e)].max())
+    keep = np.isfinite(ref).all(axis=-1) & np.isfinite(tol_scale)
+    return float(e[keep].max()) if keep.any() else 0.0
+
+
+def test_comparison_helpers_fail_on_one_nan_row():
+    """err_over and assert_same_rotation name a NaN/inf row of ours where the reference is finite."""
+    ref = random_quaternions(6, 40)
+    assert err_over(ref, ref.astype(LD), EPS64) == 0
+    assert_same_rotation(-ref, ref, 0)
+    for row in (0, 4):
+        for bad_value in (np.nan, np.inf):
+            got = ref.copy()
+            got[row, 2] = bad_value
+            with pytest.raises(AssertionError, match=rf"1 row\(s\), first \[\({row},\)\]"):
+                err_over(got, ref.astype(LD), EPS64)
+            with pytest.raises(AssertionError, match=rf"first \[\({row},\)\]"):
+                assert_same_rotation(got, ref, 1.0)
+    # NaN is accepted where the reference is NaN (an antipode, NaN input), in both helpers
+    both = ref.copy()
+    both[1] = np.nan
+    assert err_over(both, both.astype(LD), EPS64) == 0
+    assert_same_rotation(both, both, 0)
+    with pytest.raises(AssertionError, match=r"first \[\(1,\)\]"):  # but not a finite row
+        assert_same_rotation(ref, both, 1.0)
 
 
 # --------------------------------------------------------------------------- slerp
@@ -512,6 +548,36 @@ def test_unflip_matches_loop(dtype):
     np.testing.assert_array_equal(flipped[1], [1, 0, 0, 0])
     assert not np.signbit(flipped).any()  # a flip never turns 0 into -0
     np.testing.assert_array_equal(np.abs(got), np.abs(rows))
+
+
+def test_unflip_nan_and_zero_rows_closed_form():
+    """Turns about z by a = 0.3, b = 0.5 with the signs written out by hand.
+
+    Rule (README): each row takes the sign nearest the last row that had a finite,
+    non-zero norm; NaN and zero rows are copied unchanged and never become that row.
+    """
+    ca, sa, cb, sb = np.cos(0.15), np.sin(0.15), np.cos(0.25), np.sin(0.25)
+    q = np.array(
+        [
+            [1.0, 0, 0, 0],
+            [-ca, 0, 0, -sa],  # dot with row 0 is -cos(0.15) < 0: flipped
+            [np.nan, 0, 0, 0],  # copied, skipped as predecessor
+            [0.0, 0, 0, 0],  # copied, skipped as predecessor
+            [-cb, 0, 0, -sb],  # against row 1 (flipped): -cos(0.1) < 0: flipped
+            [cb, 0, 0, sb],  # against row 4 (flipped): +1: kept
+        ]
+    )
+    want = np.array(
+        [[1.0, 0, 0, 0], [ca, 0, 0, sa], [np.nan, 0, 0, 0], [0, 0, 0, 0], [cb, 0, 0, sb],
+         [cb, 0, 0, sb]]
+    )  # fmt: skip
+    for dtype in (np.float64, np.float32):
+        got = qb.unflip(q.astype(dtype))
+        np.testing.assert_array_equal(got, want.astype(dtype))
+        assert not np.signbit(got[3]).any()  # the zero row stays +0
+    # a NaN first row: the next finite row becomes the reference and is kept as given
+    got = qb.unflip(np.array([[np.nan] * 4, [-1.0, 0, 0, 0], [1.0, 0, 0, 0]]))
+    np.testing.assert_array_equal(got[1:], [[-1.0, 0, 0, 0], [-1.0, 0, 0, 0]])
 
 
 def test_unflip_axis():
