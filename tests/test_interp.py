@@ -129,7 +129,7 @@ def err_over(x, ref, tol_scale):
 
 
 def test_comparison_helpers_fail_on_one_nan_row():
-    """err_over and assert_same_rotation name a NaN/inf row of ours where the reference is finite."""
+    """err_over and assert_same_rotation name a NaN/inf row of ours (reference finite)."""
     ref = random_quaternions(6, 40)
     assert err_over(ref, ref.astype(LD), EPS64) == 0
     assert_same_rotation(-ref, ref, 0)
