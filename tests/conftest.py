@@ -114,6 +114,25 @@ def assert_same_rotation(q, ref, atol):
         )
 
 
+def euler_jump_bound(step, mid, symmetric):
+    """The largest change of an Euler angle between consecutive frames that the motion allows.
+
+    ``step``: the rotation angle between the frames (degrees, (F - 1, ...)); ``mid``: the
+    middle angle of every frame (degrees, (F, ...)). The Euler-angle rates satisfy
+    ``|a'|, |c'| <= |w| / |cos b|`` (Tait-Bryan; ``/ |sin b|`` for symmetric sequences)
+    and ``|b'| <= |w|``, so a continuous filter moves no angle by more than about
+    ``step / |cos b|``, with ``b`` the nearer-to-lock of the two frames. The factor 1.1
+    covers ``b`` changing within the step: on the CMU and Boxing_Toes files in every order
+    the tests use, the largest measured ratio of jump to ``step / |cos b|`` is 1.01. The
+    bound is capped at 90 degrees (a +-180 or 360 degree slip is a wrong filter anywhere).
+    """
+    m = np.radians(np.asarray(mid, dtype=np.float64))
+    lever = np.abs(np.sin(m)) if symmetric else np.abs(np.cos(m))
+    lever = np.minimum(lever[1:], lever[:-1])
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.1 * np.asarray(step) / lever, 90.0)
+
+
 @pytest.fixture(params=[np.float64, np.float32], ids=["f64", "f32"])
 def dtype(request):
     return request.param

@@ -10,13 +10,12 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import time
 import warnings
 from datetime import timedelta
 
 import numpy as np
 import pytest
-from conftest import EPS64, SHARED_DATA, assert_same_rotation
+from conftest import EPS64, SHARED_DATA, assert_same_rotation, euler_jump_bound
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation as R
@@ -240,17 +239,11 @@ def test_real_rotations_and_fk_match_scipy(real_motions, name):
 
 
 @needs_data
-def test_load_is_fast():
-    path = BVH_DIR / "cmu_01_03.bvh"
-    _ = bvh.load(path).rotations  # warm the kernels
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        m = bvh.load(path)
-        _ = m.rotations
-        best = min(best, time.perf_counter() - t0)
-    assert m.n_frames == 4511
-    assert best < 1.0, f"loading 4,511 frames x 31 joints took {best:.2f} s"
+def test_load_real_file_counts():
+    # Load time is measured in benchmarks/bench_io.py, not asserted here.
+    m = bvh.load(BVH_DIR / "cmu_01_03.bvh")
+    assert (m.n_frames, m.n_joints) == (4511, 31)  # SOURCES.md
+    assert m.rotations.shape == (4511, 31, 4)
 
 
 # --------------------------------------------------------------------------- round trips
@@ -306,13 +299,18 @@ def test_real_round_trip_with_order(real_motions, tmp_path, name, order, back, r
     assert m3.channels == m.channels
     assert geodesic(m3.rotations, m.rotations).max() <= 1e-9
     # Continuity: wherever the rotation itself turns less than 20 degrees between frames
-    # (the CMU files also have real jumps of up to 180 degrees), no angle jumps by 90.
-    # Two of the raw files do have such jumps (360-degree wraps), which the filter removes.
-    small = _steps(m.rotations) < 20
+    # (the CMU files also have real jumps of up to 180 degrees), no angle jumps by more
+    # than the turn allows: 1.1 step / |cos(middle angle)|, capped at 90 (euler_jump_bound
+    # states why; measured ratio <= 1.01 on these files). Two of the raw files do have
+    # 360-degree wraps, which the filter removes.
+    steps = _steps(m.rotations)
+    small = steps < 20
     assert (np.abs(np.diff(m.euler, axis=0)).max(axis=-1)[small].max() > 300) == raw_wraps
     for mm in (m2, m3):
         jumps = np.abs(np.diff(mm.euler, axis=0)).max(axis=-1)
-        assert jumps[small].max() <= 90
+        bound = euler_jump_bound(steps, mm.euler[..., 1], mm.orders[0][0] == mm.orders[0][2])
+        over = np.argwhere(small & (jumps > bound))
+        assert over.size == 0, (mm.orders[0], over[:5], jumps[small].max())
 
 
 def test_synthetic_round_trip_exact(tmp_path):

@@ -11,12 +11,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = r"""
-import json, sys, time
-t0 = time.perf_counter()
+import json, sys
 import quatbatch as qb
 from quatbatch import _jit
 import quatbatch.kernels.algebra as ka
-import_s = time.perf_counter() - t0
 
 def dispatchers():
     import importlib, pkgutil, numba
@@ -31,9 +29,7 @@ def dispatchers():
                 yield f"{info.name}.{name}", obj
 
 compiled_at_import = [n for n, d in dispatchers() if d.signatures]
-t1 = time.perf_counter()
 qb.multiply([1.0, 0, 0, 0], [0, 1.0, 0, 0])
-first_call_s = time.perf_counter() - t1
 mode = sys.argv[1]
 if mode == "both":
     import numpy as np
@@ -41,8 +37,6 @@ if mode == "both":
     ka.multiply.parallel(np.ones((2, 4)), np.ones((2, 4)), out)
 print(json.dumps({
     "compiled_at_import": compiled_at_import,
-    "import_s": import_s,
-    "first_call_s": first_call_s,
     "serial": sum(ka.multiply.serial.stats.cache_hits.values()),
     "serial_misses": sum(ka.multiply.serial.stats.cache_misses.values()),
     "parallel_hits": sum(ka.multiply.parallel.stats.cache_hits.values()),
@@ -78,7 +72,8 @@ def test_import_compiles_nothing_and_a_second_process_reuses_the_cache(tmp_path)
     assert not second["serial_misses"]
     # the prange twin has its own cache entry: loaded, not recompiled, not the serial one
     assert second["parallel_hits"]
-    assert second["first_call_s"] < first["first_call_s"]
+    # The first call's cost with a warm cache is measured in benchmarks/startup.py; here the
+    # counts above (hits, no misses) say the cache was used, which a timing cannot.
 
 
 def test_cache_can_be_disabled(tmp_path):

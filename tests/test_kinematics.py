@@ -16,6 +16,7 @@ from conftest import (
     SHARED_DATA,
     assert_same_rotation,
     edge_quaternions,
+    euler_jump_bound,
     random_quaternions,
 )
 from scipy.spatial.transform import Rotation, RotationSpline
@@ -304,7 +305,11 @@ def test_unwrap_euler_cmu(cmu):
     jumps_in = np.abs(np.diff(wrapped, axis=0)).max(axis=-1)[smooth]
     jumps_out = np.abs(np.diff(out, axis=0)).max(axis=-1)[smooth]
     assert jumps_in.max() > 300  # scipy's wrapping does create jumps
-    assert jumps_out.max() < 90
+    # No more than the turn allows, 1.1 step / |cos(pitch)| capped at 90 (conftest's
+    # euler_jump_bound says why); a loose "< 90" would pass a filter that slips by 60.
+    bound = euler_jump_bound(np.degrees(step), out[..., 1], symmetric=False)[smooth]
+    over = np.flatnonzero(jumps_out > bound)
+    assert over.size == 0, (over[:5], jumps_out[over[:5]], bound[over[:5]])
 
 
 # --------------------------------------------------------------------------- forward_kinematics

@@ -10,7 +10,6 @@ motion capture. Tolerances are in units of the dtype's eps.
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -429,7 +428,8 @@ def test_squad_matches_numpy_reference():
 
 
 def test_squad_matches_numpy_quaternion():
-    quaternion = pytest.importorskip("quaternion", reason="numpy-quaternion is not installed")
+    import quaternion  # numpy-quaternion is in [test]: a missing package is a failure, no skip
+
     times, q = random_track(10, seed=23)
     t = np.random.default_rng(24).uniform(times[0], times[-1], 400)
     got = qb.sample(times, q, t, interpolation="squad")
@@ -670,13 +670,11 @@ def test_reduce_keys_track_set_is_shared():
         assert reduction_error(times, q, alone) > tol
 
 
-def test_reduce_keys_is_fast_on_1e5_keys():
+def test_reduce_keys_on_1e5_keys_stays_within_tolerance():
+    # Its speed is measured in benchmarks/bench_tracks.py (reduce-keys), not asserted here.
     times, q = smooth_track(100_000, seed=64, duration=1000.0)  # 100 fps for 17 minutes
-    qb.reduce_keys(times[:100], q[:100], 0.01)  # compile / load from cache
-    start = time.process_time()  # CPU time: robust to other processes on a shared machine
     idx = qb.reduce_keys(times, q, 0.5, degrees=True)
-    elapsed = time.process_time() - start
-    assert elapsed < 1.0, f"{elapsed:.2f} s of CPU for 1e5 keys"
+    assert idx[0] == 0 and idx[-1] == len(times) - 1 and len(idx) < len(times) // 10
     assert reduction_error(times, q, idx) <= np.radians(0.5)
 
 
