@@ -7,12 +7,20 @@ import hashlib
 import json
 import re
 import struct
-import urllib.parse
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import EPS32, SHARED_DATA
+from gltf_reference import (
+    QUANT_HALF_STEP,
+    assert_file_holds,
+    pygltflib_animations,
+    raw_json_and_bin,
+    ref_accessor,
+    ref_animations,
+    to_wxyz,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -59,105 +67,6 @@ ROUND_TRIP_FILES = [
     "RiggedSimple/RiggedSimple_2018.glb",
     "CesiumMan/CesiumMan.glb",
 ]
-QUANT_STEP = {"int16": 1 / 32767, "int8": 1 / 127}
-
-
-# --------------------------------------------------------------------------- an independent reader
-# Plain json + struct, element by element: shares no code with quatbatch.io.gltf.
-
-COMP = {
-    5120: ("b", 1),
-    5121: ("B", 1),
-    5122: ("h", 2),
-    5123: ("H", 2),
-    5125: ("I", 4),
-    5126: ("f", 4),
-}
-WIDTH = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}
-
-
-def raw_json_and_bin(path: Path):
-    data = path.read_bytes()
-    if data[:4] != b"glTF":
-        return json.loads(data), None
-    json_len = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20 : 20 + json_len])
-    pos = 20 + json_len
-    binary = None
-    if pos < len(data):
-        n = struct.unpack_from("<I", data, pos)[0]
-        binary = data[pos + 8 : pos + 8 + n]
-    return doc, binary
-
-
-def raw_buffer(path: Path, doc, binary, index):
-    uri = doc["buffers"][index].get("uri")
-    if uri is None:
-        return binary
-    if uri.startswith("data:"):
-        return base64.b64decode(uri.split(",", 1)[1])
-    return (path.parent / urllib.parse.unquote(uri)).read_bytes()
-
-
-def ref_accessor(path: Path, index: int) -> np.ndarray:
-    """Accessor `index` decoded one component at a time with struct, as float64 (count, width)."""
-    doc, binary = raw_json_and_bin(path)
-    acc = doc["accessors"][index]
-    fmt, size = COMP[acc["componentType"]]
-    width = WIDTH[acc["type"]]
-    out = np.zeros((acc["count"], width))
-
-    def read(view_index, offset, count, w, fmt, size, stride=None):
-        bv = doc["bufferViews"][view_index]
-        buf = raw_buffer(path, doc, binary, bv["buffer"])
-        base = bv.get("byteOffset", 0) + offset
-        step = stride or w * size
-        return [
-            [struct.unpack_from("<" + fmt, buf, base + i * step + j * size)[0] for j in range(w)]
-            for i in range(count)
-        ]
-
-    if "bufferView" in acc:
-        stride = doc["bufferViews"][acc["bufferView"]].get("byteStride")
-        out[:] = read(
-            acc["bufferView"], acc.get("byteOffset", 0), acc["count"], width, fmt, size, stride
-        )
-    if "sparse" in acc:
-        sp = acc["sparse"]
-        ifmt, isize = COMP[sp["indices"]["componentType"]]
-        idx = read(
-            sp["indices"]["bufferView"],
-            sp["indices"].get("byteOffset", 0),
-            sp["count"],
-            1,
-            ifmt,
-            isize,
-        )
-        vals = read(
-            sp["values"]["bufferView"],
-            sp["values"].get("byteOffset", 0),
-            sp["count"],
-            width,
-            fmt,
-            size,
-        )
-        for (i,), v in zip(idx, vals, strict=True):
-            out[i] = v
-    if acc.get("normalized"):
-        divisor = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}[acc["componentType"]]
-        out = np.maximum(out / divisor, -1.0)
-    return out
-
-
-def to_wxyz(a):
-    return a[..., [3, 0, 1, 2]]
-
-
-def sample_or_skip(channel, t):
-    try:
-        return channel.sample(t)
-    except NotImplementedError:
-        pytest.skip("quatbatch.tracks.sample is not implemented yet")
 
 
 # ------------------------------------------------------------------ a synthetic-file builder
@@ -288,6 +197,32 @@ def synthetic(tmp: Path, container="bin", name="synth") -> Path:
     return b.write(tmp / f"{name}.{'glb' if container == 'glb' else 'gltf'}", container)
 
 
+@pytest.mark.parametrize(("quantize", "ctype", "right", "wrong"), [
+    ("int16", 5122, 32767, 32768),
+    ("int8", 5120, 127, 128),
+])  # fmt: skip
+def test_independent_readers_catch_a_wrong_divisor(tmp_path, quantize, ctype, right, wrong):
+    """Keys stored as round(v * 32768) (or 128) are off by v / 32767 > half a step: caught."""
+    q = np.array([[0.0, 0.6, 0.0, 0.8], [0.5, -0.5, 0.5, -0.5], [0.9, 0.1, 0.3, 0.2984]])
+    want = [Animation(None, [Channel(0, None, "rotation", "LINEAR", np.arange(3.0), q)])]
+    for scale, ok in ((right, True), (wrong, False)):
+        b = Builder()
+        b.doc["nodes"] = [{}]
+        b.channel(0, "rotation", [0, 1, 2], b.accessor(np.round(to_wxyz_inv(q) * scale), ctype,
+                                                        "VEC4", normalized=True))  # fmt: skip
+        path = b.write(tmp_path / f"{scale}.gltf")
+        if ok:
+            assert_file_holds(path, want, quantize)
+        else:
+            with pytest.raises(AssertionError):
+                assert_file_holds(path, want, quantize)
+
+
+def to_wxyz_inv(a):
+    """(w, x, y, z) to glTF's (x, y, z, w)."""
+    return np.asarray(a)[..., [1, 2, 3, 0]]
+
+
 # --------------------------------------------------------------------------- real files
 
 
@@ -358,6 +293,12 @@ def test_real_values_equal_an_independent_decode(name):
                 if ch.path == "rotation":
                     want = to_wxyz(want)  # glTF stores (x, y, z, w)
                 np.testing.assert_array_equal(got, want)
+    # the second independent reader (pygltflib + frombuffer) agrees with the first
+    for (n1, c1), (n2, c2) in zip(ref_animations(path), pygltflib_animations(path), strict=True):
+        assert n1 == n2 and len(c1) == len(c2)
+        for a, b in zip(c1, c2, strict=True):
+            for key in ("times", "values", "in_tangents", "out_tangents"):
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name} {key}")
 
 
 @needs_data
@@ -396,7 +337,7 @@ def test_nanogl_animated_triangle_rotation():
     ]
     [ch] = [c for c in anim.channels if c.path == ref["path"]]
     for label, t, want_xyzw in ref["cases"]:
-        got = sample_or_skip(ch, t)
+        got = ch.sample(t)
         want = to_wxyz(np.array(want_xyzw, float))
         # "approximate" in nanogl: its keys are the stored 0.707 (norm 0.99985), ours normalized.
         np.testing.assert_allclose(got, want / np.linalg.norm(want), atol=4 * EPS32, err_msg=label)
@@ -411,7 +352,7 @@ def test_trap_non_unit_quaternions_loaded_as_stored_then_sampled_unit():
     assert np.abs(norms - 1).max() > 1e-4  # 0.99985 as stored, not renormalized
     np.testing.assert_array_equal(ch.values[1], np.float32([0.707, 0, 0, 0.707]))
     t = np.linspace(-1, 2, 61)
-    q = sample_or_skip(ch, t)
+    q = ch.sample(t)
     np.testing.assert_allclose(np.linalg.norm(q.astype(np.float64), axis=-1), 1, atol=4 * EPS32)
     [skin] = load_animations(GLTF_DIR / "SimpleSkin/SimpleSkin.gltf")
     norms = np.linalg.norm(skin.channels[0].values.astype(np.float64), axis=1)
@@ -430,7 +371,7 @@ def test_trap_keys_180_degrees_apart(name):
     dots = np.sum(v[1:] * v[:-1], axis=1)
     assert np.all(np.abs(dots) < 1e-7)  # 180 degrees apart: the sign rule sees rounding noise
     mid = (ch.times[:-1] + ch.times[1:]) / 2
-    q = sample_or_skip(ch, mid).astype(np.float64)
+    q = ch.sample(mid).astype(np.float64)
     assert np.all(np.isfinite(q))
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=4 * EPS32)
     # Whichever way it spins, halfway is a 90-degree turn from both keys.
@@ -478,13 +419,13 @@ def test_rotation_sampling_follows_appendix_c(name):
     for anim in load_animations(GLTF_DIR / name):
         for ch in (c for c in anim.channels if c.path == "rotation"):
             t = np.linspace(ch.times[0] - 0.5, ch.times[-1] + 0.5, 97)
-            got = sample_or_skip(ch, t)
+            got = ch.sample(t)
             assert got.shape == (97, 4) and got.dtype == np.float32
             want = np.array([_ref_rotation(ch, ti) for ti in t])
             assert_same_rotation(got, want, atol=8 * EPS32)
             key = ch.values[2].astype(np.float64)  # at a key: that key, normalized
             np.testing.assert_allclose(
-                sample_or_skip(ch, ch.times[2]), key / np.linalg.norm(key), rtol=0, atol=EPS32
+                ch.sample(ch.times[2]), key / np.linalg.norm(key), rtol=0, atol=EPS32
             )
 
 
@@ -623,9 +564,8 @@ def _assert_same_channels(got, want, quantize=None):
                     assert gx is None
                 elif quantize and g.path == "rotation":
                     assert gx.dtype == np.float32
-                    assert (
-                        np.abs(gx.astype(np.float64) - wx).max() <= QUANT_STEP[quantize] / 2 + EPS32
-                    )
+                    err = np.abs(gx.astype(np.float64) - wx).max()
+                    assert err <= QUANT_HALF_STEP[quantize] + EPS32
                 else:
                     assert gx.dtype == wx.dtype
                     np.testing.assert_array_equal(gx, wx)  # bit-exact
@@ -685,6 +625,7 @@ def test_round_trip_real_files(tmp_path, name, quantize):
     save_animations(src, dst, original, quantize=quantize)
     assert _digest(src.parent) == before  # src and its files untouched
     _assert_same_channels(load_animations(dst), original, quantize)
+    assert_file_holds(dst, original, quantize)  # read back by two independent decoders
     _check_rest_unchanged(src, dst, quantize)
     assert not list(dst.parent.glob(".*.tmp"))
     doc, _ = raw_json_and_bin(src)
@@ -703,6 +644,7 @@ def test_round_trip_synthetic_and_new_animations(tmp_path, container, rng):
     dst = tmp_path / ("copy" + src.suffix)
     save_animations(src, dst, original)
     _assert_same_channels(load_animations(dst), original)
+    assert_file_holds(dst, original)
     # Replace the animations with new float64 data: stored as float32.
     q = rng.normal(size=(6, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
@@ -716,6 +658,10 @@ def test_round_trip_synthetic_and_new_animations(tmp_path, container, rng):
         )
     ]
     save_animations(src, dst, new, quantize="int8")  # overwrites the earlier copy
+    assert_file_holds(dst, new, "int8")
+    save_animations(src, dst, new, quantize="int16")
+    assert_file_holds(dst, new, "int16")
+    save_animations(src, dst, new, quantize="int8")
     [got] = load_animations(dst)
     assert got.name == "new"
     np.testing.assert_array_equal(got.channels[0].times, np.float32(np.arange(6.0) / 7))
@@ -734,6 +680,7 @@ def test_round_trip_in_the_same_folder_writes_only_dst(tmp_path):
     assert set(after) - set(before) == {tmp_path / "b.gltf"}
     assert all(after[p] == h for p, h in before.items())
     _assert_same_channels(load_animations(tmp_path / "b.gltf"), load_animations(src))
+    assert_file_holds(tmp_path / "b.gltf", load_animations(src))
 
 
 def test_save_errors(tmp_path):
@@ -1001,11 +948,36 @@ def fuzz_dir(tmp_path_factory):
     return folder
 
 
+#: Where a load error may point: a JSON line/column or byte, a GLB header or chunk, or an
+#: object path such as ``accessors[3] (animations[0].samplers[1].input)``.
+_PLACE = (
+    r"(invalid JSON: .*(line \d+ column \d+|position \d+)|the JSON must be an object"
+    r"|(not a |truncated |the first )?GLB|the GLB header"
+    r"|`?(animations|accessors|bufferViews|buffers|nodes|meshes|skins|scenes)`?(\[\d+\]|\s))"
+)
+
+
 def _load_or_value_error(path):
+    """A mutated file loads and round-trips, or raises a ValueError naming the file and place.
+
+    As the BVH fuzz test: a successful load must agree with the independent reader on the
+    same bytes and survive save_animations -> load_animations unchanged (garbage that
+    loads would fail here).
+    """
     try:
-        load_animations(path)
-    except ValueError:
-        pass
+        anims = load_animations(path)
+    except ValueError as e:
+        assert re.match(re.escape(str(path)) + ": " + _PLACE, str(e)), str(e)
+        return
+    assert_file_holds(path, anims, written=False)  # what we loaded is what the bytes say
+    dst = path.parent / "rt" / ("rt" + path.suffix)
+    dst.parent.mkdir(exist_ok=True)
+    try:
+        save_animations(path, dst, anims)
+    except ValueError as e:  # a loadable file whose other parts cannot be copied
+        assert re.match(re.escape(str(path)) + ": |`", str(e)), str(e)
+        return
+    _assert_same_channels(load_animations(dst), anims)
 
 
 @FUZZ
@@ -1121,6 +1093,7 @@ def test_glb_without_bin_chunk_gets_a_data_uri_buffer(tmp_path):
     original = load_animations(src)
     save_animations(src, tmp_path / "copy.glb", original)
     _assert_same_channels(load_animations(tmp_path / "copy.glb"), original)
+    assert_file_holds(tmp_path / "copy.glb", original)
     new, binary = raw_json_and_bin(tmp_path / "copy.glb")
     assert binary is None and new["buffers"][0] == doc["buffers"][0] and len(new["buffers"]) == 2
 
@@ -1141,3 +1114,4 @@ def test_save_refuses_resources_outside_the_folder(tmp_path):
     save_animations(src, tmp_path / "a" / "y" / "c.gltf", anims)
     assert sorted(p.name for p in (tmp_path / "a" / "y").iterdir()) == ["c.gltf"]
     _assert_same_channels(load_animations(tmp_path / "a" / "y" / "c.gltf"), anims)
+    assert_file_holds(tmp_path / "a" / "y" / "c.gltf", anims)
