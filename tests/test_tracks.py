@@ -602,6 +602,44 @@ def test_resample_whole_number_of_frames_and_given_times():
     np.testing.assert_array_equal(new_t, [2.0])
 
 
+def _uniform_frames(t0, t1, fps):
+    """times[0] + i / fps up to the last key, which is always a frame (README's rule)."""
+    n = int(np.floor((t1 - t0) * fps + 1e-6))
+    frames = t0 + np.arange(n + 1) / fps
+    return frames if abs(frames[-1] - t1) <= 1e-6 / fps else np.append(frames, t1)
+
+
+def test_resample_cubic_with_tangents_matches_the_spec_formula(dtype):
+    """CUBICSPLINE with in/out tangents, baked at 7 fps: the glTF Hermite in closed form."""
+    times, q = random_track(8, seed=160, tracks=(3,))
+    a, b = cubic_tangents(8, seed=161, tracks=(3,))
+    q, a, b = (x.astype(dtype) for x in (q, a, b))
+    new_t, new_q = qb.resample(times, q, fps=7, interpolation="cubic", in_tangents=a,
+                               out_tangents=b)  # fmt: skip
+    np.testing.assert_allclose(new_t, _uniform_frames(times[0], times[-1], 7), rtol=0, atol=1e-12)
+    assert new_q.dtype == dtype and new_q.shape == (len(new_t), 3, 4)
+    want = ref_cubic(times, *(x.astype(np.float64) for x in (q, a, b)), new_t)
+    np.testing.assert_allclose(new_q, want, rtol=0, atol=32 * eps(dtype))
+    # the tangents matter: without them (zero tangents) the curve is another one
+    _, flat = qb.resample(times, q, fps=7, interpolation="cubic", in_tangents=0 * a,
+                          out_tangents=0 * b)  # fmt: skip
+    assert np.abs(flat - new_q).max() > 1e-2
+    _, given = qb.resample(times, q, t=new_t[3:9], interpolation="CUBICSPLINE", in_tangents=a,
+                           out_tangents=b)  # fmt: skip
+    np.testing.assert_allclose(given, want[3:9], rtol=0, atol=32 * eps(dtype))
+
+
+def test_resample_squad_matches_numpy_quaternion():
+    import quaternion  # numpy-quaternion, in [test]: no skip
+
+    times, q = random_track(9, seed=162)
+    new_t, new_q = qb.resample(times, q, fps=11, interpolation="squad")
+    np.testing.assert_allclose(new_t, _uniform_frames(times[0], times[-1], 11), rtol=0, atol=1e-12)
+    r = quaternion.as_quat_array(unit(q))
+    want = quaternion.as_float_array(quaternion.squad(r, times, new_t, unflip_input_rotors=True))
+    assert_same_rotation(new_q, want, atol=1e-12)
+
+
 # --------------------------------------------------------------------------- reduce_keys
 
 
