@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SHARED_DATA, assert_same_rotation
+from gltf_reference import assert_file_holds, raw_json_and_bin, ref_animations
 from scipy.spatial.transform import Rotation, Slerp
 
 from quatbatch import cli, demo
@@ -397,6 +398,7 @@ def test_resample_gltf_linear_against_scipy(capsys, tmp_path):
     out = tmp_path / "cesium60.glb"
     code, text, err = main(capsys, "resample", str(src), "--fps", "60", "-o", str(out))
     assert code == 0, err
+    assert_file_holds(out, gltf.load_animations(out))  # the bytes say what our reader says
     before, after = gltf.load_animations(src)[0], gltf.load_animations(out)[0]
     assert len(after.channels) == 57 and "keys 2,793 -> 6,897" in text  # 57 x (2 s x 60 + 1)
     for a, b in zip(before.channels, after.channels, strict=True):
@@ -420,6 +422,7 @@ def test_resample_gltf_cubic_spline_sampled_properly(capsys, tmp_path):
     code, text, err = main(capsys, "resample", str(src), "--fps", "24", "-o", str(out))
     assert code == 0, err
     assert "1 CUBICSPLINE sampled and now LINEAR" in text
+    assert_file_holds(out, gltf.load_animations(out))  # the bytes say what our reader says
     (a,) = gltf.load_animations(src)[0].channels
     (b,) = gltf.load_animations(out)[0].channels
     assert a.interpolation == "CUBICSPLINE" and b.interpolation == "LINEAR"
@@ -451,6 +454,7 @@ def test_reduce_gltf_bound_checked_with_scipy(capsys, tmp_path):
     assert "19 translation" in text and "19 scale" in text
     printed = float(text.split("measured max error ")[1].split(" deg")[0])
     assert printed <= 0.5
+    assert_file_holds(out, gltf.load_animations(out))  # the bytes say what our reader says
     before, after = gltf.load_animations(src)[0], gltf.load_animations(out)[0]
     kept = 0
     worst = 0.0
@@ -473,6 +477,7 @@ def test_reduce_bvh_writes_gltf(capsys, walk_bvh, tmp_path):
     code, text, err = main(capsys, "reduce", str(walk_bvh), "-t", "0.5", "-o", str(out))
     assert code == 0, err
     assert "rotation keys 1,800 -> " in text  # 30 joints x 60 frames
+    assert_file_holds(out, gltf.load_animations(out))  # the bytes say what our reader says
     m = bvh.load(walk_bvh)
     (anim,) = gltf.load_animations(out)
     t = np.arange(m.n_frames) / 120.0
@@ -522,6 +527,7 @@ def test_convert_bvh_to_glb_round_trip(capsys, walk_bvh, tmp_path):
     assert code == 0, err
     assert "30 joints (+11 end sites), 60 frames at 120 fps -> 30 rotation + 1 translation" in text
     _assert_bvh_glb_round_trip(bvh.load(walk_bvh), out)
+    assert_file_holds(out, gltf.load_animations(out))  # the bytes say what our reader says
     doc = _gltf_json(out)
     assert doc["scenes"][0]["nodes"] == [0]  # the hips
     # every joint has children (joints or end sites): each carries its bone mesh
@@ -536,6 +542,7 @@ def test_convert_real_bvh_to_glb_and_back_to_bvh(tmp_path):
     assert res.returncode == 0, res.stderr
     m = bvh.load(src)
     _assert_bvh_glb_round_trip(m, glb)
+    assert_file_holds(glb, gltf.load_animations(glb))
     back = tmp_path / "cmu.bvh"
     res = run_cli("convert", str(glb), str(back))
     assert res.returncode == 0, res.stderr
@@ -657,6 +664,7 @@ def test_demo_writes_both_files(capsys, tmp_path):
     assert m.n_joints == 30 and m.fps == pytest.approx(30.0) and m.n_frames == 90  # 3 s
     (anim,) = gltf.load_animations(out / "walk.glb")
     assert len(anim.channels) == 33
+    assert_file_holds(out / "walk.glb", [anim])
     for step in ("Euler YXZ -> quaternion", "resample to 30 fps", "reduce keys at 0.5 deg",
                  "forward kinematics", "write walk.bvh", "write walk.glb"):  # fmt: skip
         assert step in text
@@ -778,3 +786,257 @@ def test_atomic_open_removes_the_temporary_file(tmp_path):
     assert target.read_bytes() == b"old" and list(tmp_path.iterdir()) == [target]
     with pytest.raises(ValueError, match="`mode`"), atomic_open(target, "a"):
         pass
+
+
+# ------------------------------------------------------------------ every flag, by its values
+# The expected numbers come from the source files' own text (BVH) or bytes (glTF, read by the
+# independent readers of tests/gltf_reference.py), never from the output of the code under test.
+
+
+def bvh_text(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[list[str]]]:
+    """(joint OFFSETs, End Site OFFSETs, MOTION rows, channels per joint) from the text."""
+    joints, ends, channels = [], [], []
+    lines = [ln.split() for ln in path.read_text().splitlines()]
+    start = next(i for i, w in enumerate(lines) if w[:1] == ["MOTION"])
+    end_site = False
+    for w in lines[:start]:
+        if w[:1] in (["ROOT"], ["JOINT"]):
+            end_site = False
+        elif w[:2] == ["End", "Site"]:
+            end_site = True
+        elif w[:1] == ["OFFSET"]:
+            (ends if end_site else joints).append([float(x) for x in w[1:4]])
+        elif w[:1] == ["CHANNELS"]:
+            channels.append(w[2:])
+    rows = np.array([[float(x) for x in w] for w in lines[start + 3 :] if w])
+    return np.array(joints), np.array(ends), rows, channels
+
+
+def root_positions(path: Path) -> np.ndarray:
+    """The root's X/Y/Z position columns of a BVH file's MOTION rows, from the text."""
+    _, _, rows, channels = bvh_text(path)
+    return rows[:, [channels[0].index(f"{a}position") for a in "XYZ"]]
+
+
+@pytest.fixture(scope="module")
+def walk_glb(walk_bvh, tmp_path_factory) -> Path:
+    """walk_bvh converted to .glb (floats, bones): the reference for the flag variants."""
+    out = tmp_path_factory.mktemp("walk_glb") / "walk.glb"
+    assert cli.main(["convert", str(walk_bvh), str(out)]) == 0
+    return out
+
+
+def _json_and_anims(path: Path):
+    doc, _ = raw_json_and_bin(path)
+    return doc, ref_animations(path)
+
+
+def _translation(anims, node: int) -> np.ndarray:
+    ((_, chans),) = anims
+    (ch,) = [c for c in chans if c["node"] == node and c["path"] == "translation"]
+    return ch["values"]
+
+
+@pytest.mark.parametrize("scale", [0.01, 2.5])
+def test_convert_bvh_to_glb_scale_scales_offsets_and_positions(capsys, walk_bvh, tmp_path, scale):
+    out = tmp_path / "scaled.glb"
+    code, _, err = main(capsys, "convert", str(walk_bvh), str(out), "--scale", str(scale))
+    assert code == 0, err
+    joints, ends, _, _ = bvh_text(walk_bvh)
+    doc, anims = _json_and_anims(out)
+    nodes = doc["nodes"]
+    got = np.array([n.get("translation", [0, 0, 0]) for n in nodes])
+    np.testing.assert_allclose(got[: len(joints)], joints * scale, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(got[len(joints) :], ends * scale, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(_translation(anims, 0), root_positions(walk_bvh) * scale,
+                               rtol=1e-6, atol=1e-7 * scale)  # fmt: skip
+    # rotations are not scaled: the same keys as the unscaled file
+    plain = tmp_path / "plain.glb"
+    assert main(capsys, "convert", str(walk_bvh), str(plain))[0] == 0
+    ((_, a),), ((_, b),) = ref_animations(plain), ref_animations(out)
+    for ca, cb in zip(a, b, strict=True):
+        if ca["path"] == "rotation":
+            np.testing.assert_array_equal(ca["values"], cb["values"])
+
+
+def test_convert_glb_to_bvh_scale(capsys, walk_glb, tmp_path):
+    out = tmp_path / "back.bvh"
+    code, _, err = main(capsys, "convert", str(walk_glb), str(out), "--scale", "0.5")
+    assert code == 0, err
+    doc, anims = _json_and_anims(walk_glb)
+    joints, ends, _, _ = bvh_text(out)
+    names = [n.get("name") for n in doc["nodes"]]
+    m = bvh.load(out)
+    order = [names.index(nm) for nm in m.names]
+    src = np.array([doc["nodes"][i].get("translation", [0, 0, 0]) for i in order])
+    # the root's OFFSET is its rest translation; every other joint's is its node translation
+    np.testing.assert_allclose(joints[1:], 0.5 * src[1:], rtol=1e-5, atol=1e-6)
+    n_j = len(order)
+    src_ends = np.array([n["translation"] for n in doc["nodes"][n_j:]])
+    np.testing.assert_allclose(ends, 0.5 * src_ends, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(root_positions(out), 0.5 * _translation(anims, order[0]),
+                               rtol=1e-5, atol=1e-6)  # fmt: skip
+
+
+def test_reduce_scale_scales_offsets_and_positions(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "r.glb"
+    code, _, err = main(capsys, "reduce", str(walk_bvh), "-t", "0.5", "--scale", "0.01", "-o",
+                        str(out))  # fmt: skip
+    assert code == 0, err
+    joints, ends, _, _ = bvh_text(walk_bvh)
+    doc, anims = _json_and_anims(out)
+    got = np.array([n.get("translation", [0, 0, 0]) for n in doc["nodes"]])
+    np.testing.assert_allclose(got[: len(joints)], joints * 0.01, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(got[len(joints) :], ends * 0.01, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(_translation(anims, 0), root_positions(walk_bvh) * 0.01,
+                               rtol=1e-6, atol=1e-9)  # fmt: skip
+
+
+def _float_and_quantized(capsys, tmp_path, args, quantize):
+    """Run `args` -o float.glb and -o q.glb --quantize; return both paths."""
+    a, b = tmp_path / "float.glb", tmp_path / f"{quantize}.glb"
+    assert main(capsys, *args, "-o", str(a))[0] == 0
+    code, _, err = main(capsys, *args, "-o", str(b), "--quantize", quantize)
+    assert code == 0, err
+    return a, b
+
+
+@pytest.mark.parametrize("quantize", ["int16", "int8"])
+@pytest.mark.parametrize("command", ["resample", "reduce", "convert"])
+def test_quantize_values_within_half_a_step(capsys, walk_bvh, walk_glb, tmp_path, command,
+                                            quantize):  # fmt: skip
+    """Rotation keys decoded by the spec's divisor lie within half a step of the float run."""
+    args = {
+        "resample": ["resample", str(walk_glb), "--fps", "30"],
+        "reduce": ["reduce", str(walk_bvh), "-t", "0.5"],
+        "convert": ["convert", str(walk_bvh)],
+    }[command]
+    a, b = _float_and_quantized(capsys, tmp_path, args, quantize)
+    assert_file_holds(a, gltf.load_animations(a))
+    assert_file_holds(b, gltf.load_animations(a), quantize)  # 5122 or 5120, normalized
+
+
+def test_no_bones_writes_nodes_and_animation_only(capsys, walk_bvh, walk_glb, tmp_path):
+    out = tmp_path / "bare.glb"
+    code, _, err = main(capsys, "convert", str(walk_bvh), str(out), "--no-bones")
+    assert code == 0, err
+    doc, _ = raw_json_and_bin(out)
+    with_bones, _ = raw_json_and_bin(walk_glb)
+    assert "meshes" not in doc and not any("mesh" in n for n in doc["nodes"])
+    assert len(with_bones["meshes"]) == 30  # the fixture does have them
+    strip = [{k: v for k, v in n.items() if k != "mesh"} for n in with_bones["nodes"]]
+    assert doc["nodes"] == strip  # the same hierarchy and rest transforms
+    assert_file_holds(out, gltf.load_animations(walk_glb))  # the same keys
+    code, _, err = main(capsys, "reduce", str(walk_bvh), "-t", "0.5", "--no-bones", "-o",
+                        str(tmp_path / "r.glb"))  # fmt: skip
+    assert code == 0 and "meshes" not in raw_json_and_bin(tmp_path / "r.glb")[0], err
+
+
+def test_convert_folder_to_gltf_and_to_bvh(capsys, walk_bvh, walk_glb, tmp_path):
+    (tmp_path / "in" / "sub").mkdir(parents=True)
+    (tmp_path / "in" / "sub" / "walk.bvh").write_bytes(walk_bvh.read_bytes())
+    code, _, err = main(capsys, "convert", str(tmp_path / "in"), "-o", str(tmp_path / "g"),
+                        "--to", "gltf")  # fmt: skip
+    assert code == 0, err
+    out = tmp_path / "g" / "sub" / "walk.gltf"
+    assert sorted(p.name for p in (tmp_path / "g").rglob("*") if p.is_file()) == ["walk.gltf"]
+    assert raw_json_and_bin(out)[1] is None  # JSON, not GLB
+    _assert_bvh_glb_round_trip(bvh.load(walk_bvh), out)  # scipy from the BVH angles
+    assert_file_holds(out, gltf.load_animations(walk_glb))  # the same keys as the .glb
+    code, _, err = main(capsys, "convert", str(tmp_path / "g"), "-o", str(tmp_path / "b"),
+                        "--to", "bvh")  # fmt: skip
+    assert code == 0, err
+    back = tmp_path / "b" / "sub" / "walk.bvh"
+    m, b = bvh.load(walk_bvh), bvh.load(back)
+    assert b.names == m.names and b.n_frames == m.n_frames
+    np.testing.assert_allclose(bvh_text(back)[0][1:], bvh_text(walk_bvh)[0][1:], atol=1e-5)
+    np.testing.assert_allclose(root_positions(back), root_positions(walk_bvh), atol=1e-5)
+    assert_same_rotation(rot_from_scipy(b.euler, "ZYX").reshape(-1, 4),
+                         rot_from_scipy(m.euler, "YXZ").reshape(-1, 4), 1e-6)  # fmt: skip
+
+
+@pytest.fixture
+def two_animations(tmp_path) -> Path:
+    """A 3-node chain with two named animations: 'wave' (about z) and 'nod' (about x)."""
+    nodes = [gltf.Node("root"), gltf.Node("arm", 0, translation=[0.0, 1.0, 0.0]),
+             gltf.Node("hand", 1, translation=[0.0, 0.5, 0.0])]  # fmt: skip
+    times = np.arange(5) / 10.0
+    angles = np.radians([0.0, 20, 40, 30, 10])
+
+    def about(axis):
+        rv = np.outer(angles, axis)
+        return Rotation.from_rotvec(rv).as_quat(scalar_first=True)
+
+    wave = gltf.Animation("wave", [gltf.Channel(1, "arm", "rotation", "LINEAR", times,
+                                                about([0, 0, 1]))])  # fmt: skip
+    nod = gltf.Animation("nod", [gltf.Channel(1, "arm", "rotation", "LINEAR", times,
+                                              about([1, 0, 0]))])  # fmt: skip
+    path = gltf.save_scene(tmp_path / "two.glb", nodes, [wave, nod])
+    assert_file_holds(path, [wave, nod])
+    return path
+
+
+def test_convert_animation_by_name(capsys, two_animations, tmp_path):
+    for name, axis in (("nod", 0), ("wave", 2)):
+        out = tmp_path / f"{name}.bvh"
+        code, _, err = main(capsys, "convert", str(two_animations), str(out), "--animation",
+                            name, "--order", "XYZ")  # fmt: skip
+        assert code == 0, err
+        m = bvh.load(out)
+        j = m.names.index("arm")
+        want = np.degrees(np.radians([0.0, 20, 40, 30, 10]))
+        np.testing.assert_allclose(m.euler[:, j, axis], want, atol=1e-4)
+        np.testing.assert_allclose(np.delete(m.euler[:, j], axis, axis=1), 0, atol=1e-4)
+    code, _, err = main(capsys, "convert", str(two_animations), str(tmp_path / "x.bvh"),
+                        "--animation", "shake")  # fmt: skip
+    assert code == 1 and "no animation named 'shake'" in one_error_line(err)
+    assert "nod" in err and "wave" in err
+
+
+def test_jobs_0_gives_the_same_files_as_jobs_1(capsys, walk_bvh, tmp_path):
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(3):
+        (src / f"w{i}.bvh").write_bytes(walk_bvh.read_bytes())
+    for jobs in ("1", "0"):
+        code, _, err = main(capsys, "resample", str(src), "--fps", "30", "-o",
+                            str(tmp_path / f"j{jobs}"), "--jobs", jobs)  # fmt: skip
+        assert code == 0, err
+    one = {p.name: p.read_bytes() for p in (tmp_path / "j1").iterdir()}
+    zero = {p.name: p.read_bytes() for p in (tmp_path / "j0").iterdir()}
+    assert one == zero and sorted(one) == ["w0.bvh", "w1.bvh", "w2.bvh"]
+    # and the values are the resampled ones: 15 frames at 30 fps (59 / 120 s x 30 + 1)
+    assert len(bvh_text(tmp_path / "j0" / "w1.bvh")[2]) == 15
+
+
+def test_short_force_flag_replaces_outputs(capsys, walk_bvh, tmp_path):
+    out = tmp_path / "w.glb"
+    out.write_bytes(b"precious")
+    code, _, err = main(capsys, "convert", str(walk_bvh), str(out))
+    assert code == 1 and "--force" in one_error_line(err) and out.read_bytes() == b"precious"
+    assert main(capsys, "convert", str(walk_bvh), str(out), "-f")[0] == 0
+    _assert_bvh_glb_round_trip(bvh.load(walk_bvh), out)
+    out = tmp_path / "r.bvh"
+    out.write_text("precious")
+    assert main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out), "-f")[0] == 0
+    assert len(bvh_text(out)[2]) == 15
+
+
+def test_save_scene_with_animations_and_quantize(tmp_path):
+    """The library call without the CLI: nodes, two channels, float and int16 / int8 keys."""
+    nodes = [gltf.Node("a"), gltf.Node("b", 0, translation=[0.0, 2.0, 0.0])]
+    q = Rotation.from_euler("xyz", [[0, 0, 0], [30, 10, -20], [90, 45, 0], [170, -80, 5]],
+                            degrees=True).as_quat(scalar_first=True)  # fmt: skip
+    times = np.array([0.0, 0.4, 0.8, 1.6])
+    anims = [gltf.Animation("move", [
+        gltf.Channel(1, "b", "rotation", "LINEAR", times, q),
+        gltf.Channel(0, "a", "translation", "STEP", times[:2], np.array([[0, 0, 0], [1, 2, 3.0]])),
+    ])]  # fmt: skip
+    for quantize in (None, "int16", "int8"):
+        for name in ("s.glb", "s.gltf"):
+            path = gltf.save_scene(tmp_path / f"{quantize}{name}", nodes, anims,
+                                   quantize=quantize)  # fmt: skip
+            assert_file_holds(path, anims, quantize)
+            doc, _ = raw_json_and_bin(path)
+            assert [n.get("name") for n in doc["nodes"]] == ["a", "b"]
+            assert doc["nodes"][1]["translation"] == [0.0, 2.0, 0.0]
