@@ -318,18 +318,38 @@ def test_importing_the_cli_does_not_import_dask():
     assert res.stdout.strip() == "[]"
 
 
-def test_dask_flag_starts_and_closes_a_local_cluster(tmp_path, inputs):
-    """``python -m quatbatch ... --dask --jobs 2``: the same files, a clean exit."""
+@pytest.mark.parametrize(
+    ("command", "options", "suffix"),
+    [
+        ("resample", ["--fps", "30"], ".bvh"),
+        ("convert", ["--to", "glb"], ".glb"),
+        ("reduce", ["--tolerance", "0.5"], ".glb"),
+    ],
+)
+def test_dask_flag_starts_and_closes_a_local_cluster(tmp_path, inputs, command, options, suffix):
+    """``python -m quatbatch CMD ... --dask --jobs 2``: the --jobs 1 files, a clean exit."""
     ref = tmp_path / "ref"
-    assert cli.main(["resample", str(inputs), "--fps", "30", "-o", str(ref)]) == 1
+    assert cli.main([command, str(inputs), *options, "-o", str(ref)]) == 1
     res = subprocess.run(
-        [sys.executable, "-m", "quatbatch", "resample", str(inputs), "--fps", "30", "-o",
+        [sys.executable, "-m", "quatbatch", command, str(inputs), *options, "-o",
          str(tmp_path / "out"), "--dask", "--jobs", "2"],
         capture_output=True, text=True, env=subprocess_env(), timeout=180, cwd=tmp_path,
     )  # fmt: skip
     good = n_good(inputs)
     assert res.returncode == 1, res.stderr
     assert tree(tmp_path / "out") == tree(ref)
+    assert len(tree(ref)) == good and all(k.endswith(suffix) for k in tree(ref))
+    if suffix == ".glb":  # and the values: the independent readers on one written file
+        from gltf_reference import assert_file_holds
+
+        from quatbatch.io import gltf
+
+        out = tmp_path / "out" / "sub" / "b.glb"
+        assert_file_holds(out, gltf.load_animations(out))
+        m = bvh.load(inputs / "sub" / "b.bvh")
+        (anim,) = gltf.load_animations(out)
+        (root,) = [c for c in anim.channels if c.path == "translation"]
+        np.testing.assert_allclose(root.values, m.root_positions, rtol=1e-6, atol=1e-5)
     assert len(res.stdout.splitlines()) == good
     assert f"{good + 1} files: {good} done, 1 failed" in res.stderr
     assert "Traceback" not in res.stderr and " - ERROR - " not in res.stderr, res.stderr
