@@ -156,9 +156,12 @@ def test_camera_playback_plays_keys_read_from_a_gltf_file(tmp_path):
     path = tmp_path / "camera.gltf"
     out = run_example("camera_playback.py", str(path), cwd=tmp_path)
     # the file is a real glTF with the authored keys: scipy's extrinsic xyz, as float32
+    from gltf_reference import assert_file_holds
+
     from quatbatch.io.gltf import load_animations
 
     [anim] = load_animations(path)
+    assert_file_holds(path, [anim])  # the independent readers decode the same keys
     [ch] = anim.channels
     angles = [[0, 0, 0], [0, 90, 0], [90, 0, 90], [30, -20, 150]]
     ref = Rotation.from_euler("xyz", angles, degrees=True).as_quat(scalar_first=True)
