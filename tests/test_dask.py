@@ -19,7 +19,14 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import EPS32, EPS64, EULER_SEQS, edge_quaternions, random_quaternions
+from conftest import (
+    EPS32,
+    EPS64,
+    EULER_SEQS,
+    assert_finite_where_ref_is,
+    edge_quaternions,
+    random_quaternions,
+)
 
 dask = pytest.importorskip("dask")
 da = pytest.importorskip("dask.array")
@@ -144,6 +151,7 @@ def compare(name, got, ref, kind, dtype):
         axis = int(name[-1])
         head = (slice(None),) * axis + (slice(0, sum(CHUNKS[axis][:2])),)
         np.testing.assert_array_equal(got[head], ref[head], err_msg=name)
+        assert_finite_where_ref_is(got, ref, what=name)  # a NaN row fails, by its index
         tol = 4 * eps_of(dtype) * np.sqrt(ref.shape[axis])  # relative to |q| (not unit here)
         scale = np.linalg.norm(ref.astype(np.float64), axis=-1, keepdims=True)
         err = np.abs(got - ref.astype(np.float64)) / scale
@@ -226,6 +234,16 @@ def test_mixed_dask_numpy_scalars_broadcast(dtype):
         else:
             np.testing.assert_array_equal(g, ref, err_msg=str(i))
     assert got[-2].dtype == np.float64  # integer angles become float64, as on the NumPy path
+
+
+def test_compare_fails_on_one_nan_row():
+    ref = random_quaternions(100 * 10, 7).reshape(100, 10, 4)
+    compare("cumprod0", ref.copy(), ref, "scan", np.float64)
+    for kind, name in (("exact", "x"), ("scan", "cumprod0"), ("scan", "cumprod1"), ("mean", "m")):
+        got = ref.copy()
+        got[80, 9, 1] = np.nan  # past the exact head of both scan axes
+        with pytest.raises(AssertionError, match=r"80, 9|nan|NaN"):
+            compare(name, got, ref, kind, np.float64)
 
 
 def counting_source(a, chunks):
