@@ -17,6 +17,7 @@ from conftest import (
     EPS32,
     EPS64,
     SHARED_DATA,
+    assert_finite_where_ref_is,
     assert_same_rotation,
     edge_quaternions,
     random_quaternions,
@@ -646,6 +647,7 @@ def test_resample_squad_matches_numpy_quaternion():
 def reduction_error(times, values, idx):
     """Worst geodesic angle, over every key time and track, of slerp through the kept keys."""
     back = qb.sample(times[idx], values[idx], times)
+    assert_finite_where_ref_is(back, values)  # a NaN row fails by its index, not as "nan > tol"
     return float(geodesic(back, values).max())
 
 
