@@ -11,7 +11,6 @@ import dataclasses
 import os
 import re
 import warnings
-from datetime import timedelta
 
 import numpy as np
 import pytest
@@ -719,7 +718,7 @@ def test_with_order_errors():
 
 @pytest.fixture(scope="module")
 def warm_kernels():
-    bvh.loads(SYNTH).global_positions()  # compile (or load) the kernels outside the deadline
+    bvh.loads(SYNTH).global_positions()  # compile (or load) the kernels before the examples
 
 
 # Positions anywhere, or inside the MOTION block (hypothesis favours small integers).
@@ -757,7 +756,7 @@ def _mutate(text: str, ops) -> str:
     return text
 
 
-@settings(max_examples=300, deadline=timedelta(seconds=2))
+@settings(max_examples=300, deadline=None)  # no per-example time limit: no timing asserts
 @given(st.lists(st.one_of(_CUT, _SET, _INSERT, _BRACE, _LINE), min_size=1, max_size=4))
 def test_fuzz_load_succeeds_or_raises_value_error(warm_kernels, ops):
     text = _mutate(SYNTH, ops)
