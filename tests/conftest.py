@@ -77,6 +77,8 @@ def assert_finite_where_ref_is(got, ref, what="output"):
     got = np.asarray(got, dtype=np.float64)
     ref = np.asarray(ref, dtype=np.float64)
     got, ref = np.broadcast_arrays(got, ref)
+    if got.size == 0:
+        return
     if got.ndim == 0:
         got, ref = got.reshape(1, 1), ref.reshape(1, 1)
     elif got.ndim == 1:
