@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 from scipy.spatial.transform import Rotation, Slerp
-from test_gltf import raw_buffer, raw_json_and_bin, ref_accessor
+from gltf_reference import raw_buffer, raw_json_and_bin, ref_accessor
 
 import quatbatch as qb
 from quatbatch import cli
