@@ -952,12 +952,28 @@ def test_quantize_values_within_half_a_step(capsys, walk_bvh, walk_glb, tmp_path
     """Rotation keys decoded by the spec's divisor lie within half a step of the float run."""
     args = {
         "resample": ["resample", str(walk_glb), "--fps", "30"],
-        "reduce": ["reduce", str(walk_bvh), "-t", "0.5"],
+        # int8 keys are up to 0.69 degrees off here: reduce refuses a 0.5 degree bound
+        "reduce": ["reduce", str(walk_bvh), "-t", "0.5" if quantize == "int16" else "1.5"],
         "convert": ["convert", str(walk_bvh)],
     }[command]
     a, b = _float_and_quantized(capsys, tmp_path, args, quantize)
     assert_file_holds(a, gltf.load_animations(a))
-    assert_file_holds(b, gltf.load_animations(a), quantize)  # 5122 or 5120, normalized
+    want = gltf.load_animations(a)
+    if command == "reduce":
+        # the bound is checked on the stored integers, so other keys may be kept: compare
+        # with the float keys of every frame at the times the quantized file kept
+        full = tmp_path / "full.glb"
+        assert main(capsys, "convert", str(walk_bvh), str(full))[0] == 0
+        [every] = gltf.load_animations(full)
+        [kept] = gltf.load_animations(b)
+        channels = []
+        for f, q in zip(every.channels, kept.channels, strict=True):
+            at = np.searchsorted(f.times, q.times)
+            np.testing.assert_array_equal(f.times[at], q.times)
+            channels.append(gltf.Channel(f.node, f.node_name, f.path, f.interpolation,
+                                         f.times[at], f.values[at]))  # fmt: skip
+        want = [gltf.Animation(every.name, channels)]
+    assert_file_holds(b, want, quantize)  # 5122 or 5120, normalized
 
 
 def test_no_bones_writes_nodes_and_animation_only(capsys, walk_bvh, walk_glb, tmp_path):

@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SHARED_DATA
-from scipy.spatial.transform import Rotation, Slerp
 from gltf_reference import raw_buffer, raw_json_and_bin, ref_accessor
+from scipy.spatial.transform import Rotation, Slerp
 
 import quatbatch as qb
 from quatbatch import cli
