@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from math import prod
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,7 +35,7 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
                 return x
         arr = x
     else:
-        arr = _asarray(x, name)
+        arr = asarray(x, name)
     dt = arr.dtype
     kind = dt.kind
     if dtype is None:
@@ -50,7 +50,7 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     nc = len(core)
     shape = arr.shape
     if len(shape) < nc or shape[len(shape) - nc :] != core:
-        raise ValueError(f"Expected `{name}` to have shape {_shape_name(core)}, got {shape}.")
+        raise ValueError(f"Expected `{name}` to have shape {shape_name(core)}, got {shape}.")
     # not ascontiguousarray: it turns a 0-d scalar into shape (1,); a native dtype, so a
     # big-endian file's array is byte-swapped here (Numba kernels need native order)
     return np.asarray(arr, dtype=np.dtype(dtype).newbyteorder("="), order="C")
@@ -60,11 +60,11 @@ _FLOAT32 = np.dtype(np.float32)
 _FLOAT64 = np.dtype(np.float64)
 
 
-def _shape_name(core: tuple[int, ...]) -> str:
+def shape_name(core: tuple[int, ...]) -> str:
     return "(" + ", ".join(["..."] + [str(c) for c in core]) + ")"
 
 
-def _asarray(x: Any, name: str) -> np.ndarray:
+def asarray(x: Any, name: str) -> np.ndarray:
     try:
         return np.asarray(x)  # also turns ndarray subclasses into plain arrays
     except (ValueError, TypeError) as exc:  # ragged nested lists
@@ -174,6 +174,39 @@ def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
     return int(axis) % ndim
 
 
+class IndexedMessage(NamedTuple):
+    """An error message about one element of an array, kept in parts: ``head``, the index, ``tail``.
+
+    Attached to the ``ValueError`` it makes (as ``exc.indexed``), so that a
+    caller that ran the function on a piece of a larger array (the Dask wing,
+    on one block) can restate the error with the index in the whole array
+    instead of parsing the message. ``name`` is the operand whose leading
+    shape the index refers to; None means the result's (broadcast) shape.
+    """
+
+    head: str
+    index: tuple[int, ...] | None
+    tail: str
+    name: str | None = None
+    phrase: str = " at index"
+
+    def error(self, index: tuple[int, ...] | None = None, where: str = "") -> ValueError:
+        """The ``ValueError`` with ``index`` (default: this one's) and ``where`` after it."""
+        msg = self if index is None else self._replace(index=index)
+        at = "" if msg.index is None else f"{msg.phrase} {msg.index}{where}"
+        exc = ValueError(f"{msg.head}{at}{msg.tail}")
+        exc.indexed = msg  # type: ignore[attr-defined]
+        return exc
+
+
+def first_index(mask: np.ndarray) -> tuple[int, ...] | None:
+    """The index of the first true element of ``mask`` (None when none is, or ``mask`` is 0-d)."""
+    flat = np.flatnonzero(mask)
+    if mask.ndim == 0 or not flat.size:
+        return None
+    return tuple(int(i) for i in np.unravel_index(flat[0], mask.shape))
+
+
 def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion is needed") -> None:
     """Raise the error for the first zero-norm quaternion of ``q`` (shape ``(..., 4)``).
 
@@ -181,8 +214,5 @@ def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion 
     on the error path alone.
     """
     zero = np.sum(q * q, axis=-1) == 0  # the kernels' test: |q|^2 == 0, underflow included
-    flat = np.flatnonzero(zero)
-    at = ""
-    if q.ndim > 1 and flat.size:
-        at = f" at index {tuple(int(i) for i in np.unravel_index(flat[0], zero.shape))}"
-    raise ValueError(f"`{name}` has a zero-norm quaternion{at}: {why}.")
+    head = f"`{name}` has a zero-norm quaternion"
+    raise IndexedMessage(head, first_index(zero), f": {why}.", name).error()

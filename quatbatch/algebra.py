@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
-from ._dask import dask_aware
+from ._dispatch import dask_dispatch
 from ._validate import broadcast_rows, float_array, output, raise_zero_norm, same_dtype
 from .kernels import algebra as k
 
@@ -118,7 +118,7 @@ def random(n: int, *, rng: Any = None, dtype: DTypeLike = np.float64) -> NDArray
     return out.astype(dt, copy=False)
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def norm(q: ArrayLike) -> NDArray[np.floating]:
     """Euclidean norm ``sqrt(w² + x² + y² + z²)`` of each quaternion.
 
@@ -143,7 +143,7 @@ def norm(q: ArrayLike) -> NDArray[np.floating]:
     return out.reshape(q.shape[:-1])
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Unit quaternions ``q / |q|``.
 
@@ -170,7 +170,7 @@ def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     return _quaternion_map(k.normalize, q, out, "normalizing needs a non-zero quaternion")
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Conjugate ``(w, -x, -y, -z)``: the inverse rotation of a unit quaternion.
 
@@ -197,7 +197,7 @@ def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     return _quaternion_map(k.conjugate, q, out)
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Multiplicative inverse ``conjugate(q) / |q|²`` (no unit norm assumed).
 
@@ -222,7 +222,7 @@ def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray
     return _quaternion_map(k.inverse, q, out, "the inverse needs a non-zero quaternion")
 
 
-@dask_aware(p=(4,), q=(4,))
+@dask_dispatch
 def multiply(
     p: ArrayLike, q: ArrayLike, *, out: NDArray[np.floating] | None = None
 ) -> NDArray[np.floating]:
@@ -261,7 +261,7 @@ def multiply(
     return out
 
 
-@dask_aware(q=(4,), v=(3,))
+@dask_dispatch
 def rotate(
     q: ArrayLike, v: ArrayLike, *, out: NDArray[np.floating] | None = None
 ) -> NDArray[np.floating]:
@@ -300,7 +300,7 @@ def rotate(
     return out
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def canonicalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """The sign representative with ``w > 0`` (``q`` and ``-q`` are one rotation).
 

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._dask import dask_aware
-from ._validate import broadcast_rows, float_array, output, raise_zero_norm
+from ._dispatch import dask_dispatch
+from ._validate import IndexedMessage, broadcast_rows, float_array, output, raise_zero_norm
 from .kernels import convert as k
 from .kernels import scalar
 
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Rotation matrices of quaternions.
 
@@ -80,7 +80,7 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     return out
 
 
-@dask_aware(m=(3, 3))
+@dask_dispatch
 def from_matrix(m: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions (``w >= 0``) of rotation matrices.
 
@@ -137,18 +137,21 @@ def from_matrix(m: ArrayLike) -> NDArray[np.floating]:
     out = np.empty((*m.shape[:-2], 4), dtype=m.dtype)
     if k.from_matrix(flat.shape[0])(flat, out.reshape(-1, 4)):
         i = k.first_nonpositive_det(flat)
-        at = ""
+        index = None
         if m.ndim > 2:
-            at = f" at index {tuple(int(j) for j in np.unravel_index(i, m.shape[:-2]))}"
+            index = tuple(int(j) for j in np.unravel_index(i, m.shape[:-2]))
         det = float(scalar.det3(*flat[i].ravel()))  # the kernel's formula, in its dtype
-        raise ValueError(
-            f"`m` has a matrix with determinant <= 0 (got {det!r}){at}: a rotation "
-            "matrix has determinant +1; reflections and singular matrices have no quaternion."
-        )
+        raise IndexedMessage(
+            f"`m` has a matrix with determinant <= 0 (got {det!r})",
+            index,
+            ": a rotation matrix has determinant +1; reflections and singular matrices have "
+            "no quaternion.",
+            "m",
+        ).error()
     return out
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
     """Unit rotation axes and angles in [0, π].
 
@@ -198,7 +201,7 @@ def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floati
     return axis, angle
 
 
-@dask_aware(axis=(3,), angle=())
+@dask_dispatch
 def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions ``(cos(θ/2), sin(θ/2) a)`` of rotations by ``angle`` about ``axis``.
 
@@ -238,7 +241,7 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def to_rotvec(q: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     """Rotation vectors: the unit axis times the angle in [0, π].
 
@@ -277,7 +280,7 @@ def to_rotvec(q: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware(r=(3,))
+@dask_dispatch
 def from_rotvec(r: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     """Unit quaternions of rotation vectors (axis times angle).
 
@@ -314,7 +317,7 @@ def from_rotvec(r: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def to_xyzw(q: ArrayLike) -> NDArray[np.floating]:
     """Reorder scalar-first ``(w, x, y, z)`` quaternions to scalar-last ``(x, y, z, w)``.
 
@@ -342,7 +345,7 @@ def to_xyzw(q: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware(a=(4,))
+@dask_dispatch
 def from_xyzw(a: ArrayLike) -> NDArray[np.floating]:
     """Reorder scalar-last ``(x, y, z, w)`` quaternions to scalar-first ``(w, x, y, z)``.
 

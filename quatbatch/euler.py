@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._dask import dask_aware
+from ._dispatch import dask_dispatch
 from ._validate import float_array, raise_zero_norm
 from .kernels import euler as k
 
@@ -67,7 +67,7 @@ def _decode(seq: str) -> tuple[int, int, int, bool]:
     return _AXIS[low[0]], _AXIS[low[1]], _AXIS[low[2]], extrinsic
 
 
-@dask_aware(angles=(3,))
+@dask_dispatch
 def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
     """Unit quaternions of Euler angles, for any of the 24 sequences.
 
@@ -153,7 +153,7 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     return out
 
 
-@dask_aware(q=(4,))
+@dask_dispatch
 def to_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
     """Euler angles of quaternions, for any of the 24 sequences.
 

@@ -16,8 +16,16 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._dask import dask_aware
-from ._validate import broadcast_rows, check_axis, float_array, raise_zero_norm, same_dtype
+from ._dispatch import dask_dispatch
+from ._validate import (
+    IndexedMessage,
+    broadcast_rows,
+    check_axis,
+    first_index,
+    float_array,
+    raise_zero_norm,
+    same_dtype,
+)
 from .algebra import canonicalize
 from .kernels import interp as k
 
@@ -31,7 +39,7 @@ def _interp_operands(q0, q1, t):
     return q0, q1, t, shape, flat
 
 
-@dask_aware(q0=(4,), q1=(4,), t=())
+@dask_dispatch
 def slerp(
     q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
 ) -> NDArray[np.floating]:
@@ -123,7 +131,7 @@ def slerp(
     return out
 
 
-@dask_aware(q0=(4,), q1=(4,), t=())
+@dask_dispatch
 def nlerp(
     q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
 ) -> NDArray[np.floating]:
@@ -182,19 +190,16 @@ def nlerp(
         finite = np.isfinite(np.broadcast_to(t, shape))
         finite &= np.isfinite(np.broadcast_to(q0, (*shape, 4))).all(axis=-1)
         finite &= np.isfinite(np.broadcast_to(q1, (*shape, 4))).all(axis=-1)
-        bad = np.flatnonzero(np.isnan(out[..., 0]) & finite)
-        at = ""
-        if shape and bad.size:
-            at = f" at index {tuple(int(i) for i in np.unravel_index(bad[0], shape))}"
-        raise ValueError(
-            f"`q0` and `q1` are opposite quaternions blended at `t`=0.5{at} with "
-            "shortest=False: the blend is zero and has no direction (use slerp, or "
-            "shortest=True)."
-        )
+        raise IndexedMessage(  # the index is in the broadcast shape: name None
+            "`q0` and `q1` are opposite quaternions blended at `t`=0.5",
+            first_index(np.isnan(out[..., 0]) & finite),
+            " with shortest=False: the blend is zero and has no direction (use slerp, or "
+            "shortest=True).",
+        ).error()
     return out
 
 
-@dask_aware(q=(4,), t=())
+@dask_dispatch
 def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
     """The rotation ``q`` scaled by ``t`` along its own axis: ``q^t``.
 
@@ -239,7 +244,7 @@ def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware(p=(4,), q=(4,))
+@dask_dispatch
 def angle_between(p: ArrayLike, q: ArrayLike) -> NDArray[np.floating]:
     """Geodesic angle between rotations: the rotation angle of ``p⁻¹ q``, in ``[0, π]``.
 
@@ -299,7 +304,7 @@ def _scan_rows(view: np.ndarray) -> int:
     return a * n * b if a * b > 1 else 0
 
 
-@dask_aware("cumprod")
+@dask_dispatch
 def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """Running Hamilton product ``q[0] q[1] ... q[k]`` along a leading axis.
 
@@ -347,7 +352,7 @@ def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware("unflip")
+@dask_dispatch
 def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """Make the sign of a quaternion sequence continuous along a leading axis.
 
@@ -384,7 +389,7 @@ def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     return out
 
 
-@dask_aware("mean")
+@dask_dispatch
 def mean(
     q: ArrayLike, weights: ArrayLike | None = None, *, axis: int | None = None
 ) -> NDArray[np.floating]:
@@ -428,25 +433,71 @@ def mean(
     0.0
     """
     q = float_array(q, "q")
-    lead = q.shape[:-1]
-    if axis is None:
-        ax = 0
-        view = q.reshape(1, prod(lead), 1, 4)
-        result_shape: tuple[int, ...] = ()
-    else:
-        ax = check_axis(axis, len(lead))
-        view = q.reshape(prod(lead[:ax]), lead[ax], prod(lead[ax + 1 :]), 4)
-        result_shape = lead[:ax] + lead[ax + 1 :]
+    view, result_shape = mean_view(q, axis)
     na, nk, nb, _ = view.shape
-    groups = na * nb
-    if nk == 0 and groups:
+    if nk == 0 and na * nb:
         raise ValueError(
             f"`q` of shape {q.shape} has no quaternions to average"
             + ("" if axis is None else f" along `axis`={axis}")
             + ": the mean of an empty set is undefined."
         )
-    w = _mean_weights(weights, lead, q.dtype, view.shape[:3])
+    w = mean_weights(weights, q.shape[:-1], q.dtype, view.shape[:3])
+    mats, wsum = mean_sums(q, view, w)
+    return mean_of_sums(mats, wsum, result_shape, q.dtype)
 
+
+# The steps of `mean`, shared with its Dask implementation (quatbatch/dask/mean.py), which
+# runs the first three on each block and the last on the sums of the blocks.
+
+
+def mean_view(q: np.ndarray, axis: int | None) -> tuple[np.ndarray, tuple[int, ...]]:
+    """``q`` as ``(A, K, B, 4)`` with the reduced axis as ``K``, and the shape of the result."""
+    lead = q.shape[:-1]
+    if axis is None:
+        return q.reshape(1, prod(lead), 1, 4), ()
+    ax = check_axis(axis, len(lead))
+    view = q.reshape(prod(lead[:ax]), lead[ax], prod(lead[ax + 1 :]), 4)
+    return view, lead[:ax] + lead[ax + 1 :]
+
+
+def check_weights_shape(shape: tuple[int, ...], lead: tuple[int, ...]) -> None:
+    """Raise unless weights of ``shape`` broadcast to the leading shape ``lead`` of ``q``."""
+    try:
+        ok = np.broadcast_shapes(shape, lead) == lead
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(
+            f"Expected `weights` to broadcast to the leading shape {lead} of `q`, got {shape}."
+        )
+
+
+def mean_weights(weights, lead, dtype, view_shape, top=None) -> np.ndarray:
+    """Validated weights as a ``(A, K, B)`` array, or ``(1, 1, 1)`` for one common weight.
+
+    They are divided by ``top``, by default their maximum (the mean is scale
+    invariant; this keeps huge weights from overflowing); a caller holding
+    part of the weights passes the maximum of all of them.
+    """
+    if weights is None:
+        return np.ones((1, 1, 1), dtype=dtype)
+    w = float_array(weights, "weights", (), dtype=dtype)
+    check_weights_shape(w.shape, lead)
+    if not np.isfinite(w).all() or (w < 0).any():
+        raise ValueError("Expected `weights` to be non-negative and finite.")
+    if top is None:
+        top = w.max() if w.size else 0.0
+    if top > 0:
+        w = w / top
+    if w.size == 1:
+        return w.reshape(1, 1, 1)
+    return np.ascontiguousarray(np.broadcast_to(w, lead)).reshape(view_shape)
+
+
+def mean_sums(q: np.ndarray, view: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per set (``A * B`` of them): ``Σ w q̂ q̂ᵀ`` (4x4, float64) and ``Σ w``, by the kernel."""
+    na, nk, nb, _ = view.shape
+    groups = na * nb
     kern = k.mean(na * nk * nb)
     chunks = 1
     threads = numba.get_num_threads()
@@ -459,40 +510,25 @@ def mean(
     if chunks > 1:
         mats = mats.reshape(groups, chunks, 4, 4).sum(axis=1)
         wsum = wsum.reshape(groups, chunks).sum(axis=1)
+    return mats, wsum
 
-    empty = np.flatnonzero(wsum == 0.0)
-    if empty.size:
-        at = ""
-        if result_shape:
-            index = tuple(int(i) for i in np.unravel_index(empty[0], result_shape))
-            at = f" for the set at index {index}"
-        raise ValueError(f"`weights` are all zero{at}: the mean needs a positive total weight.")
-    vec = np.full((groups, 4), np.nan)
+
+def mean_of_sums(mats, wsum, result_shape: tuple[int, ...], dtype) -> np.ndarray:
+    """The mean of each set from its sums: the eigenvector, with the canonical sign (``w >= 0``).
+
+    A set of total weight zero is an error naming its index in ``result_shape``.
+    """
+    zero = wsum == 0.0
+    if zero.any():
+        raise IndexedMessage(
+            "`weights` are all zero",
+            first_index(zero.reshape(result_shape)),
+            ": the mean needs a positive total weight.",
+            phrase=" for the set at index",
+        ).error()
+    vec = np.full((wsum.shape[0], 4), np.nan)
     good = np.isfinite(mats).all(axis=(1, 2))
     if good.any():
         vec[good] = np.linalg.eigh(mats[good])[1][..., -1]
-    out = canonicalize(vec.astype(q.dtype))
+    out = canonicalize(vec.astype(dtype))
     return out.reshape((*result_shape, 4))
-
-
-def _mean_weights(weights, lead, dtype, view_shape) -> np.ndarray:
-    """Validated weights as a ``(A, K, B)`` array, or ``(1, 1, 1)`` for one common weight."""
-    if weights is None:
-        return np.ones((1, 1, 1), dtype=dtype)
-    w = float_array(weights, "weights", (), dtype=dtype)
-    try:
-        ok = np.broadcast_shapes(w.shape, lead) == lead
-    except ValueError:
-        ok = False
-    if not ok:
-        raise ValueError(
-            f"Expected `weights` to broadcast to the leading shape {lead} of `q`, got {w.shape}."
-        )
-    if not np.isfinite(w).all() or (w < 0).any():
-        raise ValueError("Expected `weights` to be non-negative and finite.")
-    top = w.max() if w.size else 0.0
-    if top > 0:
-        w = w / top  # the mean is scale invariant; this keeps huge weights from overflowing
-    if w.size == 1:
-        return w.reshape(1, 1, 1)
-    return np.ascontiguousarray(np.broadcast_to(w, lead)).reshape(view_shape)
