@@ -3,7 +3,7 @@
 Three figures (``python benchmarks/bench_dask.py [--n 1e7] [--chunk 1e6]``):
 
 ``check``
-    The per-call cost of the ``dask_aware`` wrapper for NumPy input: a no-op
+    The per-call cost of the ``dask_dispatch`` wrapper for NumPy input: a no-op
     function ``f(q, t, *, shortest)`` with and without the wrapper, called
     with an ndarray and a float; once in a fresh process that never imported
     Dask (the usual case: one dictionary look-up) and once here after
@@ -40,10 +40,10 @@ import quatbatch as qb
 
 _CHECK_CODE = """
 import timeit, numpy as np
-from quatbatch._dask import dask_aware
+from quatbatch._dispatch import dask_dispatch
 def f(q, t, *, shortest=True):
     return q
-g = dask_aware(q=(4,), t=())(f)
+g = dask_dispatch(f)
 q = np.array([1.0, 0.0, 0.0, 0.0])
 bare, wrapped = [], []
 for _ in range(60):  # interleaved, so that both see the same machine
