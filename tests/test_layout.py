@@ -100,7 +100,7 @@ def import_graph() -> dict[str, set[str]]:
 
 def test_the_import_walker_sees_what_a_reader_sees():
     graph = import_graph()
-    # module level, relative: algebra.py has `from ._validate import ...`, `from .kernels import algebra`
+    # module level, relative: `from ._validate import ...`, `from .kernels import algebra as k`
     assert {"quatbatch._validate", "quatbatch.kernels.algebra"} <= graph["quatbatch.algebra"]
     # inside a package's __init__: `from . import mean, rows, scans`
     assert {"quatbatch.dask.mean", "quatbatch.dask.rows"} <= graph["quatbatch.dask"]
