@@ -7,7 +7,7 @@ Three figures (``python benchmarks/bench_dask.py [--n 1e7] [--chunk 1e6]``):
     function ``f(q, t, *, shortest)`` with and without the wrapper, called
     with an ndarray and a float; once in a fresh process that never imported
     Dask (the usual case: one dictionary look-up) and once here after
-    ``import dask.array`` (then a type test per array argument), next to the
+    ``import dask.array`` (then a type test per argument), next to the
     cost of a bare Python call on the same machine.
 ``overhead``
     In-memory batches of ``--n`` rows: the plain NumPy call (Numba's

@@ -50,24 +50,20 @@ def dask_dispatch(func: F) -> F:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        if "dask.array" in _modules and _has_dask_array(args, kwargs):
-            return _route(wrapper, args, kwargs)
+        if "dask.array" in _modules:  # (inline: a helper call would double the cost)
+            array = _modules["dask.array"].Array
+            for a in args:
+                if type(a) is not ndarray and isinstance(a, array):
+                    return _route(wrapper, args, kwargs)
+            if kwargs:
+                for a in kwargs.values():
+                    if type(a) is not ndarray and isinstance(a, array):
+                        return _route(wrapper, args, kwargs)
         if kwargs:
             return func(*args, **kwargs)
         return func(*args)  # (without the empty dict: the common call, a little faster)
 
     return wrapper  # type: ignore[return-value]
-
-
-def _has_dask_array(args: tuple, kwargs: dict) -> bool:
-    array = _modules["dask.array"].Array
-    for a in args:
-        if type(a) is not ndarray and isinstance(a, array):
-            return True
-    for a in kwargs.values():
-        if type(a) is not ndarray and isinstance(a, array):
-            return True
-    return False
 
 
 def _route(public: Callable[..., Any], args: tuple, kwargs: dict) -> Any:
