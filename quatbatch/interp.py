@@ -472,7 +472,13 @@ def check_weights_shape(shape: tuple[int, ...], lead: tuple[int, ...]) -> None:
         )
 
 
-def mean_weights(weights, lead, dtype, view_shape, top=None) -> np.ndarray:
+def mean_weights(
+    weights: ArrayLike | None,
+    lead: tuple[int, ...],
+    dtype: np.dtype,
+    view_shape: tuple[int, ...],
+    top: float | None = None,
+) -> np.ndarray:
     """Validated weights as a ``(A, K, B)`` array, or ``(1, 1, 1)`` for one common weight.
 
     They are divided by ``top``, by default their maximum (the mean is scale
@@ -513,7 +519,9 @@ def mean_sums(q: np.ndarray, view: np.ndarray, w: np.ndarray) -> tuple[np.ndarra
     return mats, wsum
 
 
-def mean_of_sums(mats, wsum, result_shape: tuple[int, ...], dtype) -> np.ndarray:
+def mean_of_sums(
+    mats: np.ndarray, wsum: np.ndarray, result_shape: tuple[int, ...], dtype: np.dtype
+) -> np.ndarray:
     """The mean of each set from its sums: the eigenvector, with the canonical sign (``w >= 0``).
 
     A set of total weight zero is an error naming its index in ``result_shape``.

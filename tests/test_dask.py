@@ -420,3 +420,20 @@ def test_out_is_refused_with_dask_input():
     q = da.from_array(np.tile([1.0, 0.0, 0.0, 0.0], (4, 1)), chunks=2)
     with pytest.raises(TypeError, match=r"`out=` takes a NumPy array"):
         qb.normalize(q, out=np.empty((4, 4)))
+
+
+def test_every_dispatching_function_is_tested_here():
+    """Every public function that takes Dask arrays (``dask_dispatch``) is in the cases above."""
+    dispatching = {n for n in qb.__all__ if getattr(getattr(qb, n), "__wrapped__", None)}
+    tested = {f.__name__ for f, _, _ in ROWS.values()} | {"cumprod", "unflip", "mean"}
+    assert dispatching == tested
+
+
+def test_numpy_calls_leave_the_dask_wing_unimported():
+    code = (
+        "import sys, dask.array, numpy as np, quatbatch as qb\n"
+        "qb.slerp(np.array([1.0, 0, 0, 0]), [0.0, 1, 0, 0], 0.5, shortest=False)\n"
+        "print('quatbatch.dask' in sys.modules, qb.slerp.__wrapped__.__module__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "quatbatch.interp"]

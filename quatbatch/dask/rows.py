@@ -111,9 +111,9 @@ def elementwise(
 def _row_numbers(lead: tuple, operands: list, leads: dict) -> list:
     """Per leading axis ``i``, the row numbers ``arange(lead[i])`` shaped to broadcast along ``i``.
 
-    Chunked like the first operand that spans the axis (blockwise refines the
-    chunks anyway, and the numbers stay the rows' own). None when a size is
-    unknown: errors then say that their index is within the block.
+    Chunked like the operand with the most chunks along the axis (blockwise
+    refines the chunks anyway, and the numbers stay the rows' own). None when
+    a size is unknown: errors then say that their index is within the block.
     """
     if any(s != s for s in lead):
         return []
@@ -123,9 +123,8 @@ def _row_numbers(lead: tuple, operands: list, leads: dict) -> list:
         chunks: Any = n
         for x, lx in zip(operands, leads.values()):
             j = i - (nl - len(lx))
-            if j >= 0 and lx[j] == n:
+            if j >= 0 and lx[j] == n and (chunks == n or len(x.chunks[j]) > len(chunks)):
                 chunks = x.chunks[j]
-                break
         rows.append(da.arange(n, chunks=chunks)[(slice(None),) + (None,) * (nl - 1 - i)])
     return rows
 
