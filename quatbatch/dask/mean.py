@@ -7,6 +7,10 @@ Dask's ``sum`` (a tree), and ``interp.mean_of_sums`` takes the eigenvector
 and the canonical sign at the end. Within a few eps of the NumPy result (the
 sums are regrouped). Weights are divided by their overall maximum, as on the
 NumPy path.
+
+Not ``dask.array.reduction``: its chunk function sees one array and not its
+block's place, and the sums need the weights beside ``q`` and the place (for
+the index of a zero quaternion); ``map_blocks`` gives both (``block_info``).
 """
 
 from __future__ import annotations
