@@ -1,0 +1,288 @@
+"""Compile every kernel into Numba's on-disk cache ahead of time.
+
+A new process with an empty cache compiles each kernel on its first call
+(seconds for the track sampler). Containers and cluster workers that start
+empty pay that on every start; :func:`compile_all` (``quatbatch compile`` or
+``python -m quatbatch.compile``) pays it once, in an image build step or on a
+shared ``NUMBA_CACHE_DIR``: it calls every public array function for float32
+and float64, on one row (the serial twin) and on
+:data:`quatbatch._jit.PARALLEL_THRESHOLD` rows (the ``prange`` twin), with
+every interpolation mode and Euler sequence, so that each kernel a later call
+can reach is compiled and written to the cache.
+
+The cache is Numba's: ``__pycache__`` beside the installed package, or
+``NUMBA_CACHE_DIR`` when set (Numba falls back to a user cache directory for a
+read-only install). Compiled code is specific to the machine's CPU and the
+Numba version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CompileReport", "cache_dirs", "compile_all", "main", "warm_ups"]
+
+#: The 24 Euler sequences: extrinsic (lower case) and intrinsic (upper case).
+SEQUENCES = [
+    a + b + c
+    for a in "xyz"
+    for b in "xyz"
+    for c in "xyz"
+    if a != b and b != c
+]
+SEQUENCES += [s.upper() for s in SEQUENCES]
+
+
+def _unit(rows: int, dtype: np.dtype, seed: int = 0) -> np.ndarray:
+    q = np.random.default_rng(seed).normal(size=(rows, 4))
+    return (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(dtype)
+
+
+def _algebra(rows: int, dtype: np.dtype) -> None:
+    import quatbatch as qb
+
+    p, q = _unit(rows, dtype), _unit(rows, dtype, 1)
+    v = np.ones((rows, 3), dtype)
+    for f in (qb.norm, qb.normalize, qb.conjugate, qb.inverse, qb.canonicalize, qb.to_matrix,
+              qb.to_rotvec, qb.to_axis_angle):  # fmt: skip
+        f(q)
+    qb.multiply(p, q)
+    qb.rotate(q, v)
+    qb.from_matrix(qb.to_matrix(q))
+    qb.from_rotvec(v)
+    qb.from_axis_angle(v, v[:, 0])
+    qb.random(rows, dtype=dtype)
+    qb.identity((rows,), dtype=dtype)
+
+
+def _euler(rows: int, dtype: np.dtype) -> None:
+    import quatbatch as qb
+
+    q = _unit(rows, dtype)
+    for seq in SEQUENCES:
+        qb.from_euler(qb.to_euler(q, seq), seq)
+        qb.from_euler(qb.to_euler(q, seq, degrees=True), seq, degrees=True)
+
+
+def _interp(rows: int, dtype: np.dtype) -> None:
+    import quatbatch as qb
+
+    p, q = _unit(rows, dtype), _unit(rows, dtype, 1)
+    t = np.linspace(0.0, 1.0, rows).astype(dtype)
+    for shortest in (True, False):
+        qb.slerp(p, q, t, shortest=shortest)
+        qb.slerp(p, q, 0.5, shortest=shortest)
+        qb.nlerp(p, q, t, shortest=shortest)
+    qb.power(q, t)
+    qb.angle_between(p, q)
+    qb.cumprod(q)
+    qb.unflip(q)
+    qb.mean(q)
+    qb.mean(q, weights=np.ones(rows, dtype))
+
+
+def _tracks(rows: int, dtype: np.dtype) -> None:
+    import quatbatch as qb
+    from quatbatch.tracks import sample_components
+
+    keys = max(rows // 8, 4)
+    times = np.linspace(0.0, 1.0, keys)
+    values = _unit(keys, dtype)
+    t = np.linspace(-0.1, 1.1, rows)
+    tangents = {"in_tangents": values, "out_tangents": values}
+    for mode in ("step", "linear", "squad"):
+        qb.sample(times, values, t, interpolation=mode)
+        qb.sample_tracks([(times, values)], t, interpolation=mode)
+        sample_components(times, values[:, :3], t, interpolation=mode if mode != "squad" else
+                          "linear")  # fmt: skip
+    qb.sample(times, values, t, interpolation="cubic", **tangents)
+    qb.sample_tracks([(times, values, values, values)], t, interpolation="cubic")
+    sample_components(times, values[:, :3], t, interpolation="cubic",
+                      in_tangents=values[:, :3], out_tangents=values[:, :3])  # fmt: skip
+    qb.sample(times, values, t[:2])  # few queries: no bucket index
+    qb.resample(times, values, fps=30.0)
+    for storage in (None, "float32", "int16"):
+        qb.reduce_keys(times, values, 0.01, storage=storage)
+
+
+def _kinematics(rows: int, dtype: np.dtype) -> None:
+    import quatbatch as qb
+
+    frames = max(rows // 4, 2)
+    local = _unit(frames * 4, dtype).reshape(frames, 4, 4)
+    parents = np.array([-1, 0, 1, 1])
+    offsets = np.ones((4, 3), dtype)
+    qb.forward_kinematics(local, parents)
+    roots = np.zeros((frames, 3), dtype)
+    qb.forward_kinematics(local, parents, offsets=offsets, root_positions=roots)
+    times = np.arange(frames, dtype=np.float64)
+    for frame in ("world", "body"):
+        omega = qb.angular_velocity(times, local[:, 0], frame=frame)
+        qb.integrate_angular_velocity(local[0, 0], omega, 1.0, frame=frame)
+    angles = np.zeros((frames, 3), dtype)
+    for seq in ("xyz", "ZYX"):
+        qb.unwrap_euler(angles, seq)
+
+
+#: Every group of kernels, by the public functions that reach them.
+GROUPS: dict[str, Callable[[int, np.dtype], None]] = {
+    "algebra and conversions": _algebra,
+    "Euler angles": _euler,
+    "interpolation": _interp,
+    "tracks and key reduction": _tracks,
+    "kinematics": _kinematics,
+}
+
+
+def warm_ups() -> list[tuple[str, str, int]]:
+    """The steps of :func:`compile_all`: (group, dtype name, rows)."""
+    from ._jit import PARALLEL_THRESHOLD
+
+    return [
+        (group, dtype, rows)
+        for group in GROUPS
+        for dtype in ("float64", "float32")
+        for rows in (1, PARALLEL_THRESHOLD)
+    ]
+
+
+def _run_step(step: tuple[str, str, int]) -> tuple[str, str, int, float]:
+    group, dtype, rows = step
+    start = time.perf_counter()
+    GROUPS[group](rows, np.dtype(dtype))
+    return group, dtype, rows, time.perf_counter() - start
+
+
+@dataclass
+class CompileReport:
+    """What :func:`compile_all` did: seconds per step, the cache folders and their size."""
+
+    steps: list[tuple[str, str, int, float]]
+    seconds: float
+    cache_dirs: list[Path]
+    cache_bytes: int
+
+
+def cache_dirs() -> list[Path]:
+    """The folders that hold quatbatch's cached kernels (``NUMBA_CACHE_DIR`` or the package's)."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return [Path(user)]
+    root = Path(__file__).resolve().parent
+    return sorted({p.parent for p in root.rglob("*.nbi")})
+
+
+def _cache_bytes(folders: Iterable[Path]) -> int:
+    return sum(
+        f.stat().st_size
+        for d in folders
+        if d.is_dir()
+        for f in d.rglob("*")
+        if f.suffix in (".nbi", ".nbc")
+    )
+
+
+def compile_all(
+    *, jobs: int = 1, progress: Callable[[int, int, str], None] | None = None
+) -> CompileReport:
+    """Compile every kernel for float32 and float64, serial and parallel, into the cache.
+
+    Parameters
+    ----------
+    jobs : int, default 1
+        Processes to compile in (each takes whole steps; Numba writes each
+        kernel's cache entry atomically). 0 means one per CPU.
+    progress : callable, optional
+        Called as ``progress(done, total, label)`` after each step.
+
+    Returns
+    -------
+    CompileReport
+
+    Examples
+    --------
+    >>> from quatbatch.compile import warm_ups
+    >>> len(warm_ups())   # 5 groups x 2 dtypes x (serial, parallel)
+    20
+    """
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise ValueError(f"`jobs` must be an integer >= 0, got {jobs!r}.")
+    from ._jit import CACHE
+
+    if not CACHE:
+        raise ValueError("QUATBATCH_DISABLE_CACHE is set: there is no cache to compile into.")
+    steps = warm_ups()
+    workers = jobs or os.cpu_count() or 1
+    start = time.perf_counter()
+    done: list[tuple[str, str, int, float]] = []
+    if workers == 1:
+        results: Iterable[tuple[str, str, int, float]] = map(_run_step, steps)
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        results = pool.map(_run_step, steps)
+    try:
+        for r in results:
+            done.append(r)
+            if progress is not None:
+                progress(len(done), len(steps), f"{r[0]} ({r[1]}, {r[2]} rows)")
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    folders = cache_dirs()
+    return CompileReport(done, time.perf_counter() - start, folders, _cache_bytes(folders))
+
+
+def _bar(stream) -> Callable[[int, int, str], None]:
+    def draw(done: int, total: int, label: str) -> None:
+        width = 30
+        fill = width * done // total
+        end = "\n" if done == total else ""
+        stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {label:50.50}{end}")
+        stream.flush()
+
+    return draw
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``quatbatch compile`` (also ``python -m quatbatch.compile``)."""
+    parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
+                        help="compile in N processes (0: one per CPU; default 1)")  # fmt: skip
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compile with parsed options; print where the cache is and its size; the exit status."""
+    if args.jobs < 0:
+        print(f"quatbatch compile: --jobs must be >= 0, got {args.jobs}", file=sys.stderr)
+        return 2
+    show = not args.quiet and sys.stderr.isatty()
+    report = compile_all(jobs=args.jobs, progress=_bar(sys.stderr) if show else None)
+    folders = ", ".join(str(d) for d in report.cache_dirs) or "(none found)"
+    print(
+        f"compiled {len(report.steps)} steps (every kernel, float32 and float64, serial and "
+        f"parallel) in {report.seconds:.1f} s; cache: {folders}, "
+        f"{report.cache_bytes / 1e6:.1f} MB"
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m quatbatch.compile [--jobs N] [--quiet]``."""
+    parser = argparse.ArgumentParser(prog="python -m quatbatch.compile",
+                                     description=__doc__.splitlines()[0])  # fmt: skip
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,124 @@
+"""``quatbatch compile``: afterwards a new process's first call of any function compiles nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+import quatbatch as qb
+from quatbatch import compile as qc
+
+#: One call per public function (float64 and float32, 1 row and a parallel batch), written
+#: here apart from quatbatch.compile's own plan, so that a kernel the plan misses shows up.
+CALLS = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np
+    from numba.core import event
+    recorder = event.RecordingListener()
+    event.register("numba:compile", recorder)
+    import quatbatch as qb
+    from quatbatch._jit import PARALLEL_THRESHOLD
+    from quatbatch.tracks import sample_components
+
+    def unit(n, dtype):
+        q = np.random.default_rng(1).normal(size=(n, 4))
+        return (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(dtype)
+
+    called = set()
+    for dtype in (np.float64, np.float32):
+        for n in (1, PARALLEL_THRESHOLD):
+            q, p, v = unit(n, dtype), unit(n, dtype)[::-1].copy(), np.ones((n, 3), dtype)
+            t = np.linspace(0.0, 1.0, n).astype(dtype)
+            times, keys = np.arange(8.0), unit(8, dtype)
+            calls = {
+                "angle_between": lambda: qb.angle_between(p, q),
+                "angular_velocity": lambda: qb.angular_velocity(np.arange(n + 1.0),
+                                                                unit(n + 1, dtype)),
+                "canonicalize": lambda: qb.canonicalize(q),
+                "conjugate": lambda: qb.conjugate(q),
+                "cumprod": lambda: qb.cumprod(q),
+                "forward_kinematics": lambda: qb.forward_kinematics(
+                    unit(2 * n, dtype).reshape(n, 2, 4), [-1, 0], offsets=np.ones((2, 3), dtype)),
+                "from_axis_angle": lambda: qb.from_axis_angle(v, t),
+                "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")],
+                "from_matrix": lambda: qb.from_matrix(np.broadcast_to(np.eye(3, dtype=dtype),
+                                                                      (n, 3, 3))),
+                "from_rotvec": lambda: qb.from_rotvec(v),
+                "from_scipy": None,
+                "from_xyzw": lambda: qb.from_xyzw(q),
+                "identity": lambda: qb.identity((n,), dtype=dtype),
+                "integrate_angular_velocity": lambda: qb.integrate_angular_velocity(q[0], v, 0.1),
+                "inverse": lambda: qb.inverse(q),
+                "mean": lambda: qb.mean(q),
+                "multiply": lambda: qb.multiply(p, q),
+                "nlerp": lambda: qb.nlerp(p, q, t),
+                "norm": lambda: qb.norm(q),
+                "normalize": lambda: qb.normalize(q),
+                "power": lambda: qb.power(q, t),
+                "random": lambda: qb.random(n, dtype=dtype),
+                "reduce_keys": lambda: qb.reduce_keys(times, keys, 0.01),
+                "resample": lambda: qb.resample(times, keys, fps=3.0),
+                "rotate": lambda: qb.rotate(q, v),
+                "sample": lambda: [qb.sample(times, keys, t, interpolation=m)
+                                   for m in ("step", "linear", "squad")],
+                "sample_tracks": lambda: qb.sample_tracks([(times, keys)], t),
+                "slerp": lambda: (qb.slerp(p, q, t), qb.slerp(p, q, 0.25)),
+                "to_axis_angle": lambda: qb.to_axis_angle(q),
+                "to_euler": lambda: [qb.to_euler(q, s) for s in ("xyz", "ZYX", "zxz")],
+                "to_matrix": lambda: qb.to_matrix(q),
+                "to_rotvec": lambda: qb.to_rotvec(q),
+                "to_scipy": None,
+                "to_xyzw": lambda: qb.to_xyzw(q),
+                "unflip": lambda: qb.unflip(q),
+                "unwrap_euler": lambda: qb.unwrap_euler(v, "xyz"),
+            }
+            for name, call in calls.items():
+                called.add(name)
+                if call is not None:
+                    call()
+            sample_components(times, keys[:, :3], t)
+    compiled = sorted({e.data["dispatcher"].py_func.__qualname__
+                       for _, e in recorder.buffer if e.is_start})
+    print(json.dumps({"called": sorted(called), "compiled": compiled}))
+    """
+)
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "QUATBATCH_DISABLE_CACHE"}
+    return env
+
+
+@pytest.mark.skipif(
+    os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() not in ("", "0", "false", "no"),
+    reason="the on-disk cache is disabled (QUATBATCH_DISABLE_CACHE)",
+)
+def test_after_compile_a_new_process_compiles_nothing():
+    done = subprocess.run(
+        [sys.executable, "-m", "quatbatch.compile", "--quiet"],
+        capture_output=True, text=True, env=_env(), timeout=1800, check=True,
+    )  # fmt: skip
+    assert "compiled 20 steps" in done.stdout and " MB" in done.stdout
+    assert "cache: " in done.stdout and "(none found)" not in done.stdout
+    after = subprocess.run(
+        [sys.executable, "-c", CALLS], capture_output=True, text=True, env=_env(), timeout=600,
+        check=True,
+    )  # fmt: skip
+    result = json.loads(after.stdout.splitlines()[-1])
+    assert set(result["called"]) == set(qb.__all__)  # every public function was called
+    assert result["compiled"] == []  # and none of them compiled anything
+
+
+def test_compile_options_are_checked():
+    with pytest.raises(ValueError, match="`jobs` must be an integer >= 0, got -1"):
+        qc.compile_all(jobs=-1)
+    with pytest.raises(ValueError, match=r"`jobs` must be an integer >= 0, got 1\.5"):
+        qc.compile_all(jobs=1.5)  # type: ignore[arg-type]
+    assert len(qc.warm_ups()) == 20
+    assert {g for g, _, _ in qc.warm_ups()} == set(qc.GROUPS)
