@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._parents import parents_problem
 from ._validate import broadcast_rows, check_axis, float_array, raise_zero_norm, same_dtype
 from .euler import _check_seq
 from .kernels import kinematics as k
@@ -32,7 +33,7 @@ def _check_frame(frame: Any) -> bool:
 
 
 def _topological_order(parents: np.ndarray) -> np.ndarray:
-    """A joint order in which every parent precedes its children (ValueError on a cycle).
+    """A joint order in which every parent precedes its children (``parents``: a forest).
 
     Already-sorted skeletons (``parents[j] < j``) keep their order; otherwise the
     joints are sorted by depth, stably, which is a valid order.
@@ -43,14 +44,8 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     depth = np.full(n, -1, dtype=np.int64)
     for j in range(n):
         path: list[int] = []
-        seen: set[int] = set()
         i = j
         while i >= 0 and depth[i] < 0:
-            if i in seen:
-                cycle = path[path.index(i) :]
-                joints = " -> ".join(str(c) for c in [*cycle, i])
-                raise ValueError(f"`parents` has a cycle: {joints}; a skeleton must be a forest.")
-            seen.add(i)
             path.append(i)
             i = int(parents[i])
         base = -1 if i < 0 else int(depth[i])
@@ -60,6 +55,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
 
 
 def _parents(parents: Any, n_joints: int) -> np.ndarray:
+    """``parents`` as int64, checked: in range, no joint its own parent, no cycle."""
     arr = parents if isinstance(parents, np.ndarray) else np.asarray(parents)
     if arr.dtype.kind not in "iu":
         raise TypeError(f"Expected `parents` to be an array of integers, got dtype {arr.dtype}.")
@@ -69,18 +65,18 @@ def _parents(parents: Any, n_joints: int) -> np.ndarray:
             f"`local_rotations`, got {arr.shape}."
         )
     arr = arr.astype(np.int64)
-    bad = np.flatnonzero((arr < -1) | (arr >= n_joints))
-    if bad.size:
-        j = int(bad[0])
+    bad = parents_problem(arr)
+    if bad is None:
+        return arr
+    if bad.kind == "range":
         raise ValueError(
             f"Expected `parents` entries in [-1, {n_joints - 1}] (-1 for a root), "
-            f"got parents[{j}] = {int(arr[j])}."
+            f"got parents[{bad.joint}] = {bad.parent}."
         )
-    own = np.flatnonzero(arr == np.arange(n_joints))
-    if own.size:
-        j = int(own[0])
-        raise ValueError(f"`parents[{j}]` = {j}: a joint cannot be its own parent.")
-    return arr
+    if bad.kind == "self":
+        raise ValueError(f"`parents[{bad.joint}]` = {bad.joint}: a joint cannot be its own parent.")
+    joints = " -> ".join(str(c) for c in bad.cycle)
+    raise ValueError(f"`parents` has a cycle: {joints}; a skeleton must be a forest.")
 
 
 # --------------------------------------------------------------------------- public

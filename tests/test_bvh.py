@@ -595,7 +595,7 @@ def test_loads_type_error():
 def test_failed_save_leaves_no_file(tmp_path, monkeypatch):
     m = bvh.loads(SYNTH)
     target = tmp_path / "out.bvh"
-    real = bvh._format_rows
+    real = bvh.writer._format_rows
     calls = []
 
     def failing(block):
@@ -604,8 +604,8 @@ def test_failed_save_leaves_no_file(tmp_path, monkeypatch):
             raise OSError("disk full")
         return real(block)
 
-    monkeypatch.setattr(bvh, "_CHUNK_FRAMES", 1)  # 3 chunks: fail in the middle
-    monkeypatch.setattr(bvh, "_format_rows", failing)
+    monkeypatch.setattr(bvh.writer, "_CHUNK_FRAMES", 1)  # 3 chunks: fail in the middle
+    monkeypatch.setattr(bvh.writer, "_format_rows", failing)
     with pytest.raises(OSError, match="disk full"):
         bvh.save(target, m)
     assert len(calls[1]) == 1 and calls[1][0].startswith(".out.bvh.")  # it was mid-write
@@ -618,7 +618,7 @@ def test_failed_save_leaves_no_file(tmp_path, monkeypatch):
     assert target.read_text() == "old contents"
     assert list(tmp_path.iterdir()) == [target]
 
-    monkeypatch.setattr(bvh, "_format_rows", real)
+    monkeypatch.setattr(bvh.writer, "_format_rows", real)
     bvh.save(target, m)
     assert list(tmp_path.iterdir()) == [target]
     np.testing.assert_array_equal(bvh.load(target).euler, m.euler)

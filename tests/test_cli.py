@@ -365,7 +365,7 @@ def test_failure_mid_write_keeps_the_old_file(capsys, monkeypatch, walk_bvh, tmp
     out = tmp_path / "w30.bvh"
     out.write_text("old contents")
     calls = []
-    real = bvh._format_rows
+    real = bvh.writer._format_rows
 
     def failing(block):
         calls.append(sorted(p.name for p in tmp_path.iterdir()))
@@ -373,8 +373,8 @@ def test_failure_mid_write_keeps_the_old_file(capsys, monkeypatch, walk_bvh, tmp
             raise OSError("the disk went away")
         return real(block)
 
-    monkeypatch.setattr(bvh, "_CHUNK_FRAMES", 4)
-    monkeypatch.setattr(bvh, "_format_rows", failing)
+    monkeypatch.setattr(bvh.writer, "_CHUNK_FRAMES", 4)
+    monkeypatch.setattr(bvh.writer, "_format_rows", failing)
     code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out),
                         "--force")  # fmt: skip
     assert code == 1 and "the disk went away" in one_error_line(err)
