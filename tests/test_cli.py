@@ -21,7 +21,8 @@ import pytest
 from conftest import SHARED_DATA, assert_same_rotation
 from scipy.spatial.transform import Rotation, Slerp
 
-from quatbatch import cli, demo
+from quatbatch import cli
+from quatbatch.cli import demo
 from quatbatch.io import bvh, gltf
 
 REPO = Path(__file__).resolve().parents[1]
@@ -88,7 +89,7 @@ def walk_bvh(tmp_path_factory) -> Path:
 # --------------------------------------------------------------------------- help and usage
 
 
-@pytest.mark.parametrize("command", ["info", "resample", "reduce", "convert", "bench", "demo"])
+@pytest.mark.parametrize("command", ["info", "resample", "reduce", "convert", "demo"])
 def test_help_on_every_command_has_an_example(capsys, command):
     with pytest.raises(SystemExit) as exc:
         cli.main([command, "--help"])
@@ -101,7 +102,7 @@ def test_help_on_every_command_has_an_example(capsys, command):
 def test_top_level_help_and_version_through_the_entry_point():
     res = run_cli("--help")
     assert res.returncode == 0, res.stderr
-    for command in ("info", "resample", "reduce", "convert", "bench", "demo"):
+    for command in ("info", "resample", "reduce", "convert", "demo"):
         assert command in res.stdout
     assert "examples:" in res.stdout
     res = run_cli("--version")
@@ -677,20 +678,7 @@ def test_convert_gltf_to_bvh_fps_and_animation_options(capsys, tmp_path):
     assert code == 1 and "the file has 1 animation(s)" in one_error_line(err)
 
 
-# --------------------------------------------------------------------------- bench and demo
-
-
-def test_bench_passes_arguments_to_the_report(capsys):
-    if cli._benchmarks_root() is None:
-        pytest.skip("not a source checkout")
-    code = cli.main(["bench", "--", "--help"])  # the report's own --help: quick
-    assert code == 0
-
-
-def test_bench_outside_a_checkout_is_a_clear_error(capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_benchmarks_root", lambda: None)
-    code, _, err = main(capsys, "bench")
-    assert code == 1 and "source checkout" in one_error_line(err)
+# --------------------------------------------------------------------------- demo
 
 
 def test_demo_writes_both_files(capsys, tmp_path):
@@ -712,7 +700,7 @@ def test_demo_writes_both_files(capsys, tmp_path):
 def test_demo_alias_without_scipy_column(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     res = subprocess.run(
-        [sys.executable, "-m", "quatbatch.demo", "--out", str(tmp_path), "--minutes", "0.02",
+        [sys.executable, "-m", "quatbatch", "demo", "--out", str(tmp_path), "--minutes", "0.02",
          "--no-scipy"],
         capture_output=True, text=True, env=env, timeout=300,
     )  # fmt: skip

@@ -27,7 +27,8 @@ from conftest import SHARED_DATA
 distributed = pytest.importorskip("distributed")
 import dask  # noqa: E402 - after the skip: an optional extra
 
-from quatbatch import cli, demo  # noqa: E402
+from quatbatch import cli  # noqa: E402
+from quatbatch.cli import demo  # noqa: E402
 from quatbatch.io import bvh  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -198,7 +199,7 @@ def test_a_worker_that_dies_fails_its_file_only(capsys, cluster, work):
     (work / "in" / "sub" / BAD).unlink()
 
     def patch() -> None:  # runs in the workers: dying on zdie.bvh
-        import quatbatch.cli as c
+        import quatbatch.cli._runner as c
 
         real = c._COMMANDS["resample"]
 
@@ -210,9 +211,9 @@ def test_a_worker_that_dies_fails_its_file_only(capsys, cluster, work):
         c._COMMANDS["resample"] = resample
 
     def unpatch() -> None:
-        import quatbatch.cli as c
+        import quatbatch.cli._runner as c
 
-        c._COMMANDS["resample"] = c._resample
+        c._COMMANDS["resample"] = c.resample
 
     client.run(patch)
     try:

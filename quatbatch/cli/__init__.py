@@ -9,8 +9,16 @@ Commands (``quatbatch COMMAND --help`` explains each, with an example):
   channels with an error bound, and the error measured afterwards.
 * ``convert IN OUT``: BVH to glTF/GLB, glTF to BVH, BVH to BVH in another
   rotation order.
-* ``bench``: the benchmark report (in a source checkout).
-* ``demo``: the main job, on built-in data (see :mod:`quatbatch.demo`).
+* ``demo``: the main job, on built-in data (see :mod:`quatbatch.cli.demo`).
+
+The benchmark report is not a command: it lives in a source checkout's
+``benchmarks/`` (``python -m benchmarks.report`` there).
+
+The modules: ``_parser`` (the options), ``_files`` (inputs and outputs),
+``_runner`` (the command table and the ways of running the per-file tasks),
+one module per command (``info``, ``bake``: resample and reduce, ``convert``,
+``demo``); the domain work is the library's (:mod:`quatbatch.io.skeleton`,
+:mod:`quatbatch.io.bvh`, :mod:`quatbatch.io.gltf`, :mod:`quatbatch.tracks`).
 
 Inputs may be files, folders (searched recursively for ``*.gltf``, ``*.glb``,
 ``*.bvh``) and glob patterns. ``-o`` is a file for a single input file, a folder
@@ -39,21 +47,15 @@ imported only when one of these options is given.
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import traceback
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from quatbatch.cli._common import GLTF_SUFFIXES, PROG, SUFFIXES, CliError
-from quatbatch.cli._files import _expand, _plan, _suffix_convert, _suffix_reduce, _suffix_same
+from quatbatch.cli._files import expand, plan, suffix_convert, suffix_reduce, suffix_same
 from quatbatch.cli._parser import build_parser
-from quatbatch.cli._runner import Progress, Result, Task, _dask_client, _one_line, _run
-
-# The per-command table and the resample command, as the Dask tests patch them on the workers.
-from quatbatch.cli._runner import _COMMANDS as _COMMANDS  # isort: skip
-from quatbatch.cli.bake import _resample as _resample  # isort: skip
+from quatbatch.cli._runner import Progress, Result, Task, dask_client, one_line, run
 
 __all__ = [
     "GLTF_SUFFIXES",
@@ -68,25 +70,6 @@ __all__ = [
 ]
 
 
-def _benchmarks_root() -> Path | None:
-    """The source checkout holding ``benchmarks/report.py`` next to the package, if any."""
-    root = Path(__file__).resolve().parents[2]
-    return root if (root / "benchmarks" / "report.py").is_file() else None
-
-
-def _bench(extra: list[str]) -> int:
-    root = _benchmarks_root()
-    if root is None:
-        raise CliError(
-            "the benchmarks are not installed with the package: they live in benchmarks/ of "
-            "a source checkout (git clone, then run 'quatbatch bench' or "
-            "'python -m benchmarks.report' there)"
-        )
-    if extra[:1] == ["--"]:
-        extra = extra[1:]
-    return subprocess.call([sys.executable, "-m", "benchmarks.report", *extra], cwd=root)
-
-
 #: The parsed options that reach the per-file functions.
 _OPTIONS = (
     "fps", "tolerance", "order", "animation", "quantize", "scale", "bones", "allow_outside_paths",
@@ -96,26 +79,22 @@ _OPTIONS = (
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 1 a file failed, 2 usage)."""
     parser = build_parser()
-    args, extra = parser.parse_known_args(list(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if args.command is None:
         parser.print_help()
         return 2
-    if extra and args.command != "bench":
-        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
-        if args.command == "bench":
-            return _bench(extra)
         if args.command == "demo":
-            from quatbatch import demo
+            from quatbatch.cli import demo
 
             return demo.run(args)
         if args.command == "info":
             outside = {"allow_outside_paths": args.allow_outside_paths}
             items: list[Task | Result] = [
                 x if isinstance(x, Result) else Task("info", str(x[0]), None, outside)
-                for x in _expand(args.inputs)
+                for x in expand(args.inputs)
             ]
-            return _run(items, args)
+            return run(items, args)
         inputs = list(args.inputs)
         output = args.output
         if args.command == "convert" and output is None:
@@ -130,14 +109,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         options: dict[str, Any] = {k: getattr(args, k, None) for k in _OPTIONS}
         if args.command == "resample":
-            suffix = _suffix_same
+            suffix = suffix_same
         elif args.command == "reduce":
-            suffix = _suffix_reduce
+            suffix = suffix_reduce
         else:
-            suffix = _suffix_convert(args.to, args.order)
-        with _dask_client(args) as dask:
-            items = _plan(args.command, _expand(inputs), output, suffix, options, args.force)
-            return _run(items, args, dask)
+            suffix = suffix_convert(args.to, args.order)
+        with dask_client(args) as dask:
+            items = plan(args.command, expand(inputs), output, suffix, options, args.force)
+            return run(items, args, dask)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
@@ -148,5 +127,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if getattr(args, "debug", False):
             traceback.print_exc()
-        print(f"{PROG}: error: {_one_line(exc, '')}", file=sys.stderr)
+        print(f"{PROG}: error: {one_line(exc, '')}", file=sys.stderr)
         return 1

@@ -6,11 +6,11 @@ import glob
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from quatbatch.cli._common import SUFFIXES, CliError, _kind
-from quatbatch.cli._runner import Result, Task, _one_line
+from quatbatch.cli._common import SUFFIXES, CliError, kind
+from quatbatch.cli._runner import Result, Task, one_line
 
 
-def _expand(patterns: Sequence[str]) -> list[tuple[Path, Path | None] | Result]:
+def expand(patterns: Sequence[str]) -> list[tuple[Path, Path | None] | Result]:
     """Files from paths, folders (recursive) and globs; a Result for each pattern that fails.
 
     Each file comes with the folder it was found in (None for a file named
@@ -55,7 +55,7 @@ def _expand(patterns: Sequence[str]) -> list[tuple[Path, Path | None] | Result]:
     return out
 
 
-def _plan(
+def plan(
     command: str,
     inputs: list[tuple[Path, Path | None] | Result],
     output: str,
@@ -105,22 +105,22 @@ def _plan(
         except CliError as exc:
             items.append(Result(str(src), error=str(exc)))
         except OSError as exc:
-            items.append(Result(str(src), error=_one_line(exc, str(src))))
+            items.append(Result(str(src), error=one_line(exc, str(src))))
     return items
 
 
-def _suffix_same(src: Path, requested: str | None) -> str:
-    kind = _kind(src)
+def suffix_same(src: Path, requested: str | None) -> str:
+    fmt = kind(src)
     suffix = src.suffix.lower()
-    if requested is not None and _kind(Path("x" + requested)) != kind:
+    if requested is not None and kind(Path("x" + requested)) != fmt:
         raise CliError(f"{src}: resample keeps the format ({suffix}); use convert to change it")
     return requested or suffix  # .gltf <-> .glb: the container changes, the content not
 
 
-def _suffix_reduce(src: Path, requested: str | None) -> str:
-    kind = _kind(src)
-    if kind == "gltf":
-        return _suffix_same(src, requested)
+def suffix_reduce(src: Path, requested: str | None) -> str:
+    fmt = kind(src)
+    if fmt == "gltf":
+        return suffix_same(src, requested)
     if requested == ".bvh":
         raise CliError(
             f"{src}: a BVH file stores every frame at one fixed rate, so reduced keys cannot "
@@ -129,12 +129,12 @@ def _suffix_reduce(src: Path, requested: str | None) -> str:
     return requested or ".glb"
 
 
-def _suffix_convert(to: str | None, order: str | None) -> Callable[[Path, str | None], str]:
+def suffix_convert(to: str | None, order: str | None) -> Callable[[Path, str | None], str]:
     def suffix(src: Path, requested: str | None) -> str:
-        kind = _kind(src)
+        fmt = kind(src)
         want = requested or (f".{to}" if to else None)
         if want is None:
-            want = ".bvh" if kind == "gltf" or order else ".glb"
+            want = ".bvh" if fmt == "gltf" or order else ".glb"
         return want
 
     return suffix

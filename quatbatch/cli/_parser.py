@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from typing import NoReturn
 
 import numpy as np
@@ -31,29 +32,30 @@ def _order(text: str) -> str:
     return s
 
 
-def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (np.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
-    return x
+def _number(*, positive: bool) -> Callable[[str], float]:
+    """An argparse type: a finite number, positive or (``positive=False``) at least 0."""
+    need = "a positive number" if positive else "a number >= 0"
+
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (np.isfinite(x) and (x > 0 if positive else x >= 0)):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {need}")
+        return x
+
+    return parse
 
 
-def _nonnegative(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (np.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number >= 0")
-    return x
+_positive = _number(positive=True)
+_nonnegative = _number(positive=False)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``quatbatch`` command (one sub-parser per command)."""
-    from quatbatch import __version__, demo
+    from quatbatch import __version__
+    from quatbatch.cli import demo
 
     parser = _Parser(
         prog=PROG,
@@ -209,11 +211,6 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N|NAME",
         help="glTF -> BVH: which animation (index or name; default 0)",
     )
-
-    p = add("bench", "Run the benchmark report (a source checkout's benchmarks/).",
-            "Arguments after 'bench' go to python -m benchmarks.report.\n\n"
-            "examples:\n  quatbatch bench\n  quatbatch bench --full\n  quatbatch bench -- --help",
-            [common])  # fmt: skip
 
     p = add("demo", "The main job: a procedural walk, converted, resampled, reduced, written.",
             "examples:\n  quatbatch demo\n  quatbatch demo --out /tmp/demo --minutes 0.5",

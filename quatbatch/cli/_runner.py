@@ -17,19 +17,22 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from quatbatch.cli._common import PROG, CliError
-from quatbatch.cli.bake import _reduce, _resample
-from quatbatch.cli.convert import _convert
-from quatbatch.cli.info import _info
+from quatbatch.cli.bake import reduce, resample
+from quatbatch.cli.convert import convert
+from quatbatch.cli.info import info
 
 #: Worker processes of the ``--dask`` cluster when ``--jobs`` is not given.
 _DASK_WORKERS = 2
 #: Seconds to wait for the ``--scheduler`` to answer.
 _CONNECT_TIMEOUT = 10
 
+#: The per-file function of each command: ``(src, dst, options) -> report lines``
+#: (``dst`` is None for ``info``, which writes nothing).
 _COMMANDS: dict[str, Callable[..., list[str]]] = {
-    "resample": _resample,
-    "reduce": _reduce,
-    "convert": _convert,
+    "info": info,
+    "resample": resample,
+    "reduce": reduce,
+    "convert": convert,
 }
 
 
@@ -50,7 +53,7 @@ class Result:
     trace: str | None = None
 
 
-def _one_line(exc: BaseException, src: str) -> str:
+def one_line(exc: BaseException, src: str) -> str:
     if isinstance(exc, OSError) and exc.strerror:
         name = exc.filename if exc.filename is not None else src
         msg = f"{name}: {exc.strerror}" if name else exc.strerror
@@ -72,16 +75,14 @@ def _execute(task: Task) -> Result:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            if task.command == "info":
-                res.lines = _info(src, task.options)
-            else:
-                t0 = time.perf_counter()
-                res.lines = _COMMANDS[task.command](src, Path(str(task.dst)), task.options)
-                if res.lines:
-                    res.lines[0] += f" ({time.perf_counter() - t0:.2f} s)"
+            dst = None if task.dst is None else Path(task.dst)
+            t0 = time.perf_counter()
+            res.lines = _COMMANDS[task.command](src, dst, task.options)
+            if res.lines and dst is not None:  # the time a written file took
+                res.lines[0] += f" ({time.perf_counter() - t0:.2f} s)"
         res.warnings = [" ".join(str(w.message).split()) for w in caught]
     except Exception as exc:
-        res.error = _one_line(exc, task.src)
+        res.error = one_line(exc, task.src)
         res.trace = traceback.format_exc()
     return res
 
@@ -129,7 +130,7 @@ def _check_address(address: str) -> None:
 
 
 @contextlib.contextmanager
-def _dask_client(args: argparse.Namespace) -> Iterator[Callable[[int], Any] | None]:
+def dask_client(args: argparse.Namespace) -> Iterator[Callable[[int], Any] | None]:
     """For ``--scheduler`` / ``--dask``: ``client(n_files)`` gives a ``distributed.Client``.
 
     None without these options. ``--scheduler`` connects at once (a bad address
@@ -241,7 +242,7 @@ def _run_dask(
                 error = f"{items[i].src}: the Dask worker running it died (see the workers' logs)"
                 res = Result(items[i].src, error=error, trace=traceback.format_exc())
             except Exception as exc:  # the task could not run (a worker without quatbatch...)
-                res = Result(items[i].src, error=_one_line(exc, items[i].src))
+                res = Result(items[i].src, error=one_line(exc, items[i].src))
             results[i] = _relabel(res, items[i].src, back)
             flush()
     except BaseException:  # an interrupt: nothing left queued on a shared cluster
@@ -289,12 +290,12 @@ class Progress:
             self.shown = False
 
 
-def _run(
+def run(
     items: list[Task | Result],
     args: argparse.Namespace,
     dask: Callable[[int], Any] | None = None,
 ) -> int:
-    """Run the tasks (in processes with --jobs; on Dask workers with ``dask``, see _dask_client).
+    """Run the tasks (in processes with --jobs; on Dask workers with ``dask``, see dask_client).
 
     The results are printed in input order; returns the exit status.
     """
@@ -335,7 +336,7 @@ def _run(
                 try:
                     results[i] = fut.result()
                 except Exception as exc:  # a worker died
-                    results[i] = Result(items[i].src, error=_one_line(exc, items[i].src))
+                    results[i] = Result(items[i].src, error=one_line(exc, items[i].src))
                 flush()
     else:
         for i, t in tasks:

@@ -6,22 +6,14 @@ from pathlib import Path
 
 import numpy as np
 
-from quatbatch.cli._common import (
-    CliError,
-    _check_fps,
-    _fmt_int,
-    _fmt_num,
-    _fmt_seconds,
-    _kind,
-    _reduced,
-)
-from quatbatch.cli.convert import _motion_to_scene
+from quatbatch.cli._common import CliError, check_fps, fmt_int, fmt_num, fmt_seconds, kind
 from quatbatch.tracks import frame_count, frame_times
 
 
-def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
-    fps = _check_fps(opts.get("fps"))
-    if _kind(src) == "bvh":
+def resample(src: Path, dst: Path, opts: dict) -> list[str]:
+    """Resample one file; the report lines."""
+    fps = check_fps(opts.get("fps"))
+    if kind(src) == "bvh":
         return _resample_bvh(src, dst, fps)
     from quatbatch.io import gltf
 
@@ -56,8 +48,8 @@ def _resample(src: Path, dst: Path, opts: dict) -> list[str]:
     n_ch = sum(len(a.channels) for a in out)
     note = "".join(f", {v} {k} sampled and now LINEAR" for k, v in changed.items())
     return [
-        f"{src} -> {dst}: resampled to {_fmt_num(fps)} fps: {len(out)} animation(s), {n_ch} "
-        f"channels, keys {_fmt_int(before)} -> {_fmt_int(after)}{note}"
+        f"{src} -> {dst}: resampled to {fmt_num(fps)} fps: {len(out)} animation(s), {n_ch} "
+        f"channels, keys {fmt_int(before)} -> {fmt_int(after)}{note}"
     ]
 
 
@@ -82,33 +74,34 @@ def _resample_bvh(src: Path, dst: Path, fps: float) -> list[str]:
     )  # fmt: skip
     bvh.save(dst, out)
     return [
-        f"{src} -> {dst}: {_fmt_int(m.n_frames)} frames at {_fmt_num(m.fps)} fps -> "
-        f"{_fmt_int(out.n_frames)} frames at {_fmt_num(fps)} fps (rotations by slerp, positions "
-        f"linearly), {_fmt_seconds(float(new_t[-1]))} of {_fmt_seconds(duration)}"
+        f"{src} -> {dst}: {fmt_int(m.n_frames)} frames at {fmt_num(m.fps)} fps -> "
+        f"{fmt_int(out.n_frames)} frames at {fmt_num(fps)} fps (rotations by slerp, positions "
+        f"linearly), {fmt_seconds(float(new_t[-1]))} of {fmt_seconds(duration)}"
     ]
 
 
-def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
-    from quatbatch.io import bvh, gltf
+def reduce(src: Path, dst: Path, opts: dict) -> list[str]:
+    """Reduce the rotation keys of one file; the report lines."""
+    from quatbatch.io import bvh, gltf, skeleton
 
     tol = opts["tolerance"]
     if not (np.isfinite(tol) and tol >= 0):
         raise CliError(f"--tolerance must be a number of degrees >= 0, got {tol}")
-    if _kind(src) == "bvh":
+    if kind(src) == "bvh":
         m = bvh.load(src)
-        nodes, anim, st = _motion_to_scene(
+        nodes, anim, st = skeleton.motion_to_scene(
             m, src.stem, scale=opts.get("scale") or 1.0, tolerance=tol,
             quantize=opts.get("quantize"),
         )  # fmt: skip
         gltf.save_scene(dst, nodes, [anim], bones=opts.get("bones", True),
                         quantize=opts.get("quantize"))  # fmt: skip
         return [
-            f"{src} -> {dst}: BVH {m.n_joints} joints x {_fmt_int(m.n_frames)} frames -> glTF; "
-            f"rotation keys {_fmt_int(st['keys_before'])} -> {_fmt_int(st['keys_after'])} "
-            f"({100.0 * st['keys_after'] / max(st['keys_before'], 1):.1f}%) in "
-            f"{st['rotation_channels']} LINEAR channels at {_fmt_num(tol)} deg; measured max "
-            f"error {st['error']:.4g} deg (the kept keys resampled at every frame); "
-            f"{st['translation_channels']} translation channel(s) keep every frame"
+            f"{src} -> {dst}: BVH {m.n_joints} joints x {fmt_int(m.n_frames)} frames -> glTF; "
+            f"rotation keys {fmt_int(st.keys_before)} -> {fmt_int(st.keys_after)} "
+            f"({100.0 * st.keys_after / max(st.keys_before, 1):.1f}%) in "
+            f"{st.rotation_channels} LINEAR channels at {fmt_num(tol)} deg; measured max "
+            f"error {st.error:.4g} deg (the kept keys resampled at every frame); "
+            f"{st.translation_channels} translation channel(s) keep every frame"
         ]
     anims = gltf.load_animations(src, allow_outside_paths=opts.get("allow_outside_paths", False))
     if not anims:
@@ -128,7 +121,7 @@ def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
                 channels.append(ch)
                 continue
             t = np.asarray(ch.times, dtype=np.float64)
-            idx, err = _reduced(t, ch.values, tol, opts.get("quantize"))
+            idx, err = skeleton.reduce_and_measure(t, ch.values, tol, quantize=opts.get("quantize"))
             error = max(error, err)
             before += len(t)
             after += len(idx)
@@ -142,9 +135,9 @@ def _reduce(src: Path, dst: Path, opts: dict) -> list[str]:
     )  # fmt: skip
     left = ", ".join(f"{v} {k}" for k, v in kept.items())
     return [
-        f"{src} -> {dst}: rotation keys {_fmt_int(before)} -> {_fmt_int(after)}"
+        f"{src} -> {dst}: rotation keys {fmt_int(before)} -> {fmt_int(after)}"
         + (f" ({100.0 * after / before:.1f}%)" if before else "")
-        + f" in {reduced} LINEAR rotation channel(s) at {_fmt_num(tol)} deg; measured max error "
+        + f" in {reduced} LINEAR rotation channel(s) at {fmt_num(tol)} deg; measured max error "
         f"{error:.4g} deg (the kept keys resampled at every original key time)"
         + (f"; unchanged: {left} channel(s)" if left else "")
     ]

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from quatbatch.cli._common import _fmt_int, _fmt_num, _fmt_seconds, _kind, _table
+from quatbatch.cli._common import fmt_int, fmt_num, fmt_seconds, kind, table
 
 
-def _info(src: Path, opts: dict) -> list[str]:
-    if _kind(src) == "bvh":
+def info(src: Path, dst: Path | None, opts: dict) -> list[str]:
+    """The report lines for one file (``dst`` is unused: info writes nothing)."""
+    if kind(src) == "bvh":
         return _info_bvh(src)
     return _info_gltf(src, bool(opts.get("allow_outside_paths")))
 
@@ -26,8 +27,8 @@ def _info_bvh(src: Path) -> list[str]:
     duration = (m.n_frames - 1) * m.frame_time if m.n_frames else 0.0
     lines = [
         f"{src}: BVH, {m.n_joints} joints, {len(m.end_site_parents)} end sites, "
-        f"{_fmt_int(m.n_frames)} frames at {_fmt_num(m.fps)} fps (frame time "
-        f"{_fmt_num(m.frame_time)} s), duration {_fmt_seconds(duration)}",
+        f"{fmt_int(m.n_frames)} frames at {fmt_num(m.fps)} fps (frame time "
+        f"{fmt_num(m.frame_time)} s), duration {fmt_seconds(duration)}",
         f"  rotation orders: {orders} (intrinsic; channels {sum(map(len, m.channels))} per frame)",
     ]
     rows = []
@@ -36,7 +37,7 @@ def _info_bvh(src: Path) -> list[str]:
         chans = " ".join(c[0] + ("pos" if c.endswith("position") else "rot") for c in m.channels[j])
         rows.append([j, m.names[j], m.names[p] if p >= 0 else "-", len(m.channels[j]),
                      m.orders[j], chans or "-"])  # fmt: skip
-    return lines + _table(["#", "joint", "parent", "channels", "order", "channel list"], rows)
+    return lines + table(["#", "joint", "parent", "channels", "order", "channel list"], rows)
 
 
 def _info_gltf(src: Path, outside: bool = False) -> list[str]:
@@ -44,9 +45,9 @@ def _info_gltf(src: Path, outside: bool = False) -> list[str]:
 
     anims = gltf.load_animations(src, allow_outside_paths=outside)
     nodes = gltf.load_nodes(src, allow_outside_paths=outside)
-    kind = "GLB (binary glTF)" if src.read_bytes()[:4] == b"glTF" else "glTF (JSON)"
+    container = "GLB (binary glTF)" if src.read_bytes()[:4] == b"glTF" else "glTF (JSON)"
     n_ch = sum(len(a.channels) for a in anims)
-    lines = [f"{src}: {kind}, {len(nodes)} nodes, {len(anims)} animation(s), {n_ch} channels"]
+    lines = [f"{src}: {container}, {len(nodes)} nodes, {len(anims)} animation(s), {n_ch} channels"]
     for a, anim in enumerate(anims):
         if not anim.channels:
             lines.append(f"  animation {a} {anim.name or ''}: no channels")
@@ -59,8 +60,8 @@ def _info_gltf(src: Path, outside: bool = False) -> list[str]:
         title = f'"{anim.name}"' if anim.name is not None else "(unnamed)"
         lines.append(
             f"  animation {a} {title}: {len(anim.channels)} channels, "
-            f"{_fmt_int(sum(len(c.times) for c in anim.channels))} keys, {t0:.4g} to {t1:.4g} s "
-            f"(duration {_fmt_seconds(t1 - t0)}), "
+            f"{fmt_int(sum(len(c.times) for c in anim.channels))} keys, {t0:.4g} to {t1:.4g} s "
+            f"(duration {fmt_seconds(t1 - t0)}), "
             + ", ".join(f"{k} x{v}" for k, v in kinds.items())
         )
         rows = []
@@ -76,7 +77,7 @@ def _info_gltf(src: Path, outside: bool = False) -> list[str]:
             name = c.node_name if c.node_name is not None else "-"
             rows.append([c.node, name, c.path, c.interpolation, len(t),
                          f"{t[0]:.4g}", f"{t[-1]:.4g}", fps])  # fmt: skip
-        lines += _table(
+        lines += table(
             ["node", "name", "path", "interpolation", "keys", "start", "end", "keys/s"],
             rows,
             indent="    ",

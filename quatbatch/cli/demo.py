@@ -1,7 +1,7 @@
-"""The main job, on built-in data: a procedural walk, converted, resampled, reduced and written.
+"""``quatbatch demo``: the main job, on built-in data: a walk converted, resampled, reduced.
 
-Run ``quatbatch demo`` (or ``python -m quatbatch.demo``); no arguments are
-needed. The data is generated here with NumPy: a skeleton of 30 joints (hips,
+Run ``quatbatch demo`` (``make demo`` sets up a virtual environment and runs
+it); no arguments are needed. The data is generated here with NumPy: a skeleton of 30 joints (hips,
 a spine chain, neck, head, arms with four fingers each, legs with toes)
 walking along a winding path for a few minutes at 120 fps, every joint driven
 by Euler-angle curves (intrinsic ``"YXZ"``: yaw, pitch, roll, as BVH
@@ -26,13 +26,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import quatbatch as qb
+from quatbatch.tracks import frame_count
 
 SEQ = "YXZ"
 FPS = 120.0
@@ -234,7 +235,7 @@ class _Report:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The demo's options (shared by ``quatbatch demo`` and ``python -m quatbatch.demo``)."""
+    """The options of ``quatbatch demo``."""
     parser.add_argument(
         "--out",
         default="demo-out",
@@ -254,7 +255,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo with parsed options (``out``, ``minutes``, ``no_scipy``); the exit status."""
-    from .io import bvh, gltf
+    from quatbatch.io import bvh, gltf
+    from quatbatch.io.skeleton import scene_nodes
 
     start = time.perf_counter()
     if not (np.isfinite(args.minutes) and args.minutes >= 0.01):
@@ -319,7 +321,7 @@ def run(args: argparse.Namespace) -> int:
     rep.row("camera: squad at 120 fps", f"{f:,} rot", f, first, best)
 
     # 3. Resample the walk to 30 fps (uniform frames, for the BVH).
-    n30 = int(np.floor(times[-1] * OUT_FPS + 1e-6)) + 1
+    n30 = frame_count(float(times[-1]), OUT_FPS)
     t30 = np.arange(n30) / OUT_FPS
     first, best, (_, rot30) = _timed(lambda: qb.resample(times, rot, t=t30), 2)
     ref_t = diff = None
@@ -402,11 +404,7 @@ def run(args: argparse.Namespace) -> int:
     glb_note = None
     try:
         t0 = time.perf_counter()
-        nodes = [gltf.Node(n, int(p), translation=o)
-                 for n, p, o in zip(sk["names"], parents, offsets, strict=True)]  # fmt: skip
-        for p, o in zip(sk["end_site_parents"], sk["end_site_offsets"], strict=True):
-            nodes.append(gltf.Node(f"{sk['names'][p]}_End", int(p), translation=o,
-                                   extras={"bvh": "End Site"}))  # fmt: skip
+        nodes = scene_nodes(motion)  # the joints, then the end sites
         cam_node = len(nodes)
         nodes.append(gltf.Node("FollowCamera", -1, translation=key_pos[0], rotation=key_rot[0],
                                camera={"type": "perspective",
@@ -460,17 +458,3 @@ def run(args: argparse.Namespace) -> int:
           f"scipy timed once. Total {time.perf_counter() - start:.1f} s.")  # fmt: skip
     return 0
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m quatbatch.demo [--out DIR] [--minutes M]``: the same as ``quatbatch demo``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m quatbatch.demo",
-        description=__doc__.split("\n\n")[0],
-        epilog="example: python -m quatbatch.demo --out /tmp/demo --minutes 0.5",
-    )
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
