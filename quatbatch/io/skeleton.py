@@ -1,8 +1,8 @@
 """The skeleton bridge: a BVH :class:`~quatbatch.io.bvh.Motion` as a glTF scene, and back.
 
 :func:`motion_to_scene` gives glTF nodes (:func:`scene_nodes`: joints and end
-sites) and an animation, its rotation keys optionally reduced by
-:func:`reduce_and_measure` (checked and measured on the keys as stored);
+sites) and an animation, its rotation keys optionally reduced (checked and
+measured on the keys as stored, by :mod:`quatbatch.io.animation`);
 :func:`scene_to_motion` gives a BVH motion from one animation of a glTF file.
 The command line's ``convert`` and ``reduce`` and the demo call these.
 """
@@ -16,18 +16,15 @@ from typing import Any
 import numpy as np
 
 from .. import (
-    angle_between,
     from_matrix,
     multiply,
     normalize,
-    reduce_keys,
     rotate,
-    sample,
     to_matrix,
 )
-from ..storage import as_stored
 from ..tracks import frame_count
 from . import gltf
+from .animation import reduce_and_measure
 from .bvh import Motion
 from .bvh.model import check_order
 
@@ -37,7 +34,6 @@ __all__ = [
     "SceneStats",
     "fps_from_keys",
     "motion_to_scene",
-    "reduce_and_measure",
     "scene_nodes",
     "scene_to_motion",
 ]
@@ -110,57 +106,6 @@ def scene_nodes(motion: Motion, *, scale: float = 1.0) -> list[gltf.Node]:
     return nodes
 
 
-def reduce_and_measure(
-    times: np.ndarray, values: np.ndarray, tolerance: float, *, quantize: str | None = None
-) -> tuple[np.ndarray, float]:
-    """Kept key indices for a LINEAR rotation track, and the max error in degrees.
-
-    The keys are checked as a reader decodes them from a glTF file: float32
-    times, and float32 or normalized-integer values (``quantize``); the error
-    is measured the same way, at every original key time.
-
-    Parameters
-    ----------
-    times : ndarray, shape (K,)
-        Key times, strictly increasing.
-    values : ndarray, shape (K, 4)
-        Rotation keys ``(w, x, y, z)``.
-    tolerance : float
-        Largest rotation error allowed, in degrees.
-    quantize : {None, "int16", "int8"}, optional
-        How the file stores the rotation keys (default float32).
-
-    Returns
-    -------
-    indices : ndarray of int, shape (M,)
-        The kept keys (the first and the last among them).
-    error : float
-        The largest angle, in degrees, between the stored kept keys sampled
-        at every original key time and the original keys.
-
-    Examples
-    --------
-    >>> import numpy as np, quatbatch as qb
-    >>> from quatbatch.io.skeleton import reduce_and_measure
-    >>> t = np.linspace(0.0, 1.0, 11)
-    >>> q = qb.from_rotvec(np.outer(t, [0.0, 0.0, 1.0]))   # a steady turn: 2 keys suffice
-    >>> idx, err = reduce_and_measure(t, q, 0.01)
-    >>> idx.tolist(), err < 0.01
-    ([0, 10], True)
-    """
-    storage = quantize or "float32"
-    idx = reduce_keys(times, values, tolerance, degrees=True, storage=storage)
-    stored_times = np.asarray(times, dtype=np.float32).astype(np.float64)
-    back = sample(stored_times[idx], as_stored(np.asarray(values)[idx], storage), times)
-    return idx, _max_angle_deg(back, normalize(values))
-
-
-def _max_angle_deg(p: np.ndarray, q: np.ndarray) -> float:
-    if p.size == 0:
-        return 0.0
-    return float(np.degrees(np.max(angle_between(p, q))))
-
-
 def motion_to_scene(
     motion: Motion,
     name: str | None,
@@ -173,7 +118,7 @@ def motion_to_scene(
 
     The nodes are :func:`scene_nodes`; the animation has a LINEAR rotation
     channel per joint (the frames as keys, or those kept by
-    :func:`reduce_and_measure`) and a LINEAR translation channel, at every
+    :func:`~quatbatch.io.animation.reduce_and_measure`) and a LINEAR translation channel, at every
     frame, per joint with position channels. Write them with
     :func:`quatbatch.io.gltf.save_scene`.
 
