@@ -56,7 +56,7 @@ def _walk(path: Path, seconds: float = 20.0) -> Path:
     """A generated BVH (the demo's walker at 120 fps) when the real file is absent."""
     import numpy as np
 
-    from quatbatch import demo
+    from quatbatch.cli import demo
     from quatbatch.io import bvh
 
     sk = demo.skeleton()

@@ -13,7 +13,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -287,18 +287,13 @@ def _next_nonblank(lines: list[str], i: int) -> int:
     return i
 
 
-def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
-    """Parse BVH text; return the motion and the warning messages to emit."""
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    if "\r" in text:
-        text = text.replace("\r\n", "\n").replace("\r", "\n")
-    lines = text.split("\n")
-    tz = _Tokens(lines, source)
-    h = _parse_hierarchy(tz)
-    err = tz.error
+def _motion_header(lines: list[str], i: int, err: Any) -> tuple[int, int, float, int]:
+    """Read ``Frames:`` and ``Frame Time:`` from line index ``i`` on.
 
-    i = _next_nonblank(lines, tz.i + 1)
+    Returns the header's frame count, the line number of ``Frames:``, the
+    frame time and the index of the first row line.
+    """
+    i = _next_nonblank(lines, i)
     if i >= len(lines):
         raise err(len(lines), "expected 'Frames: N' after MOTION, got the end of the file.")
     m = _FRAMES.fullmatch(lines[i].strip())
@@ -321,34 +316,52 @@ def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
         raise err(
             i + 1, f"expected a positive number of seconds after 'Frame Time:', got {ft[:40]!r}."
         )
-    frame_time = float(ft)
-    start = i + 1
+    return n_header, frames_line, float(ft), i + 1
 
-    channels = h.channels
-    n_ch = sum(len(c) for c in channels)
+
+def _motion_rows(
+    lines: list[str], start: int, n_ch: int, n_header: int, frames_line: int, err: Any
+) -> np.ndarray:
+    """The MOTION rows from line index ``start`` on, shape (F, n_ch)."""
     data_lines = lines[start:]
     has_data = any(line.strip(" \t") for line in data_lines)
-    messages = []
     if n_ch == 0:
         if has_data:
             j = _next_nonblank(lines, start)
             raise err(j + 1, "values in the MOTION block, but the hierarchy has no channels.")
         if n_header > _MAX_EMPTY_FRAMES:
             raise err(frames_line, f"{n_header} frames in a file without channels.")
-        data = np.empty((n_header, 0))
-    elif not has_data:
-        data = np.empty((0, n_ch))
-    else:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                data = np.loadtxt(data_lines, dtype=np.float64, comments=None, ndmin=2)
-        except Exception as e:  # located and explained below
-            _raise_row_error(data_lines, start, n_ch, err, e)
-        if data.shape[0] == 0:
-            data = np.empty((0, n_ch))
-        elif data.shape[1] != n_ch:
-            _raise_row_error(data_lines, start, n_ch, err, None)
+        return np.empty((n_header, 0))
+    if not has_data:
+        return np.empty((0, n_ch))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(data_lines, dtype=np.float64, comments=None, ndmin=2)
+    except Exception as e:  # located and explained below
+        _raise_row_error(data_lines, start, n_ch, err, e)
+    if data.shape[0] == 0:
+        return np.empty((0, n_ch))
+    if data.shape[1] != n_ch:
+        _raise_row_error(data_lines, start, n_ch, err, None)
+    return data
+
+
+def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
+    """Parse BVH text; return the motion and the warning messages to emit."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    lines = text.split("\n")
+    tz = _Tokens(lines, source)
+    h = _parse_hierarchy(tz)
+    n_header, frames_line, frame_time, start = _motion_header(lines, tz.i + 1, tz.error)
+    channels = h.channels
+    data = _motion_rows(
+        lines, start, sum(len(c) for c in channels), n_header, frames_line, tz.error
+    )
+    messages = []
     if data.shape[0] != n_header:
         messages.append(
             f"{source}: the header says {n_header} frames (line {frames_line}) but the MOTION "
@@ -376,7 +389,7 @@ def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
     return motion, messages
 
 
-def _raise_row_error(lines: list[str], start: int, n_ch: int, err: Any, cause: Any) -> None:
+def _raise_row_error(lines: list[str], start: int, n_ch: int, err: Any, cause: Any) -> NoReturn:
     """Find the first bad MOTION row with the same parser, row by row, and raise for it."""
     for idx, line in enumerate(lines):
         if not line.strip(" \t"):
