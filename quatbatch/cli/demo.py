@@ -1,10 +1,10 @@
 """``quatbatch demo``: the main job, on built-in data: a walk converted, resampled, reduced.
 
 Run ``quatbatch demo`` (``make demo`` sets up a virtual environment and runs
-it); no arguments are needed. The data is generated here with NumPy: a skeleton of 30 joints (hips,
-a spine chain, neck, head, arms with four fingers each, legs with toes)
-walking along a winding path for a few minutes at 120 fps, every joint driven
-by Euler-angle curves (intrinsic ``"YXZ"``: yaw, pitch, roll, as BVH
+it); no arguments are needed. The data is generated here with NumPy: a
+skeleton of 30 joints (hips, a spine chain, neck, head, arms with four fingers
+each, legs with toes) walking along a winding path for a few minutes at
+120 fps, every joint driven by Euler-angle curves (intrinsic ``"YXZ"``: yaw, pitch, roll, as BVH
 ``Yrotation Xrotation Zrotation``) built from sinusoids of the gait cycle, and
 a keyframed camera that follows the walker (a look-at key every two seconds).
 
