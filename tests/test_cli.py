@@ -22,7 +22,8 @@ from conftest import SHARED_DATA, assert_same_rotation
 from gltf_reference import assert_file_holds, raw_json_and_bin, ref_animations
 from scipy.spatial.transform import Rotation, Slerp
 
-from quatbatch import cli, demo
+from quatbatch import cli
+from quatbatch.cli import demo
 from quatbatch.io import bvh, gltf
 
 REPO = Path(__file__).resolve().parents[1]
@@ -89,7 +90,7 @@ def walk_bvh(tmp_path_factory) -> Path:
 # --------------------------------------------------------------------------- help and usage
 
 
-@pytest.mark.parametrize("command", ["info", "resample", "reduce", "convert", "bench", "demo"])
+@pytest.mark.parametrize("command", ["info", "resample", "reduce", "convert", "demo"])
 def test_help_on_every_command_has_an_example(capsys, command):
     with pytest.raises(SystemExit) as exc:
         cli.main([command, "--help"])
@@ -102,7 +103,7 @@ def test_help_on_every_command_has_an_example(capsys, command):
 def test_top_level_help_and_version_through_the_entry_point():
     res = run_cli("--help")
     assert res.returncode == 0, res.stderr
-    for command in ("info", "resample", "reduce", "convert", "bench", "demo"):
+    for command in ("info", "resample", "reduce", "convert", "demo"):
         assert command in res.stdout
     assert "examples:" in res.stdout
     res = run_cli("--version")
@@ -366,7 +367,7 @@ def test_failure_mid_write_keeps_the_old_file(capsys, monkeypatch, walk_bvh, tmp
     out = tmp_path / "w30.bvh"
     out.write_text("old contents")
     calls = []
-    real = bvh._format_rows
+    real = bvh.writer._format_rows
 
     def failing(block):
         calls.append(sorted(p.name for p in tmp_path.iterdir()))
@@ -374,8 +375,8 @@ def test_failure_mid_write_keeps_the_old_file(capsys, monkeypatch, walk_bvh, tmp
             raise OSError("the disk went away")
         return real(block)
 
-    monkeypatch.setattr(bvh, "_CHUNK_FRAMES", 4)
-    monkeypatch.setattr(bvh, "_format_rows", failing)
+    monkeypatch.setattr(bvh.writer, "_CHUNK_FRAMES", 4)
+    monkeypatch.setattr(bvh.writer, "_format_rows", failing)
     code, _, err = main(capsys, "resample", str(walk_bvh), "--fps", "30", "-o", str(out),
                         "--force")  # fmt: skip
     assert code == 1 and "the disk went away" in one_error_line(err)
@@ -684,20 +685,7 @@ def test_convert_gltf_to_bvh_fps_and_animation_options(capsys, tmp_path):
     assert code == 1 and "the file has 1 animation(s)" in one_error_line(err)
 
 
-# --------------------------------------------------------------------------- bench and demo
-
-
-def test_bench_passes_arguments_to_the_report(capsys):
-    if cli._benchmarks_root() is None:
-        pytest.skip("not a source checkout")
-    code = cli.main(["bench", "--", "--help"])  # the report's own --help: quick
-    assert code == 0
-
-
-def test_bench_outside_a_checkout_is_a_clear_error(capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_benchmarks_root", lambda: None)
-    code, _, err = main(capsys, "bench")
-    assert code == 1 and "source checkout" in one_error_line(err)
+# --------------------------------------------------------------------------- demo
 
 
 def test_demo_writes_both_files(capsys, tmp_path):
@@ -720,7 +708,7 @@ def test_demo_writes_both_files(capsys, tmp_path):
 def test_demo_alias_without_scipy_column(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     res = subprocess.run(
-        [sys.executable, "-m", "quatbatch.demo", "--out", str(tmp_path), "--minutes", "0.02",
+        [sys.executable, "-m", "quatbatch", "demo", "--out", str(tmp_path), "--minutes", "0.02",
          "--no-scipy"],
         capture_output=True, text=True, env=env, timeout=300,
     )  # fmt: skip
