@@ -13,7 +13,9 @@ can reach is compiled and written to the cache.
 The cache is Numba's: ``__pycache__`` beside the installed package, or
 ``NUMBA_CACHE_DIR`` when set (Numba falls back to a user cache directory for a
 read-only install). Compiled code is specific to the machine's CPU and the
-Numba version.
+Numba version. Numba types a read-only array (``np.broadcast_to``, a memory
+map opened ``"r"``) apart from a writable one, so read-only inputs still
+compile their own specialization on first use.
 """
 
 from __future__ import annotations
@@ -117,7 +119,7 @@ def _tracks(rows: int, dtype: np.dtype) -> None:
 def _kinematics(rows: int, dtype: np.dtype) -> None:
     import quatbatch as qb
 
-    frames = max(rows // 4, 2)
+    frames = max(rows, 2)  # the per-frame kernels reach their parallel twin at `rows` frames
     local = _unit(frames * 4, dtype).reshape(frames, 4, 4)
     parents = np.array([-1, 0, 1, 1])
     offsets = np.ones((4, 3), dtype)

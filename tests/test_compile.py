@@ -47,8 +47,7 @@ CALLS = textwrap.dedent(
                     unit(2 * n, dtype).reshape(n, 2, 4), [-1, 0], offsets=np.ones((2, 3), dtype)),
                 "from_axis_angle": lambda: qb.from_axis_angle(v, t),
                 "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")],
-                "from_matrix": lambda: qb.from_matrix(np.broadcast_to(np.eye(3, dtype=dtype),
-                                                                      (n, 3, 3))),
+                "from_matrix": lambda: qb.from_matrix(np.tile(np.eye(3, dtype=dtype), (n, 1, 1))),
                 "from_rotvec": lambda: qb.from_rotvec(v),
                 "from_scipy": None,
                 "from_xyzw": lambda: qb.from_xyzw(q),
@@ -113,6 +112,14 @@ def test_after_compile_a_new_process_compiles_nothing():
     result = json.loads(after.stdout.splitlines()[-1])
     assert set(result["called"]) == set(qb.__all__)  # every public function was called
     assert result["compiled"] == []  # and none of them compiled anything
+
+
+def test_the_command_line_runs_it(capsys):
+    from quatbatch import cli
+
+    assert cli.main(["compile", "--quiet"]) == 0  # everything is cached by now: quick
+    out = capsys.readouterr().out
+    assert out.startswith("compiled 20 steps") and "cache: " in out
 
 
 def test_compile_options_are_checked():

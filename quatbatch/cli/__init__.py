@@ -10,6 +10,8 @@ Commands (``quatbatch COMMAND --help`` explains each, with an example):
 * ``convert IN OUT``: BVH to glTF/GLB, glTF to BVH, BVH to BVH in another
   rotation order.
 * ``demo``: the main job, on built-in data (see :mod:`quatbatch.cli.demo`).
+* ``compile``: every kernel into Numba's cache ahead of time
+  (:mod:`quatbatch.compile`).
 
 The benchmark report is not a command: it lives in a source checkout's
 ``benchmarks/`` (``python -m benchmarks.report`` there).
@@ -88,6 +90,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from quatbatch.cli import demo
 
             return demo.run(args)
+        if args.command == "compile":
+            from quatbatch import compile as compile_command
+
+            return compile_command.run(args)
         if args.command == "info":
             outside = {"allow_outside_paths": args.allow_outside_paths}
             items: list[Task | Result] = [

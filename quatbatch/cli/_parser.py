@@ -55,6 +55,7 @@ _nonnegative = _number(positive=False)
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``quatbatch`` command (one sub-parser per command)."""
     from quatbatch import __version__
+    from quatbatch import compile as compile_command
     from quatbatch.cli import demo
 
     parser = _Parser(
@@ -68,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         "  quatbatch resample mocap/ --fps 30 -o baked/ --scheduler tcp://10.0.0.5:8786\n"
         "  quatbatch convert walk.bvh walk.glb\n"
         "  quatbatch demo\n"
+        "  quatbatch compile --jobs 2\n"
         "run 'quatbatch COMMAND --help' for the options of each command",
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
@@ -216,4 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
             "examples:\n  quatbatch demo\n  quatbatch demo --out /tmp/demo --minutes 0.5",
             [common])  # fmt: skip
     demo.add_arguments(p)
+
+    p = add("compile", "Compile every kernel into Numba's cache now (for images and workers).",
+            "Compiles every kernel for float32 and float64, serial and parallel, so that a\n"
+            "new process calls them without compiling (a container build step, or a shared\n"
+            "NUMBA_CACHE_DIR for Dask workers); prints where the cache is and its size.\n\n"
+            "examples:\n  quatbatch compile\n  quatbatch compile --jobs 2\n"
+            "  NUMBA_CACHE_DIR=/opt/numba-cache quatbatch compile",
+            [common])  # fmt: skip
+    compile_command.add_arguments(p)
     return parser

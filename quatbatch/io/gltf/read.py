@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..._parents import parents_problem
 from ..._validate import time_order_problem
 from ...convert import from_matrix, from_xyzw
 from .container import REQUIRED, Document, is_int, short
@@ -244,13 +245,9 @@ def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) ->
             if out[c].parent != -1:
                 raise doc.error(f"nodes[{c}] is a child of nodes[{out[c].parent}] and nodes[{i}]")
             out[c].parent = i
-    for i in range(len(out)):  # a cycle never reaches a root
-        seen, j = 0, i
-        while j != -1:
-            j = out[j].parent
-            seen += 1
-            if seen > len(out):
-                raise doc.error(f"the parents of nodes[{i}] form a cycle")
+    bad = parents_problem(np.array([n.parent for n in out], dtype=np.int64))
+    if bad is not None:  # children lists give no range or self problem: a cycle
+        raise doc.error(f"the parents of nodes[{bad.joint}] form a cycle")
     return out
 
 
