@@ -95,8 +95,16 @@ def _tangents(
     return given[0], given[1]
 
 
-#: What a mode does not use: arrays of the used ones' types, so nothing compiles twice.
-_NO_SEGMENTS = np.empty((0, 0, 10))
+def _buckets(times: np.ndarray, offsets: np.ndarray, queries: int) -> np.ndarray:
+    """The bucket index of the key times, or an empty one when it would not pay.
+
+    It pays for its O(keys) pass once the queries outnumber the keys / 8.
+    """
+    if 8 * queries < times.shape[0]:
+        return np.empty(0, np.int64)
+    buckets = np.empty(times.shape[0], np.int64)
+    k.bucket_index(times.shape[0])(times, offsets, buckets)
+    return buckets
 
 
 def _run(
@@ -115,7 +123,13 @@ def _run(
     out = np.empty((n, groups, tracks, 4), dtype=keys.dtype)
     if out.size == 0:
         return out
-    segments = _NO_SEGMENTS
+    if mode == k.LINEAR:
+        segments = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
+        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, segments)
+        k.sample_linear(n * groups * tracks)(
+            times, offsets, _buckets(times, offsets, n), t, segments, out
+        )
+        return out
     into = out_of = keys  # the controls of CUBIC (tangents) and SQUAD (control points)
     if mode == k.SQUAD:
         cont = np.empty_like(keys)
@@ -123,19 +137,10 @@ def _run(
         out_of = np.empty_like(keys)
         k.squad_controls(keys.shape[0] * tracks)(times, offsets, keys, cont, into, out_of)
         keys = cont
-    elif mode == k.LINEAR:
-        segments = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
-        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, segments)
     elif mode == k.CUBIC and in_tangents is not None and out_tangents is not None:
         into, out_of = in_tangents, out_tangents
-    # the bucket index pays for its O(keys) pass once the queries outnumber the keys / 8
-    if 8 * n >= times.shape[0]:
-        buckets = np.empty(times.shape[0], np.int64)
-        k.bucket_index(times.shape[0])(times, offsets, buckets)
-    else:
-        buckets = np.empty(0, np.int64)
     zeros = k.sample(n * groups * tracks)(
-        times, offsets, buckets, t, mode, keys, segments, into, out_of, out
+        times, offsets, _buckets(times, offsets, n), t, mode, keys, into, out_of, out
     )
     if zeros:
         raise ValueError(

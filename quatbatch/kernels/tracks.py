@@ -7,8 +7,8 @@ tracks that share the key times of their group). :func:`sample` with one group
 of ``J`` tracks is ``quatbatch.sample``; with ``T`` groups of one track each it
 is ``quatbatch.sample_tracks``.
 
-STEP, CUBIC and SQUAD queries go through :func:`evaluate`; LINEAR, the hot
-path, is written out in :func:`sample`: the per-segment part of slerp (unit
+STEP, CUBIC and SQUAD queries go through :func:`evaluate` in :func:`sample`;
+LINEAR, the hot path, has its own kernel, :func:`sample_linear`: the per-segment part of slerp (unit
 keys, the glTF sign rule, the angle and its sine) is computed once per
 segment by :func:`linear_segments`, in float64; key reduction checks its
 candidate segments with the same two halves
@@ -167,15 +167,50 @@ def evaluate(mode, times, keys, into, out_of, k, k1, j, u):
 
 
 @twins
-def sample(times, offsets, buckets, t, mode, keys, segments, into, out_of, out):
-    """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``; returns the zero-blend count.
+def sample_linear(times, offsets, buckets, t, segments, out):
+    """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
 
-    ``segments`` is LINEAR's per-segment slerp set-up (:func:`linear_segments`),
-    ``into``/``out_of`` the CUBIC and SQUAD controls of :func:`evaluate`; the
-    arguments a mode does not use may be any array of the same type. Rows run
-    group by group (all queries of one group's keys, then the next), in tasks
-    of ``CHUNK`` rows; one interval search per (query, group), shared by the
-    ``J`` tracks of the group. NaN queries give NaN rows.
+    ``segments`` is the per-segment slerp set-up of :func:`linear_segments`.
+    Rows run group by group (all queries of one group's keys, then the next), in
+    tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
+    the ``J`` tracks of the group. NaN queries give NaN rows. A kernel of its
+    own (not a branch of :func:`sample`), so that linear sampling, the common
+    case, compiles none of the other modes' code.
+    """
+    n = t.shape[0]
+    groups = offsets.shape[0] - 1
+    tracks = segments.shape[1]
+    rows = n * groups
+    for c in prange((rows + CHUNK - 1) // CHUNK):
+        hint = -1
+        for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
+            g = r // n
+            i = r - g * n
+            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
+            if k < 0:
+                for j in range(tracks):
+                    out[i, g, j, 0] = np.nan
+                    out[i, g, j, 1] = np.nan
+                    out[i, g, j, 2] = np.nan
+                    out[i, g, j, 3] = np.nan
+                continue
+            hint = k
+            for j in range(tracks):
+                s = segments
+                out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
+                    scalar.slerp_eval(
+                        s[k, j, 0], s[k, j, 1], s[k, j, 2], s[k, j, 3], s[k, j, 4],
+                        s[k, j, 5], s[k, j, 6], s[k, j, 7], s[k, j, 8], s[k, j, 9], u,
+                    )
+                )  # fmt: skip
+
+
+@twins
+def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
+    """As :func:`sample_linear` for STEP, CUBIC and SQUAD (through :func:`evaluate`).
+
+    ``into``/``out_of`` are :func:`evaluate`'s controls (any array of the keys'
+    type for STEP). Returns the number of cubic blends that came out zero.
     """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
@@ -195,26 +230,15 @@ def sample(times, offsets, buckets, t, mode, keys, segments, into, out_of, out):
                     out[i, g, j, 1] = np.nan
                     out[i, g, j, 2] = np.nan
                     out[i, g, j, 3] = np.nan
-            elif mode == LINEAR:
-                # the hot path, written out: going through evaluate() costs ~2.5x here
-                hint = k
-                for j in range(tracks):
-                    s = segments
-                    out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
-                        scalar.slerp_eval(
-                            s[k, j, 0], s[k, j, 1], s[k, j, 2], s[k, j, 3], s[k, j, 4],
-                            s[k, j, 5], s[k, j, 6], s[k, j, 7], s[k, j, 8], s[k, j, 9], u,
-                        )
-                    )  # fmt: skip
-            else:
-                hint = k
-                for j in range(tracks):
-                    w, x, y, z, zero = evaluate(mode, times, keys, into, out_of, k, k + 1, j, u)
-                    found += zero
-                    out[i, g, j, 0] = w
-                    out[i, g, j, 1] = x
-                    out[i, g, j, 2] = y
-                    out[i, g, j, 3] = z
+                continue
+            hint = k
+            for j in range(tracks):
+                w, x, y, z, zero = evaluate(mode, times, keys, into, out_of, k, k + 1, j, u)
+                found += zero
+                out[i, g, j, 0] = w
+                out[i, g, j, 1] = x
+                out[i, g, j, 2] = y
+                out[i, g, j, 3] = z
         zeros += found
     return zeros
 
