@@ -25,6 +25,8 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     their inputs. A ready array is returned as it is after a few attribute
     checks: this is most of the per-call overhead at N = 1.
     """
+    if type(x) is float and not core:  # a scalar parameter (t, angle): skip np.asarray's probing
+        return np.array(x, dtype=_FLOAT64 if dtype is None else dtype)
     if type(x) is np.ndarray:
         dt = x.dtype
         if (dt is dtype if dtype is not None else (dt is _FLOAT64 or dt is _FLOAT32)) and (
@@ -95,11 +97,14 @@ def broadcast_rows(
     nothing). Only operands that need a true broadcast in the middle of their
     leading shape are materialized.
     """
-    if len(operands) == 2:  # the common case, without the general loop (N = 1 overhead)
+    if len(operands) == 2:  # the common cases, without the general loop (N = 1 overhead)
         (a, ca), (b, cb) = operands
         lead = a.shape[: a.ndim - ca]
-        if len(lead) == 1 and lead == b.shape[: b.ndim - cb]:
-            return lead, [a, b]
+        if lead == b.shape[: b.ndim - cb]:
+            if len(lead) == 1:
+                return lead, [a, b]
+            if not lead:  # two single quaternions (vectors): one row each
+                return lead, [a.reshape((1, *a.shape)), b.reshape((1, *b.shape))]
     leads = [a.shape[: a.ndim - c] for a, c in operands]
     shape = leads[0]
     same = True
@@ -271,3 +276,35 @@ def key_quaternions(values: Any, n: int, name: str, dtype: Any = None) -> np.nda
     if arr.size and not np.all(np.any(arr != 0.0, axis=-1)):
         raise_zero_norm(arr, name, "a key must be a rotation")
     return arr
+
+
+def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
+    """The row count when the operands need no coercion at all, else -1.
+
+    The small-call fast path: ``a`` of shape ``(n, core_a)`` and (optionally) ``b``
+    of shape ``(n, core_b)``, both plain C-contiguous arrays of one dtype,
+    float32 or float64. For such operands the general path (:func:`float_array`,
+    :func:`same_dtype`, :func:`broadcast_rows`) returns them unchanged, so a
+    wrapper may go straight to the kernel; anything else takes the general
+    path, with its checks and messages.
+    """
+    if type(a) is not np.ndarray:
+        return -1
+    dt = a.dtype
+    shape = a.shape
+    if not (
+        (dt is _FLOAT64 or dt is _FLOAT32)
+        and len(shape) == 2
+        and shape[1] == core_a
+        and a.flags.c_contiguous
+    ):
+        return -1
+    if b is not None:
+        if not (
+            type(b) is np.ndarray
+            and b.dtype is dt
+            and b.shape == (shape[0], core_b)
+            and b.flags.c_contiguous
+        ):
+            return -1
+    return shape[0]

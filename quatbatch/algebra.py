@@ -13,7 +13,14 @@ import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from ._dispatch import dask_dispatch
-from ._validate import broadcast_rows, float_array, output, raise_zero_norm, same_dtype
+from ._validate import (
+    broadcast_rows,
+    float_array,
+    output,
+    raise_zero_norm,
+    ready_rows,
+    same_dtype,
+)
 from .kernels import algebra as k
 
 __all__ = [
@@ -253,6 +260,11 @@ def multiply(
     >>> qb.multiply(j, i)        # j i = -k
     array([ 0.,  0.,  0., -1.])
     """
+    n = ready_rows(p, q) if out is None else -1
+    if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        out = np.empty(p.shape, p.dtype)
+        k.multiply(n)(p, q, out)
+        return out
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
     out = output(out, (*shape, 4), p.dtype)
@@ -291,10 +303,15 @@ def rotate(
     array([[ 0.,  1.,  0.],
            [-1.,  0.,  0.]])
     """
-    q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
-    shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-    out = output(out, (*shape, 3), q.dtype)
-    flat = out.reshape(-1, 3)
+    n = ready_rows(q, v, 3) if out is None else -1
+    if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        qf, vf, flat = q, v, np.empty(v.shape, v.dtype)
+        out = flat
+    else:
+        q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
+        shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
+        out = output(out, (*shape, 3), q.dtype)
+        flat = out.reshape(-1, 3)
     if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
     return out

@@ -19,7 +19,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
-from ._validate import IndexedMessage, broadcast_rows, float_array, output, raise_zero_norm
+from ._validate import (
+    IndexedMessage,
+    broadcast_rows,
+    float_array,
+    output,
+    raise_zero_norm,
+    ready_rows,
+)
 from .kernels import convert as k
 from .kernels import scalar
 
@@ -72,9 +79,13 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
            [0., 1., 0.],
            [0., 0., 1.]])
     """
-    q = float_array(q, "q")
-    flat = q.reshape(-1, 4)
-    out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
+    n = ready_rows(q) if out is None else -1
+    if n >= 0:  # nothing to coerce or reshape: straight to the kernel
+        flat, out = q, np.empty((n, 3, 3), q.dtype)
+    else:
+        q = float_array(q, "q")
+        flat = q.reshape(-1, 4)
+        out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
     if k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3)):
         raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
     return out

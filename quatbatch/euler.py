@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
-from ._validate import float_array, raise_zero_norm
+from ._validate import float_array, raise_zero_norm, ready_rows
 from .kernels import euler as k
 
 __all__ = ["from_euler", "to_euler"]
@@ -144,9 +144,14 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     (2, 5, 4)
     """
     i0, i1, i2, extrinsic = _check_seq(seq, angles)
-    a = float_array(angles, "angles", (3,))
-    flat = a.reshape(-1, 3)
-    out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
+    n = ready_rows(angles, core_a=3)
+    if n >= 0:  # nothing to coerce or reshape: straight to the kernel
+        flat = angles
+        out = np.empty((n, 4), dtype=angles.dtype)
+    else:
+        a = float_array(angles, "angles", (3,))
+        flat = a.reshape(-1, 3)
+        out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
     k.from_euler(flat.shape[0])(
         flat, i0, i1, i2, extrinsic, _DEG2RAD if degrees else 1.0, out.reshape(-1, 4)
     )

@@ -24,6 +24,7 @@ from ._validate import (
     first_index,
     float_array,
     raise_zero_norm,
+    ready_rows,
     same_dtype,
 )
 from .algebra import canonicalize
@@ -33,8 +34,12 @@ __all__ = ["angle_between", "cumprod", "mean", "nlerp", "power", "slerp", "unfli
 
 
 def _interp_operands(q0, q1, t):
-    q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
+    if ready_rows(q0, q1) < 0:  # else: nothing to coerce
+        q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
     t = float_array(t, "t", (), dtype=q0.dtype)
+    if t.ndim == 0:  # one t for every row: a 1-row operand (stride 0), no 3-way broadcast
+        shape, (f0, f1) = broadcast_rows(((q0, 1), (q1, 1)), ("q0", "q1"))
+        return q0, q1, t, shape, (f0, f1, t.reshape(1))
     shape, flat = broadcast_rows(((q0, 1), (q1, 1), (t, 0)), ("q0", "q1", "t"))
     return q0, q1, t, shape, flat
 
