@@ -1,0 +1,223 @@
+"""The object-space error of an animation: how far virtual skin vertices move.
+
+The metric of the Animation Compression Library (ACL): every joint carries
+three virtual vertices at the *shell distance* ``D`` along its local x, y and
+z axes, ``v_k = W_j (D e_k)`` where ``W_j`` is the joint's object-space
+(world) affine transform ``W_parent · T · R · S``; the error of a candidate
+animation at a frame and joint is the largest distance between a vertex under
+the original and under the candidate. Through the hierarchy, an error at a
+parent moves every descendant's vertices.
+
+Two Numba kernels do the work, ``prange`` over frames: one composes the
+world transforms (3x4 affine, so non-uniform scale composes exactly), one
+measures the vertex displacements. :class:`ShellEvaluator` keeps the
+original's transforms, so that a search can score many candidates cheaply.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from math import sqrt
+from typing import NamedTuple
+
+import numpy as np
+from numba import prange
+from numpy.typing import ArrayLike, NDArray
+
+from .._jit import twins
+from .._validate import is_real
+from ..io.gltf import Channel
+from ..kernels import scalar
+from .skeleton import Pose, Skeleton, local_pose
+
+__all__ = ["ShellError", "ShellEvaluator", "shell_error", "world_transforms"]
+
+
+@twins
+def _world(order, parents, t, r, s, out):
+    """``out[f, j]``: joint ``j``'s object-space 3x4 affine ``W_parent · T R S`` (row-major)."""
+    nf = t.shape[0]
+    for f in prange(nf):
+        for i in range(order.shape[0]):
+            j = order[i]
+            m = scalar.to_matrix(r[f, j, 0], r[f, j, 1], r[f, j, 2], r[f, j, 3])
+            sx, sy, sz = s[f, j, 0], s[f, j, 1], s[f, j, 2]
+            p = parents[j]
+            if p < 0:
+                for row in range(3):
+                    out[f, j, 4 * row] = m[3 * row] * sx
+                    out[f, j, 4 * row + 1] = m[3 * row + 1] * sy
+                    out[f, j, 4 * row + 2] = m[3 * row + 2] * sz
+                    out[f, j, 4 * row + 3] = t[f, j, row]
+                continue
+            for row in range(3):
+                a0 = out[f, p, 4 * row]
+                a1 = out[f, p, 4 * row + 1]
+                a2 = out[f, p, 4 * row + 2]
+                out[f, j, 4 * row] = (a0 * m[0] + a1 * m[3] + a2 * m[6]) * sx
+                out[f, j, 4 * row + 1] = (a0 * m[1] + a1 * m[4] + a2 * m[7]) * sy
+                out[f, j, 4 * row + 2] = (a0 * m[2] + a1 * m[5] + a2 * m[8]) * sz
+                out[f, j, 4 * row + 3] = (
+                    a0 * t[f, j, 0] + a1 * t[f, j, 1] + a2 * t[f, j, 2] + out[f, p, 4 * row + 3]
+                )
+
+
+@twins
+def _shell(a, b, d, out):
+    """``out[f, j]``: the largest of the three vertex displacements between ``a`` and ``b``."""
+    nf = a.shape[0]
+    nj = a.shape[1]
+    for f in prange(nf):
+        for j in range(nj):
+            worst = 0.0
+            for k in range(3):  # the vertex on axis k: d * column k + translation
+                e2 = 0.0
+                for row in range(3):
+                    e = d * (a[f, j, 4 * row + k] - b[f, j, 4 * row + k]) + (
+                        a[f, j, 4 * row + 3] - b[f, j, 4 * row + 3]
+                    )
+                    e2 += e * e
+                worst = max(worst, sqrt(e2))
+            out[f, j] = worst
+
+
+def world_transforms(skeleton: Skeleton, pose: Pose) -> NDArray[np.float64]:
+    """Object-space 3x4 affine transforms of every joint, shape (F, J, 3, 4).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quatbatch.compress import Skeleton, local_pose, world_transforms
+    >>> sk = Skeleton([-1, 0], translation=[[0, 0, 0], [2, 0, 0]], scale=[[3, 3, 3], [1, 1, 1]])
+    >>> world_transforms(sk, local_pose(sk, [], [0.0]))[0, 1, :, 3].tolist()
+    [6.0, 0.0, 0.0]
+    """
+    nf, nj = pose.t.shape[0], pose.t.shape[1]
+    out = np.empty((nf, nj, 12))
+    if out.size:
+        args = [np.ascontiguousarray(x, dtype=np.float64) for x in (pose.t, pose.r, pose.s)]
+        _world(nf * nj)(skeleton.order, skeleton.parents, *args, out)
+    return out.reshape(nf, nj, 3, 4)
+
+
+class ShellError(NamedTuple):
+    """The shell error of a candidate animation (lengths in the skeleton's units).
+
+    ``max`` and ``p99`` (the 99th percentile over every frame and joint of the
+    largest of its three vertex displacements), where the max is (``frame``
+    index, ``joint`` index, ``time``), and ``errors`` (F, J), each frame's and
+    joint's displacement.
+    """
+
+    max: float
+    p99: float
+    frame: int
+    joint: int
+    time: float
+    errors: NDArray[np.float64]
+
+
+def _positive(x: object, name: str) -> float:
+    if not is_real(x):
+        raise TypeError(f"Expected `{name}` to be a real number, got {type(x).__name__}.")
+    v = float(x)  # type: ignore[arg-type]
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"Expected `{name}` to be finite and > 0, got {x!r}.")
+    return v
+
+
+class ShellEvaluator:
+    """Scores candidate poses against one original: its world transforms are computed once.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    original : Pose
+        The reference local transforms at the frames to test.
+    shell : float
+        The shell distance ``D`` (> 0), in the skeleton's length units.
+    times : array_like, shape (F,), optional
+        The frames' times, for the report.
+    """
+
+    def __init__(self, skeleton: Skeleton, original: Pose, shell: float, times=None):
+        self.skeleton = skeleton
+        self.shell = _positive(shell, "shell")
+        self.world = world_transforms(skeleton, original).reshape(original.t.shape[0], -1, 12)
+        nf = self.world.shape[0]
+        self.times = np.arange(nf, dtype=np.float64) if times is None else np.asarray(times)
+
+    def errors(self, candidate: Pose) -> NDArray[np.float64]:
+        """Each frame's and joint's largest vertex displacement, shape (F, J)."""
+        w = world_transforms(self.skeleton, candidate).reshape(self.world.shape)
+        out = np.empty(w.shape[:2])
+        if out.size:
+            _shell(out.size)(self.world, w, self.shell, out)
+        return out
+
+    def summary(self, errors: NDArray[np.float64]) -> ShellError:
+        """Max, 99th percentile and the place of the max of an :meth:`errors` array."""
+        if errors.size == 0:
+            return ShellError(0.0, 0.0, 0, 0, 0.0, errors)
+        flat = int(np.argmax(errors))
+        f, j = divmod(flat, errors.shape[1])
+        p99 = float(np.percentile(errors, 99.0))
+        return ShellError(float(errors.flat[flat]), p99, f, j, float(self.times[f]), errors)
+
+
+def shell_error(
+    skeleton: Skeleton,
+    original: Sequence[Channel],
+    candidate: Sequence[Channel],
+    times: ArrayLike,
+    *,
+    shell: float,
+) -> ShellError:
+    """Object-space displacement of virtual vertices between two animations (ACL's metric).
+
+    Each joint ``j`` carries three virtual vertices at distance `shell` along
+    its local axes; at each of `times` both animations are sampled with the
+    glTF rules (rest values where a joint has no channel), composed down the
+    hierarchy (translation, rotation and scale, ``W_j = W_parent · T R S``)
+    and every vertex's displacement ``|W_j (D e_k) - W'_j (D e_k)|`` measured.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    original, candidate : sequence of quatbatch.io.gltf.Channel
+        Channels whose ``node`` indexes the skeleton's joints (any
+        interpolation, their own key times).
+    times : array_like, shape (F,)
+        The frames to test, in seconds.
+    shell : float
+        Shell distance ``D`` > 0, in the skeleton's length units.
+
+    Returns
+    -------
+    ShellError
+        ``max``, ``p99``, ``frame``, ``joint``, ``time`` of the max, and the
+        (F, J) ``errors``.
+
+    Raises
+    ------
+    ValueError
+        `shell` not finite and > 0; a channel node outside the skeleton.
+
+    Examples
+    --------
+    One joint turned by 90 degrees moves its vertices on the turned axes by
+    ``2 D sin(45 deg)``:
+
+    >>> import numpy as np, quatbatch as qb
+    >>> from quatbatch.io.gltf import Channel
+    >>> from quatbatch.compress import Skeleton, shell_error
+    >>> sk = Skeleton([-1])
+    >>> turn = Channel(0, None, "rotation", "LINEAR", np.array([0.0]),
+    ...                qb.from_axis_angle([0.0, 0.0, 1.0], [np.pi / 2]))
+    >>> err = shell_error(sk, [], [turn], [0.0], shell=3.0)
+    >>> round(err.max, 6) == round(2 * 3.0 * np.sin(np.pi / 4), 6)
+    True
+    """
+    tt = np.asarray(times, dtype=np.float64).reshape(-1)
+    ev = ShellEvaluator(skeleton, local_pose(skeleton, original, tt), shell, tt)
+    return ev.summary(ev.errors(local_pose(skeleton, candidate, tt)))
