@@ -9,8 +9,6 @@ re-measured here against the source with the scipy reference evaluator.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from conftest import SHARED_DATA
@@ -18,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 import quatbatch as qb
 from quatbatch.compress import Skeleton, shell_error
-from quatbatch.io import bvh, gltf
+from quatbatch.io import bvh
 from quatbatch.io.gltf import Channel
 
 BVH_DIR = SHARED_DATA / "bvh"

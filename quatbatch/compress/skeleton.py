@@ -32,7 +32,9 @@ def _rest(x: Any, n: int, width: int, default: list[float], name: str) -> np.nda
         raise TypeError(f"Expected `{name}` to be a real array, got dtype {arr.dtype}.")
     arr = arr.astype(np.float64)
     if arr.shape != (n, width) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"Expected `{name}` to be finite with shape ({n}, {width}), got {arr.shape}.")
+        raise ValueError(
+            f"Expected `{name}` to be finite with shape ({n}, {width}), got {arr.shape}."
+        )
     return arr
 
 
@@ -114,7 +116,11 @@ class Skeleton:
 
 @dataclass(eq=False)
 class Pose:
-    """Local transforms of every joint at F times: ``t`` (F, J, 3), ``r`` (F, J, 4), ``s`` (F, J, 3)."""
+    """Local transforms of every joint at F times.
+
+    ``t`` (F, J, 3) translations, ``r`` (F, J, 4) unit rotations ``(w, x, y, z)``,
+    ``s`` (F, J, 3) scales.
+    """
 
     t: NDArray[np.float64]
     r: NDArray[np.float64]
