@@ -7,6 +7,7 @@ under a precision, stores them compactly and checks the bound on the file it
 wrote.
 """
 
+from .api import compress
 from .error import ShellError, ShellEvaluator, shell_error, world_transforms
 from .skeleton import Pose, Skeleton, local_pose
 
@@ -15,6 +16,7 @@ __all__ = [
     "ShellError",
     "ShellEvaluator",
     "Skeleton",
+    "compress",
     "local_pose",
     "shell_error",
     "world_transforms",

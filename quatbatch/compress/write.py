@@ -1,0 +1,194 @@
+"""Writing the chosen keys as glTF, sharing time accessors, and checking what was written.
+
+The animations are laid out here (each channel with its own storage: int8 or
+int16 normalized rotations, float32 otherwise; channels with the same key
+times share one input accessor) and handed to the container layers of
+:mod:`quatbatch.io.gltf` (:mod:`~quatbatch.io.gltf.pack`), which place the
+bytes for a ``.glb`` or ``.gltf`` as every other writer does. The files are
+first written to a temporary folder beside the target, read back with
+:func:`quatbatch.io.gltf.load_animations` and checked by the caller; only then
+are they moved into place.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..convert import to_xyzw
+from ..io._atomic import atomic_write
+from ..io.gltf import container as _container
+from ..io.gltf import pack as _pack
+from ..storage import encode_normalized
+from .search import Plan
+
+__all__ = ["animation_bytes", "write_verified"]
+
+_FLOAT, _SHORT, _BYTE = 5126, 5122, 5120
+_COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+_OUTPUT_TYPE = {"rotation": "VEC4", "translation": "VEC3", "scale": "VEC3", "weights": "SCALAR"}
+
+
+def animation_bytes(doc: dict) -> int:
+    """Bytes of the accessors the animations of a glTF JSON refer to (each counted once)."""
+    accessors = doc.get("accessors") or []
+    used: set[int] = set()
+    for anim in doc.get("animations") or []:
+        for s in anim.get("samplers") or []:
+            used.update(i for i in (s.get("input"), s.get("output")) if isinstance(i, int))
+    total = 0
+    for i in used:
+        if 0 <= i < len(accessors):
+            acc = accessors[i]
+            width = _container.TYPE_WIDTHS.get(acc.get("type"), 1)
+            total += (
+                int(acc.get("count", 0)) * width * _COMPONENT_BYTES.get(acc.get("componentType"), 4)
+            )
+    return total
+
+
+class _Blob:
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+
+    def add(self, data: bytes) -> int:
+        pad = -self.size % 4
+        self.parts.append(b"\0" * pad)
+        self.size += pad
+        offset = self.size
+        self.parts.append(data)
+        self.size += len(data)
+        return offset
+
+
+def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Plan], np.ndarray]]):
+    """`doc`'s JSON with the planned animations in place of its own, and their bytes."""
+    new = dict(doc.json)
+    accessors = list(doc.array("accessors"))
+    view = len(doc.array("bufferViews"))
+    blob = _Blob()
+    inputs: dict[bytes, int] = {}
+    out_anims = []
+    for name, plans, frames in animations:
+        channels, samplers = [], []
+        for p in plans:
+            if p.keep.size == 0:
+                continue
+            t32 = frames[p.keep].astype("<f4")
+            key = t32.tobytes()
+            if key not in inputs:
+                inputs[key] = len(accessors)
+                accessors.append(
+                    {
+                        "bufferView": view,
+                        "byteOffset": blob.add(key),
+                        "componentType": _FLOAT,
+                        "count": int(t32.shape[0]),
+                        "type": "SCALAR",
+                        "min": [float(t32[0])],
+                        "max": [float(t32[-1])],
+                    }
+                )
+            vals = p.values[p.keep]
+            acc: dict[str, Any] = {"bufferView": view, "count": int(vals.shape[0])}
+            if p.path == "rotation":
+                vals = to_xyzw(vals)
+            if p.path == "rotation" and p.storage in ("int16", "int8"):
+                data = encode_normalized(vals, p.storage)  # type: ignore[arg-type]
+                acc["componentType"] = _SHORT if p.storage == "int16" else _BYTE
+                acc["normalized"] = True
+            else:
+                data = vals.astype("<f4")
+                acc["componentType"] = _FLOAT
+            if p.path == "weights":
+                data = data.reshape(-1, 1)
+                acc["count"] = int(data.shape[0])
+            acc["byteOffset"] = blob.add(data.tobytes())
+            acc["type"] = _OUTPUT_TYPE[p.path]
+            accessors.append(acc)
+            samplers.append(
+                {
+                    "input": inputs[key],
+                    "output": len(accessors) - 1,
+                    "interpolation": p.interpolation,
+                }
+            )
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": int(p.node), "path": p.path}})  # fmt: skip
+        if channels:
+            entry: dict[str, Any] = {"channels": channels, "samplers": samplers}
+            if name is not None:
+                entry = {"name": str(name), **entry}
+            out_anims.append(entry)
+    if out_anims:
+        new["animations"] = out_anims
+    else:
+        new.pop("animations", None)
+    new["accessors"] = accessors
+    return new, b"".join(blob.parts)
+
+
+def _files(doc: _container.Document, dst: Path, new: dict, data: bytes) -> dict[Path, bytes]:
+    """Every file to write for `dst` (resources first, `dst` last), as the glTF writer lays them."""
+    to_glb = dst.suffix.lower() == ".glb"
+    files: dict[Path, bytes] = {}
+    if to_glb and doc.is_glb:
+        payload = _container.glb_bytes(*_pack.appended_to_bin(doc, new, data), doc.extra_chunks)
+    elif to_glb:
+        payload = _container.glb_bytes(*_pack.embedded(doc, new, data), [])
+    elif doc.is_glb:
+        new = _pack.externalized(doc, new, data, dst, files)
+        payload = _pack.json_bytes(new)
+    else:
+        payload = _pack.json_bytes(_pack.as_data_uri(new, data))
+    copies = _pack.resource_copies(doc, dst)
+    for target in files.keys() & copies.keys():
+        raise ValueError(f"{target} would hold two different files; choose another `dst` name.")
+    out = {**copies, **files}
+    out[dst] = payload
+    return out
+
+
+def write_verified(
+    base: Path,
+    dst: Path,
+    animations: list[tuple[str | None, list[Plan], np.ndarray]],
+    check: Callable[[Path], Any],
+    *,
+    allow_outside_paths: bool = False,
+) -> tuple[Any, dict]:
+    """Write `base` with `animations` as `dst` once ``check(written_path)`` has passed.
+
+    The files go to a temporary folder beside `dst` first; `check` reads them
+    back (raising if the bound fails); then they are moved into place, `dst`
+    last. On any failure nothing is left at `dst`. Returns `check`'s result
+    and the written JSON.
+    """
+    doc = _container.Document(base, allow_outside_paths)
+    if dst.resolve() == base.resolve():
+        raise ValueError(f"`dst` must differ from the source ({base}).")
+    new, data = _layout(doc, animations)
+    files = _files(doc, dst, new, data)
+    parent = dst.parent.resolve()
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".compress-", dir=parent))
+    try:
+        for target, content in files.items():
+            here = tmp / target.resolve().relative_to(parent)
+            here.parent.mkdir(parents=True, exist_ok=True)
+            here.write_bytes(content)
+        result = check(tmp / dst.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    for target, content in files.items():
+        if target != dst:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(target, content)
+    atomic_write(dst, files[dst])
+    return result, new
