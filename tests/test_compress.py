@@ -9,15 +9,18 @@ re-measured here against the source with the scipy reference evaluator.
 
 from __future__ import annotations
 
+import json
+import warnings
+
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from conftest import EPS32, SHARED_DATA
 from scipy.spatial.transform import Rotation
 
 import quatbatch as qb
-from quatbatch.compress import Skeleton, shell_error
-from quatbatch.io import bvh
-from quatbatch.io.gltf import Channel
+from quatbatch.compress import Skeleton, compress, shell_error
+from quatbatch.io import bvh, gltf
+from quatbatch.io.gltf import Animation, Channel, Node, save_scene
 
 BVH_DIR = SHARED_DATA / "bvh"
 GLTF_DIR = SHARED_DATA / "gltf"
@@ -151,3 +154,306 @@ def test_evaluator_bad_input():
     far = Channel(4, None, "rotation", "LINEAR", np.array([0.0]), np.array([[1.0, 0, 0, 0]]))
     with pytest.raises(ValueError, match="not a joint"):
         shell_error(sk, [far], [], [0.0], shell=1.0)
+
+
+# --------------------------------------------------------------------------- compress
+
+#: ACL's defaults in the CMU files' units (about 5.6 cm: their thigh + shin, LeftUpLeg to
+#: LeftFoot, is 14.65 units, an adult's 82 cm).
+CMU_UNIT_CM = 5.6
+
+
+def reference_errors(parents, t0, m0, s0, t1, m1, s1, shell):
+    """Shell errors (F, J) from 4x4 products in NumPy, vectorized over frames (m: (F, J, 3, 3))."""
+    nf, nj = t0.shape[:2]
+
+    def world(t, m, s):
+        out = np.empty((nf, nj, 4, 4))
+        for j in range(nj):  # parents first in every skeleton used here
+            loc = np.zeros((nf, 4, 4))
+            loc[:, :3, :3] = m[:, j] * s[:, j, None, :]
+            loc[:, :3, 3] = t[:, j]
+            loc[:, 3, 3] = 1.0
+            out[:, j] = loc if parents[j] < 0 else out[:, parents[j]] @ loc
+        return out
+
+    verts = np.concatenate([shell * np.eye(3), np.ones((1, 3))])  # columns: the 3 vertices
+    a, b = world(t0, m0, s0) @ verts, world(t1, m1, s1) @ verts
+    return np.linalg.norm(a[..., :3, :] - b[..., :3, :], axis=-2).max(axis=-1)
+
+
+def written_pose(path, frames):
+    """Parents and local TRS (matrices from scipy) at `frames` of a written file, via its reader."""
+    nodes = gltf.load_nodes(path)
+    [anim] = gltf.load_animations(path)
+    nf, nj = frames.shape[0], len(nodes)
+    t = np.array([[n.translation for n in nodes]] * nf, dtype=np.float64)
+    q = np.array([[n.rotation for n in nodes]] * nf, dtype=np.float64)
+    s = np.array([[n.scale for n in nodes]] * nf, dtype=np.float64)
+    for ch in anim.channels:
+        v = ch.sample(frames).astype(np.float64)
+        {"translation": t, "rotation": q, "scale": s}[ch.path][:, ch.node] = v
+    m = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(nf, nj, 3, 3)
+    return nodes, anim, t, m, s
+
+
+def segments_ok(anim, frames):
+    """Whether no rotation segment that skips frames spans 120 degrees or more (scipy angles)."""
+    index = {float(np.float32(x)): i for i, x in enumerate(frames)}
+    skipped = 0
+    for ch in anim.channels:
+        if ch.path != "rotation" or len(ch.times) < 2:
+            continue
+        at = np.array([index[float(x)] for x in ch.times])
+        r = Rotation.from_quat(ch.values.astype(np.float64), scalar_first=True)
+        angle = (r[:-1].inv() * r[1:]).magnitude()
+        skips = np.diff(at) > 1
+        skipped += int(skips.sum())
+        if np.any(skips & (angle >= np.radians(120.0))):
+            return False, skipped
+    return True, skipped
+
+
+@needs_data
+@pytest.mark.parametrize(
+    ("name", "unit_cm"), [("cmu_01_01", CMU_UNIT_CM), ("cmu_01_03", CMU_UNIT_CM),
+                          ("Boxing_Toes", 1.0)]  # its knee to ankle: 43.4 units
+)  # fmt: skip
+def test_compress_bvh_bound_on_written_file(tmp_path, name, unit_cm):
+    precision, shell = 0.01 / unit_cm, 3.0 / unit_cm  # ACL's defaults
+    src = BVH_DIR / f"{name}.bvh"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Boxing_Toes' frame count
+        m = bvh.load(src)
+        dst = tmp_path / f"{name}.glb"
+        report = compress(src, dst, precision=precision, shell=shell)
+    frames = np.arange(m.n_frames) * m.frame_time
+    nodes, anim, t1, m1, s1 = written_pose(dst, frames.astype(np.float32))
+    # the source, independently: scipy's Euler angles, the BVH offsets and positions
+    nj, nf = m.n_joints, m.n_frames
+    assert [n.name for n in nodes[:nj]] == m.names
+    t0 = np.array(t1)  # end sites: their rest offsets, as written
+    t0[:, :nj] = m.offsets
+    for j, chs in enumerate(m.channels):
+        if any(c.endswith("position") for c in chs):
+            t0[:, j] = m.positions[:, j]
+    np.testing.assert_allclose(t0[0, nj:], m.end_site_offsets, rtol=1e-6)
+    m0 = np.array(m1)
+    for j in range(nj):
+        m0[:, j] = Rotation.from_euler(m.orders[j], m.euler[:, j], degrees=True).as_matrix()
+    parents = [n.parent for n in nodes]
+    err = reference_errors(parents, t0, m0, np.ones((nf, len(nodes), 3)), t1, m1, s1, shell)
+    assert err.max() <= precision
+    assert report["max_error"] == pytest.approx(err.max(), rel=1e-3, abs=1e-7)
+    assert report["raw_bytes"] == 40 * nj * nf
+    assert report["bytes_after"] < report["raw_bytes"] / 3
+    ok, _ = segments_ok(anim, frames)
+    assert ok
+
+
+def gltf_files():
+    if not GLTF_DIR.is_dir():
+        return []
+    return sorted(p for p in GLTF_DIR.rglob("*") if p.suffix in (".gltf", ".glb"))
+
+
+@needs_data
+@pytest.mark.parametrize("src", gltf_files(), ids=lambda p: p.name)
+def test_compress_every_gltf_bound_on_written_file(tmp_path, src):
+    precision, shell = 1e-3, 0.05
+    dst = tmp_path / f"out{'.gltf' if src.suffix == '.glb' else '.glb'}"  # the other container
+    report = compress(src, dst, precision=precision, shell=shell)
+    before = gltf.load_animations(src)
+    after = gltf.load_animations(dst)
+    assert len(after) == len(before)
+    nodes = gltf.load_nodes(src)
+    parents = [n.parent for n in nodes]
+    order = np.argsort([len(_chain(parents, j)) for j in range(len(nodes))], kind="stable")
+    worst = 0.0
+    for a, b in zip(before, after, strict=True):
+        frames = np.unique(np.concatenate([ch.times for ch in a.channels]))
+        poses = [_pose(nodes, anim, frames) for anim in (a, b)]
+        new = {j: i for i, j in enumerate(order)}
+        p_sorted = [-1 if parents[j] < 0 else new[parents[j]] for j in order]
+        err = reference_errors(p_sorted, *[x[:, order] for x in poses[0]],
+                               *[x[:, order] for x in poses[1]], shell)  # fmt: skip
+        worst = max(worst, float(err.max()) if err.size else 0.0)
+        ok, _ = segments_ok(b, frames.astype(np.float32)) if _all_linear(a) else (True, 0)
+        assert ok
+    assert worst <= precision
+    assert report["max_error"] >= worst * (1 - 1e-3) - 1e-9  # the report saw at least as much
+
+
+def _chain(parents, j):
+    out = [j]
+    while parents[out[-1]] >= 0:
+        out.append(parents[out[-1]])
+    return out
+
+
+def _all_linear(anim):
+    return all(ch.interpolation == "LINEAR" for ch in anim.channels)
+
+
+def _pose(nodes, anim, frames):
+    nf, nj = frames.shape[0], len(nodes)
+    t = np.array([[n.translation for n in nodes]] * nf, dtype=np.float64)
+    q = np.array([[n.rotation for n in nodes]] * nf, dtype=np.float64)
+    s = np.array([[n.scale for n in nodes]] * nf, dtype=np.float64)
+    for ch in anim.channels:
+        if ch.path != "weights":
+            {"translation": t, "rotation": q, "scale": s}[ch.path][:, ch.node] = ch.sample(frames)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    m = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(nf, nj, 3, 3)
+    return t, m, s
+
+
+def _scene(tmp_path, channels, nodes=None, name="src.glb"):
+    nodes = nodes or [Node("root"), Node("arm", 0, translation=[1.0, 0.0, 0.0]),
+                      Node("hand", 1, translation=[1.0, 0.0, 0.0])]  # fmt: skip
+    return save_scene(tmp_path / name, nodes, [Animation("a", channels)], bones=False)
+
+
+def test_no_new_segment_of_120_degrees(tmp_path):
+    # a steady spin of 50 degrees per key: slerp over any span reproduces it exactly, so
+    # only the segment rule keeps keys: two keys apart make 100 degrees, three 150
+    t = np.arange(13.0)
+    spin = qb.from_axis_angle([0.0, 0.0, 1.0], np.radians(50.0) * t)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t, spin)])
+    dst = tmp_path / "out.glb"
+    compress(src, dst, precision=1e-2, shell=1.0)
+    [anim] = gltf.load_animations(dst)
+    ok, skipped = segments_ok(anim, t)
+    assert ok and skipped > 0  # keys were dropped, never across 120 degrees
+    ch = anim.channels[0]
+    r = Rotation.from_quat(ch.values.astype(np.float64), scalar_first=True)
+    assert np.all((r[:-1].inv() * r[1:]).magnitude() < np.radians(120.0))
+
+
+def test_constant_channels_collapse(tmp_path):
+    t = np.linspace(0.0, 1.0, 50)
+    fixed = qb.from_axis_angle([1.0, 0.0, 0.0], np.full(50, 0.7))  # constant, not the rest
+    rest = np.tile([1.0, 0.0, 0.0], (50, 1))  # equals the hand's rest translation
+    moving = qb.from_axis_angle([0.0, 0.0, 1.0], np.sin(3.0 * t))
+    src = _scene(tmp_path, [
+        Channel(0, "root", "rotation", "LINEAR", t, fixed),
+        Channel(2, "hand", "translation", "LINEAR", t, rest),
+        Channel(1, "arm", "rotation", "LINEAR", t, moving),
+    ])  # fmt: skip
+    dst = tmp_path / "out.gltf"
+    report = compress(src, dst, precision=0.02, shell=0.1)
+    [anim] = gltf.load_animations(dst)
+    by = {(ch.node, ch.path): ch for ch in anim.channels}
+    assert set(by) == {(0, "rotation"), (1, "rotation")}  # the rest translation is dropped
+    assert len(by[0, "rotation"].times) == 1
+    np.testing.assert_allclose(
+        Rotation.from_quat(by[0, "rotation"].values.astype(float), scalar_first=True).magnitude(),
+        0.7, atol=1e-4)  # fmt: skip
+    assert 2 < len(by[1, "rotation"].times) < 50
+    assert report["keys_after"] == {"rotation": len(by[1, "rotation"].times) + 1, "translation": 0}
+    doc = json.loads(dst.read_text())
+    inputs = [s["input"] for s in doc["animations"][0]["samplers"]]
+    assert len(inputs) == 2
+
+
+def _component_types(path):
+    doc = json.loads(path.read_text())
+    acc = doc["accessors"]
+    return [acc[s["output"]]["componentType"] for s in doc["animations"][0]["samplers"]]
+
+
+def test_int8_only_when_it_fits(tmp_path):
+    t = np.linspace(0.0, 1.0, 30)
+    q = qb.from_axis_angle([0.0, 0.0, 1.0], 0.5 * t**2)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t, q)])
+    # int8 keys are off by up to ~1/127 per component: about 0.01 rad, 0.03 at reach 2.1
+    loose, tight = tmp_path / "loose.gltf", tmp_path / "tight.gltf"
+    compress(src, loose, precision=0.2, shell=0.1)
+    compress(src, tight, precision=1e-3, shell=0.1)
+    assert _component_types(loose) == [5120]  # BYTE
+    assert _component_types(tight) == [5122]  # SHORT
+    # the int8 keys: their own quantization error times the reach still fits 0.2
+    [anim] = gltf.load_animations(loose)
+    r = Rotation.from_quat(anim.channels[0].values.astype(float), scalar_first=True)
+    exact = Rotation.from_quat(qb.sample(t, q, anim.channels[0].times.astype(float)),
+                               scalar_first=True)  # fmt: skip
+    assert np.all((r.inv() * exact).magnitude() * 2.1 <= 0.2)
+
+
+@needs_data
+def test_too_tight_bound_keeps_input_keys(tmp_path):
+    src = GLTF_DIR / "RiggedSimple" / "RiggedSimple.gltf"
+    dst = tmp_path / "out.glb"
+    report = compress(src, dst, precision=1e-9, shell=0.05)
+    assert report["max_error"] <= 1e-9
+    [a] = gltf.load_animations(src)
+    [b] = gltf.load_animations(dst)
+    moving = {(c.node, c.path): c for c in a.channels}
+    for ch in b.channels:  # input keys only (where a key is exactly on a line it may go),
+        old = moving[ch.node, ch.path]  # stored exactly: float32, no quantization
+        at = np.searchsorted(old.times, ch.times)
+        np.testing.assert_array_equal(old.times[at], ch.times)
+        v = old.values[at].astype(np.float64)
+        if ch.path == "rotation":  # written normalized, to the float32 rounding
+            v /= np.linalg.norm(v, axis=-1, keepdims=True)
+        np.testing.assert_allclose(ch.values, v, rtol=0.0, atol=2 * EPS32)
+    types = {t for t in _component_types_glb(dst)}
+    assert types == {5126}
+
+
+def _component_types_glb(path):
+    from quatbatch.io.gltf.container import Document
+
+    doc = Document(path).json
+    return [
+        doc["accessors"][s["output"]]["componentType"] for s in doc["animations"][0]["samplers"]
+    ]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"precision": 0.0, "shell": 1.0}, "`precision`"),
+        ({"precision": -1.0, "shell": 1.0}, "`precision`"),
+        ({"precision": 1.0, "shell": 0.0}, "`shell`"),
+        ({"precision": 1.0, "shell": -2.0}, "`shell`"),
+    ],
+)
+def test_bad_numbers_leave_no_output(tmp_path, kwargs, match):
+    t = np.arange(3.0)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t,
+                                    qb.from_axis_angle([0.0, 0.0, 1.0], t))])  # fmt: skip
+    with pytest.raises(ValueError, match=match):
+        compress(src, tmp_path / "out.glb", **kwargs)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src.glb"]
+
+
+def test_bad_files_leave_no_output(tmp_path):
+    junk = tmp_path / "junk.glb"
+    junk.write_bytes(b"not a glb at all")
+    with pytest.raises(ValueError, match=r"junk\.glb"):
+        compress(junk, tmp_path / "out.glb", precision=1.0, shell=1.0)
+    cyclic = tmp_path / "cycle.gltf"
+    cyclic.write_text(json.dumps({"asset": {"version": "2.0"},
+                                  "nodes": [{"children": [1]}, {"children": [0]}]}))  # fmt: skip
+    with pytest.raises(ValueError, match=r"cycle|two parents"):
+        compress(cyclic, tmp_path / "out.glb", precision=1.0, shell=1.0)
+    with pytest.raises(ValueError, match="`dst`"):
+        compress(junk, tmp_path / "out.bvh", precision=1.0, shell=1.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cycle.gltf", "junk.glb"]
+
+
+def test_failed_bound_leaves_no_output(tmp_path, monkeypatch):
+    from quatbatch.compress import api
+
+    t = np.arange(3.0)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t,
+                                    qb.from_axis_angle([0.0, 0.0, 1.0], t))])  # fmt: skip
+
+    def fail(*args):
+        raise ValueError("the written file's shell error exceeds the precision")
+
+    monkeypatch.setattr(api, "_measure", fail)
+    with pytest.raises(ValueError, match="exceeds"):
+        compress(src, tmp_path / "out.gltf", precision=1.0, shell=1.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src.glb"]  # no temporary folder

@@ -238,6 +238,8 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, outside) -> 
         repair(sk, plans, clip.frames, ev, prec)
         if densify(plans, clip.frames.shape[0]):
             repair(sk, plans, clip.frames, ev, prec)
+        if plans and not any(p.keep.size for p in plans):  # glTF needs a channel: one key
+            plans[0].keep = np.zeros(1, dtype=np.intp)
         planned.append((clip.name, plans, clip.frames))
         evaluators.append(ev)
 
