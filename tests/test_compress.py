@@ -457,3 +457,24 @@ def test_failed_bound_leaves_no_output(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="exceeds"):
         compress(src, tmp_path / "out.gltf", precision=1.0, shell=1.0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["src.glb"]  # no temporary folder
+
+
+def test_compress_file_lines_and_report(tmp_path):
+    from quatbatch.compress.command import compress_file, report_path
+
+    t = np.linspace(0.0, 1.0, 40)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t,
+                                    qb.from_axis_angle([0.0, 0.0, 1.0], t))])  # fmt: skip
+    dst = tmp_path / "out.glb"
+    lines = compress_file(src, dst, {"precision": 1e-3, "shell": 0.1, "report": True})
+    report = json.loads(report_path(dst).read_text())
+    assert report["keys_before"] == {"rotation": 40} and report["keys_after"]["rotation"] == 2
+    assert report["max_error"] <= 1e-3
+    assert report["raw_bytes"] == 40 * 40  # one animated joint, 40 frames
+    assert "rotation 40 -> 2" in lines[0] and str(report_path(dst)) in lines[1]
+    for opts, match in (({"precision": -1, "shell": 1}, "--precision"),
+                        ({"precision": 1, "shell": 0}, "--shell"),
+                        ({"shell": 1}, "--precision is required")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            compress_file(src, tmp_path / "bad.glb", opts)
+    assert not (tmp_path / "bad.glb").exists()

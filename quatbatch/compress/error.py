@@ -215,7 +215,7 @@ def shell_error(
     >>> turn = Channel(0, None, "rotation", "LINEAR", np.array([0.0]),
     ...                qb.from_axis_angle([0.0, 0.0, 1.0], [np.pi / 2]))
     >>> err = shell_error(sk, [], [turn], [0.0], shell=3.0)
-    >>> round(err.max, 6) == round(2 * 3.0 * np.sin(np.pi / 4), 6)
+    >>> bool(np.isclose(err.max, 2 * 3.0 * np.sin(np.pi / 4)))
     True
     """
     tt = np.asarray(times, dtype=np.float64).reshape(-1)
