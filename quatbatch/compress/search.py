@@ -62,6 +62,7 @@ class Plan:
     storage: str = "float32"
     tolerance: float = 0.0
     cache: tuple | None = None
+    reach: float = 0.0
 
     def channel(self, frames: NDArray[np.float64]) -> Channel | None:
         """The channel as a reader decodes it from the file (float32 times), None if dropped."""
@@ -247,18 +248,20 @@ def plan_channels(
             plan = Plan(j, ch.path, interp, values, np.zeros(0, np.intp), "float32", tol)
             rest = {"rotation": skeleton.rotation, "translation": skeleton.translation,
                     "scale": skeleton.scale}[ch.path][j]  # fmt: skip
+        plan.reach = float(reach[j])
         if plan.path == "rotation":
-            best = None
-            for storage in ROTATION_STORAGE:
+            # int16 at every frame where its rounding alone exceeds the local tolerance:
+            # the tolerance is a worst-case share, and the repair step makes the
+            # storage finer only where the measured error asks for it
+            best = (0, np.arange(frames.shape[0], dtype=np.intp), "int16")
+            for storage in ROTATION_STORAGE[:2]:
                 try:
                     keep = _reduce(plan, frames, storage)
                 except ValueError:  # the storage alone exceeds the tolerance
                     continue
                 cost = keep.size * (VALUE_BYTES[storage] + 4)
-                if best is None or cost < best[0]:
+                if best[0] == 0 or cost < best[0]:
                     best = (cost, keep, storage)
-            if best is None:  # too tight for any storage: every frame, float32
-                best = (0, np.arange(frames.shape[0], dtype=np.intp), "float32")
             plan.keep, plan.storage = best[1], best[2]
         else:
             plan.keep = _reduce(plan, frames, "float32")
@@ -313,6 +316,10 @@ def densify(plans: list[Plan], n_frames: int) -> bool:
     return changed
 
 
+def _can_refine(plan: Plan) -> bool:
+    return plan.path == "rotation" and plan.storage != "float32"
+
+
 def _finer(plan: Plan) -> bool:
     if plan.path != "rotation" or plan.storage == "float32":
         return False
@@ -359,9 +366,11 @@ def repair(
             if new.size > p.keep.size:
                 stuck = False
             p.keep = new.astype(np.intp)
-        if stuck:  # every key is there and the error stays: finer storage
-            if not any(_finer(p) for p in plans if id(p) in touched):
+        if stuck:  # every key is there and the error stays: finer storage, nearest the root
+            coarse = [p for p in plans if id(p) in touched and _can_refine(p)]
+            if not coarse:
                 break
+            _finer(max(coarse, key=lambda p: p.reach))
         errors = evaluator.errors(candidate_pose(skeleton, plans, frames))
     for p in plans:
         if p.path == "rotation" and p.interpolation == "LINEAR":
