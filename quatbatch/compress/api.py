@@ -16,7 +16,14 @@ from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
 from .error import ShellEvaluator, _positive
-from .search import SEGMENT_LIMIT, densify, plan_channels, repair
+from .search import (
+    SEGMENT_LIMIT,
+    candidate_pose,
+    densify,
+    keep_cheaper_sources,
+    plan_channels,
+    repair,
+)
 from .skeleton import Skeleton, local_pose
 from .write import animation_bytes, write_verified
 
@@ -240,6 +247,10 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, outside) -> 
             repair(sk, plans, clip.frames, ev, prec)
         if plans and not any(p.keep.size for p in plans):  # glTF needs a channel: one key
             plans[0].keep = np.zeros(1, dtype=np.intp)
+        swapped = keep_cheaper_sources(plans, clip.channels)
+        if swapped and not ev.errors(candidate_pose(sk, plans, clip.frames)).max() <= prec:
+            for p in swapped:  # (a source equals itself: this is a safeguard)
+                p.source = None
         planned.append((clip.name, plans, clip.frames))
         evaluators.append(ev)
 
@@ -253,9 +264,10 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, outside) -> 
     keys_after: dict[str, int] = {}
     for _, plans, _ in planned:
         for p in plans:
-            keys_after[p.path] = keys_after.get(p.path, 0) + int(p.keep.size)
-            if p.path == "rotation" and p.keep.size:
-                storage[p.storage] = storage.get(p.storage, 0) + 1
+            keys_after[p.path] = keys_after.get(p.path, 0) + p.n_keys
+            if p.path == "rotation" and p.n_keys:
+                kind = "float32 (source kept)" if p.source is not None else p.storage
+                storage[kind] = storage.get(kind, 0) + 1
     return {
         "src": str(src),
         "dst": str(dst),

@@ -63,9 +63,16 @@ class Plan:
     tolerance: float = 0.0
     cache: tuple | None = None
     reach: float = 0.0
+    source: Channel | None = None  # written unchanged (see keep_cheaper_sources)
+
+    @property
+    def n_keys(self) -> int:
+        return len(self.source.times) if self.source is not None else int(self.keep.size)
 
     def channel(self, frames: NDArray[np.float64]) -> Channel | None:
         """The channel as a reader decodes it from the file (float32 times), None if dropped."""
+        if self.source is not None:
+            return self.source
         if self.keep.size == 0:
             return None
         values = as_stored(self.values[self.keep], self.storage)
@@ -283,9 +290,9 @@ def candidate_pose(skeleton: Skeleton, plans: list[Plan], frames: np.ndarray) ->
     s = np.broadcast_to(skeleton.scale, (nf, n, 3)).copy()
     target = {"translation": t, "rotation": r, "scale": s}
     for p in plans:
-        if p.path == "weights" or p.keep.size == 0:
+        if p.path == "weights" or p.n_keys == 0:
             continue
-        key = (p.storage, p.keep.tobytes())
+        key = ("source",) if p.source is not None else (p.storage, p.keep.tobytes())
         if p.cache is None or p.cache[0] != key:
             p.cache = (key, p.channel(frames).sample(frames))
         target[p.path][:, p.node] = p.cache[1]
@@ -313,6 +320,29 @@ def densify(plans: list[Plan], n_frames: int) -> bool:
         if 1 < p.keep.size < n_frames and n_frames * v < p.keep.size * (v + 4):
             p.keep = np.arange(n_frames, dtype=np.intp)
             changed = True
+    return changed
+
+
+def source_bytes(ch: Channel) -> int:
+    """Bytes of a channel written as it is: float32 values (and tangents), float32 times."""
+    per_key = 3 if ch.interpolation == "CUBICSPLINE" else 1
+    return len(ch.times) * (4 * int(np.shape(ch.values)[1]) * per_key + 4)
+
+
+def keep_cheaper_sources(plans: list[Plan], sources: list[Channel]) -> list[Plan]:
+    """Mark the plans whose source channel, written unchanged, is smaller (a cubic curve, say).
+
+    A source channel reproduces itself exactly, so the bound only gets easier;
+    returns the plans that changed (the caller measures again).
+    """
+    changed = []
+    for p, ch in zip(plans, sources, strict=True):
+        own = p.keep.size * (value_bytes(p) + 4)
+        if p.source is None and p.keep.size and source_bytes(ch) < own:
+            src_t = np.asarray(ch.times)
+            if src_t.dtype == np.float32:  # a glTF channel: exactly what was read
+                p.source = ch
+                changed.append(p)
     return changed
 
 

@@ -78,7 +78,10 @@ def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Pl
     for name, plans, frames in animations:
         channels, samplers = [], []
         for p in plans:
-            if p.keep.size == 0:
+            if p.n_keys == 0:
+                continue
+            if p.source is not None:
+                _source_channel(p, accessors, view, blob, inputs, samplers, channels)
                 continue
             t32 = frames[p.keep].astype("<f4")
             key = t32.tobytes()
@@ -132,6 +135,47 @@ def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Pl
         new.pop("animations", None)
     new["accessors"] = accessors
     return new, b"".join(blob.parts)
+
+
+def _time_accessor(t32, accessors, view, blob, inputs) -> int:
+    key = t32.tobytes()
+    if key not in inputs:
+        inputs[key] = len(accessors)
+        accessors.append(
+            {
+                "bufferView": view,
+                "byteOffset": blob.add(key),
+                "componentType": _FLOAT,
+                "count": int(t32.shape[0]),
+                "type": "SCALAR",
+                "min": [float(t32[0])],
+                "max": [float(t32[-1])],
+            }
+        )
+    return inputs[key]
+
+
+def _source_channel(p: Plan, accessors, view, blob, inputs, samplers, channels) -> None:
+    """A source channel written unchanged: its interpolation, times, values and tangents."""
+    ch = p.source
+    t32 = np.asarray(ch.times).astype("<f4")
+    keys = [ch.values] if ch.interpolation != "CUBICSPLINE" else [ch.in_tangents, ch.values,
+                                                                   ch.out_tangents]  # fmt: skip
+    if p.path == "rotation":
+        keys = [to_xyzw(np.asarray(k)) for k in keys]
+    k = t32.shape[0]
+    data = np.stack([np.asarray(x) for x in keys], axis=1).reshape(k * len(keys), -1)
+    data = data.astype("<f4")
+    if p.path == "weights":
+        data = data.reshape(-1, 1)
+    tid = _time_accessor(t32, accessors, view, blob, inputs)
+    accessors.append({"bufferView": view, "byteOffset": blob.add(data.tobytes()),
+                      "componentType": _FLOAT, "count": int(data.shape[0]),
+                      "type": _OUTPUT_TYPE[p.path]})  # fmt: skip
+    samplers.append({"input": tid, "output": len(accessors) - 1,
+                     "interpolation": ch.interpolation})  # fmt: skip
+    channels.append({"sampler": len(samplers) - 1,
+                     "target": {"node": int(p.node), "path": p.path}})  # fmt: skip
 
 
 def _files(doc: _container.Document, dst: Path, new: dict, data: bytes) -> dict[Path, bytes]:
