@@ -282,6 +282,7 @@ def test_compress_every_gltf_bound_on_written_file(tmp_path, src):
         assert ok
     assert worst <= precision
     assert report["max_error"] >= worst * (1 - 1e-3) - 1e-9  # the report saw at least as much
+    assert report["bytes_after"] <= report["bytes_before"]  # never larger than the input's keys
 
 
 def _chain(parents, j):
