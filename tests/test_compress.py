@@ -479,3 +479,28 @@ def test_compress_file_lines_and_report(tmp_path):
         with pytest.raises(ValueError, match=match):
             compress_file(src, tmp_path / "bad.glb", opts)
     assert not (tmp_path / "bad.glb").exists()
+
+
+@needs_data
+def test_command_line_writes_what_the_library_writes(tmp_path, capsys):
+    """`quatbatch compress` is the library call: the same bytes, its report, its errors."""
+    from quatbatch import cli
+
+    src = BVH_DIR / "cmu_01_01.bvh"
+    precision, shell = 0.01 / CMU_UNIT_CM, 3.0 / CMU_UNIT_CM
+    args = ["compress", str(src), "-o", str(tmp_path / "cli.glb"), "--precision",
+            str(precision), "--shell", str(shell), "--report"]  # fmt: skip
+    assert cli.main(args) == 0
+    out = capsys.readouterr().out
+    assert "measured on the written file" in out
+    report = compress(src, tmp_path / "lib.glb", precision=precision, shell=shell)
+    assert (tmp_path / "cli.glb").read_bytes() == (tmp_path / "lib.glb").read_bytes()
+    written = json.loads((tmp_path / "cli.report.json").read_text())
+    assert written["max_error"] == pytest.approx(report["max_error"])
+    assert written["max_error"] <= precision
+    assert cli.main(args) == 1  # exists: not replaced without --force
+    assert "exists (use --force" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["compress", str(src), "-o", str(tmp_path / "x.glb"), "--precision", "0",
+                  "--shell", "3"])  # fmt: skip
+    assert stop.value.code == 2 and not (tmp_path / "x.glb").exists()

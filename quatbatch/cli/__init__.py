@@ -10,6 +10,8 @@ Commands (``quatbatch COMMAND --help`` explains each, with an example):
 * ``convert IN OUT``: BVH to glTF/GLB, glTF to BVH, BVH to BVH in another
   rotation order.
 * ``demo``: the main job, on built-in data (see :mod:`quatbatch.cli.demo`).
+* ``compress FILE... --precision P --shell D -o OUT``: keyframe compression of
+  every channel under an object-space error bound, verified on the written file.
 * ``compile``: every kernel into Numba's cache ahead of time
   (:mod:`quatbatch.compile`).
 
@@ -75,6 +77,7 @@ __all__ = [
 #: The parsed options that reach the per-file functions.
 _OPTIONS = (
     "fps", "tolerance", "order", "animation", "quantize", "scale", "bones", "allow_outside_paths",
+    "precision", "shell", "report", "weights_tolerance",
 )  # fmt: skip
 
 
@@ -116,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         options: dict[str, Any] = {k: getattr(args, k, None) for k in _OPTIONS}
         if args.command == "resample":
             suffix = suffix_same
-        elif args.command == "reduce":
+        elif args.command in ("reduce", "compress"):
             suffix = suffix_reduce
         else:
             suffix = suffix_convert(args.to, args.order)

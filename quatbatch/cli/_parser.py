@@ -214,6 +214,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="glTF -> BVH: which animation (index or name; default 0)",
     )
 
+    p = add(
+        "compress",
+        "Compress every channel under an object-space error bound (ACL's shell metric).",
+        "Keeps the fewest keys (rotation, translation, scale; morph weights within\n"
+        "--weights-tolerance) such that virtual vertices at --shell distance from every\n"
+        "bone move by at most --precision in object space, through the whole hierarchy;\n"
+        "rotations as int16 (int8 where the bound holds), translations and scales as\n"
+        "float32. The written file is read back and checked at every source frame; if\n"
+        "the bound does not hold, no file is left and the exit status is 1. Lengths are\n"
+        "in the file's units (BVH: after --scale). BVH input is written as glTF (.glb).\n\n"
+        "examples:\n  quatbatch compress walk.bvh -o walk.glb --precision 0.01 --shell 3\n"
+        "  quatbatch compress mocap/ -o small/ --precision 0.0018 --shell 0.54 --report",
+        [writes, scene, cluster],
+    )
+    p.add_argument("inputs", nargs="+", metavar="FILE", help="files, folders or glob patterns")
+    p.add_argument("--precision", type=_positive, required=True, metavar="P",
+                   help="largest shell-vertex displacement allowed, in the file's units")
+    p.add_argument("--shell", type=_positive, required=True, metavar="D",
+                   help="distance of the virtual vertices from each bone (ACL: 3 cm)")
+    p.add_argument("--weights-tolerance", type=_nonnegative, default=1e-3, metavar="W",
+                   help="largest morph-weight error allowed (default 0.001)")
+    p.add_argument("--report", action="store_true",
+                   help="also write <output stem>.report.json per file")  # fmt: skip
+
     p = add("demo", "The main job: a procedural walk, converted, resampled, reduced, written.",
             "examples:\n  quatbatch demo\n  quatbatch demo --out /tmp/demo --minutes 0.5",
             [common])  # fmt: skip

@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 from quatbatch.cli._common import PROG, CliError
 from quatbatch.cli.bake import reduce, resample
+from quatbatch.cli.compress import compress
 from quatbatch.cli.convert import convert
 from quatbatch.cli.info import info
 
@@ -33,6 +34,7 @@ _COMMANDS: dict[str, Callable[..., list[str]]] = {
     "resample": resample,
     "reduce": reduce,
     "convert": convert,
+    "compress": compress,
 }
 
 
