@@ -283,7 +283,9 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
 
     The small-call fast path: ``a`` of shape ``(n, core_a)`` and (optionally) ``b``
     of shape ``(n, core_b)``, both plain C-contiguous arrays of one dtype,
-    float32 or float64. For such operands the general path (:func:`float_array`,
+    float32 or float64, or both single rows (shapes ``(core_a,)`` and
+    ``(core_b,)``: ``n`` is then 1, and the kernel gets ``(1, core)`` views).
+    For such operands the general path (:func:`float_array`,
     :func:`same_dtype`, :func:`broadcast_rows`) returns them unchanged, so a
     wrapper may go straight to the kernel; anything else takes the general
     path, with its checks and messages.
@@ -292,10 +294,11 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
         return -1
     dt = a.dtype
     shape = a.shape
+    nd = len(shape)
     if not (
         (dt is _FLOAT64 or dt is _FLOAT32)
-        and len(shape) == 2
-        and shape[1] == core_a
+        and (nd == 2 or nd == 1)
+        and shape[nd - 1] == core_a
         and a.flags.c_contiguous
     ):
         return -1
@@ -303,8 +306,13 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
         if not (
             type(b) is np.ndarray
             and b.dtype is dt
-            and b.shape == (shape[0], core_b)
+            and b.shape == ((shape[0], core_b) if nd == 2 else (core_b,))
             and b.flags.c_contiguous
         ):
             return -1
-    return shape[0]
+    return shape[0] if nd == 2 else 1
+
+
+def rows_view(x: np.ndarray) -> np.ndarray:
+    """A ready operand (:func:`ready_rows`) as the kernel's 2-D rows."""
+    return x if x.ndim == 2 else x.reshape(1, x.shape[0])

@@ -19,6 +19,7 @@ from ._validate import (
     output,
     raise_zero_norm,
     ready_rows,
+    rows_view,
     same_dtype,
 )
 from .kernels import algebra as k
@@ -263,7 +264,7 @@ def multiply(
     n = ready_rows(p, q) if out is None else -1
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
         out = np.empty(p.shape, p.dtype)
-        k.multiply(n)(p, q, out)
+        k.multiply(n)(rows_view(p), rows_view(q), rows_view(out))
         return out
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
@@ -305,8 +306,8 @@ def rotate(
     """
     n = ready_rows(q, v, 3) if out is None else -1
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
-        qf, vf, flat = q, v, np.empty(v.shape, v.dtype)
-        out = flat
+        out = np.empty(v.shape, v.dtype)
+        qf, vf, flat = rows_view(q), rows_view(v), rows_view(out)
     else:
         q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
         shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))

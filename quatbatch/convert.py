@@ -26,6 +26,7 @@ from ._validate import (
     output,
     raise_zero_norm,
     ready_rows,
+    rows_view,
 )
 from .kernels import convert as k
 from .kernels import scalar
@@ -81,7 +82,7 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     """
     n = ready_rows(q) if out is None else -1
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
-        flat, out = q, np.empty((n, 3, 3), q.dtype)
+        flat, out = rows_view(q), np.empty((*q.shape[:-1], 3, 3), q.dtype)
     else:
         q = float_array(q, "q")
         flat = q.reshape(-1, 4)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
-from ._validate import float_array, raise_zero_norm, ready_rows
+from ._validate import float_array, raise_zero_norm, ready_rows, rows_view
 from .kernels import euler as k
 
 __all__ = ["from_euler", "to_euler"]
@@ -146,8 +146,8 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     i0, i1, i2, extrinsic = _check_seq(seq, angles)
     n = ready_rows(angles, core_a=3)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
-        flat = angles
-        out = np.empty((n, 4), dtype=angles.dtype)
+        flat = rows_view(angles)
+        out = np.empty((*angles.shape[:-1], 4), dtype=angles.dtype)
     else:
         a = float_array(angles, "angles", (3,))
         flat = a.reshape(-1, 3)

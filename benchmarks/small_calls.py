@@ -1,0 +1,201 @@
+"""Small calls and start-up: the rows of the small-call issue, measured side by side.
+
+* One rotation, ``(1, 4)`` arrays: quatbatch's call against the Numba call
+  floor (a trivial jitted Hamilton product through its dispatcher plus one
+  ``np.empty`` of the result), scipy end to end and numpy-quaternion's ufunc on
+  prebuilt arrays; ``(4,)`` input against ``(1, 4)``; Python lists against
+  arrays. In-process, best of interleaved repeats.
+* Cold first call (a new process, empty ``NUMBA_CACHE_DIR``: import plus one
+  tiny call) against a new process that imports numba and compiles one trivial
+  ``@njit`` function; warm first call (cache filled) against a new process that
+  loads one trivial cached function; ``quatbatch demo`` with an empty cache
+  against a warm one. Median of several fresh processes.
+
+``python -m benchmarks.small_calls [--runs N] [--no-demo]`` prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+
+SETUP = """
+import numpy as np, quatbatch as qb
+q = np.array([[0.5, 0.5, 0.5, 0.5]]); p = np.array([[0.9, 0.1, -0.3, 0.2]]) / 0.9747
+v = np.array([[1.0, 2.0, 3.0]]); e = np.array([[0.1, 0.2, 0.3]])
+"""
+
+#: quatbatch's calls: (1, 4) arrays, (4,) arrays, Python lists.
+CALLS = {
+    "multiply": ("qb.multiply(p, q)", "qb.multiply(p[0], q[0])",
+                 "qb.multiply([0.5, 0.5, 0.5, 0.5], [1.0, 0.0, 0.0, 0.0])"),
+    "rotate": ("qb.rotate(q, v)", "qb.rotate(q[0], v[0])", "qb.rotate([0.5, 0.5, 0.5, 0.5], "
+               "[1.0, 2.0, 3.0])"),
+    "to_matrix": ("qb.to_matrix(q)", "qb.to_matrix(q[0])", "qb.to_matrix([0.5, 0.5, 0.5, 0.5])"),
+    "from_euler": ("qb.from_euler(e, 'xyz')", "qb.from_euler(e[0], 'xyz')",
+                   "qb.from_euler([0.1, 0.2, 0.3], 'xyz')"),
+    "slerp": ("qb.slerp(p, q, 0.3)", "qb.slerp(p[0], q[0], 0.3)",
+              "qb.slerp([0.5, 0.5, 0.5, 0.5], [1.0, 0.0, 0.0, 0.0], 0.3)"),
+}  # fmt: skip
+
+SCIPY = {
+    "multiply": "R.from_quat(p, scalar_first=True) * R.from_quat(q, scalar_first=True)",
+    "rotate": "R.from_quat(q, scalar_first=True).apply(v)",
+    "to_matrix": "R.from_quat(q, scalar_first=True).as_matrix()",
+    "from_euler": "R.from_euler('xyz', e).as_quat(scalar_first=True)",
+    "slerp": "Slerp([0.0, 1.0], R.from_quat(np.concatenate([p, q]), scalar_first=True))(0.3)",
+}
+NQ = {
+    "multiply": "pq * qq",
+    "rotate": "quaternion.rotate_vectors(qq, v)",
+    "to_matrix": "quaternion.as_rotation_matrix(qq)",
+    "from_euler": "quaternion.from_euler_angles(e)",
+    "slerp": "quaternion.slerp_evaluate(pq, qq, 0.3)",
+}
+FLOOR = """
+import numba
+@numba.njit
+def ham(a, b, out):
+    for i in range(a.shape[0]):
+        out[i, 0] = a[i, 0] * b[i, 0] - a[i, 1] * b[i, 1] - a[i, 2] * b[i, 2] - a[i, 3] * b[i, 3]
+        out[i, 1] = a[i, 0] * b[i, 1] + a[i, 1] * b[i, 0] + a[i, 2] * b[i, 3] - a[i, 3] * b[i, 2]
+        out[i, 2] = a[i, 0] * b[i, 2] - a[i, 1] * b[i, 3] + a[i, 2] * b[i, 0] + a[i, 3] * b[i, 1]
+        out[i, 3] = a[i, 0] * b[i, 3] + a[i, 1] * b[i, 2] - a[i, 2] * b[i, 1] + a[i, 3] * b[i, 0]
+def floor():
+    out = np.empty(p.shape)
+    ham(p, q, out)
+    return out
+floor()
+"""
+
+
+def _best(stmt: str, setup: str, number: int = 20_000, repeat: int = 7) -> float:
+    """Seconds per call: the best of `repeat` runs of `number` calls."""
+    return min(timeit.repeat(stmt, setup, number=number, repeat=repeat)) / number
+
+
+def small_calls() -> dict[str, Any]:
+    """µs per call, side by side in this process (every statement run once first)."""
+    setup = SETUP + FLOOR
+    out: dict[str, Any] = {"floor_us": None, "ops": {}}
+    try:
+        import quaternion  # noqa: F401
+
+        setup += "import quaternion\npq = quaternion.from_float_array(p)\n"
+        setup += "qq = quaternion.from_float_array(q)\n"
+        has_nq = True
+    except ImportError:
+        has_nq = False
+    try:
+        import scipy  # noqa: F401
+
+        setup += "from scipy.spatial.transform import Rotation as R, Slerp\n"
+        has_scipy = True
+    except ImportError:
+        has_scipy = False
+    exec(setup + "\n".join(s for stmts in CALLS.values() for s in stmts), {})  # compile first
+    floors = []
+    for name, (arr, single, lists) in CALLS.items():
+        floors.append(_best("floor()", setup))
+        row = {
+            "array_us": 1e6 * _best(arr, setup),
+            "single_us": 1e6 * _best(single, setup),
+            "list_us": 1e6 * _best(lists, setup),
+            "scipy_us": 1e6 * _best(SCIPY[name], setup, 2_000, 5) if has_scipy else None,
+            "nq_us": 1e6 * _best(NQ[name], setup) if has_nq else None,
+        }
+        out["ops"][name] = row
+    out["floor_us"] = 1e6 * min(floors)
+    return out
+
+
+def _child(code: str, env: dict[str, str]) -> float:
+    """Wall seconds of one fresh interpreter running `code`."""
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+FIRST = {
+    "multiply": "qb.multiply(q, q)",
+    "slerp": "qb.slerp(q[0], q[1], 0.3)",
+    "from_euler": "qb.from_euler(np.zeros((2, 3)), 'xyz')",
+    "to_euler": "qb.to_euler(q, 'xyz')",
+    "sample": "qb.sample([0.0, 1.0], q, [0.5])",
+}
+TRIVIAL = (
+    "import numba\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\nf(1)\n"
+)
+
+
+def first_calls(runs: int) -> dict[str, Any]:
+    """Median seconds of fresh processes: cold and warm first calls, and the trivial baselines."""
+    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
+                                                            "QUATBATCH_DISABLE_CACHE")}  # fmt: skip
+    prefix = "import numpy as np, quatbatch as qb\nq = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])\n"
+    res: dict[str, Any] = {"cold": {}, "warm": {}}
+    with tempfile.TemporaryDirectory() as warm_dir:
+        warm = {**base, "NUMBA_CACHE_DIR": warm_dir}
+        for call in FIRST.values():
+            _child(prefix + call, warm)  # fill the warm cache
+        _child(TRIVIAL, warm)
+        cold_t, trivial_cold, warm_t, trivial_warm = {}, [], {}, []
+        for _ in range(runs):
+            for name, call in FIRST.items():
+                with tempfile.TemporaryDirectory() as d:
+                    cold_t.setdefault(name, []).append(
+                        _child(prefix + call, {**base, "NUMBA_CACHE_DIR": d}))
+                warm_t.setdefault(name, []).append(_child(prefix + call, warm))
+            with tempfile.TemporaryDirectory() as d:
+                trivial_cold.append(_child(TRIVIAL, {**base, "NUMBA_CACHE_DIR": d}))
+            trivial_warm.append(_child(TRIVIAL, warm))
+    res["trivial_cold_s"] = statistics.median(trivial_cold)
+    res["trivial_warm_s"] = statistics.median(trivial_warm)
+    res["cold"] = {k: statistics.median(v) for k, v in cold_t.items()}
+    res["warm"] = {k: statistics.median(v) for k, v in warm_t.items()}
+    return res
+
+
+def demo_times() -> dict[str, float]:
+    """Seconds of ``quatbatch demo`` (default size) with an empty cache, then a warm one."""
+    base = {k: v for k, v in os.environ.items() if k != "QUATBATCH_DISABLE_CACHE"}
+    code = "import sys\nfrom quatbatch.cli import main\nsys.exit(main(['demo', '--out', "
+    code += "sys.argv[1]]))"
+    with tempfile.TemporaryDirectory() as d:
+        env = {**base, "NUMBA_CACHE_DIR": str(Path(d) / "cache")}
+
+        def once() -> float:
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, str(Path(d) / "out")], env=env,
+                           check=True, capture_output=True)  # fmt: skip
+            return time.perf_counter() - start
+
+        cold = once()
+        warm = once()
+    return {"cold_s": cold, "warm_s": warm}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3, help="fresh processes per figure")
+    parser.add_argument("--no-demo", action="store_true", help="skip the demo cold/warm pair")
+    args = parser.parse_args()
+    out = {"small_calls": small_calls(), "first_calls": first_calls(args.runs)}
+    if not args.no_demo:
+        out["demo"] = demo_times()
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
