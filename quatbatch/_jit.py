@@ -39,6 +39,11 @@ PARALLEL_THRESHOLD = 4_096
 
 jit = partial(numba.njit, **OPTIONS)
 
+#: For per-row helpers on the hot path: inlined into the caller's Numba IR, so
+#: that a loop over rows is one function LLVM can vectorize (a helper left as a
+#: call, which LLVM's inliner does not always undo for large bodies, stops it).
+inline = partial(numba.njit, inline="always", **OPTIONS)
+
 
 _local = threading.local()
 

@@ -4,13 +4,23 @@ Each helper takes and returns plain scalars (a quaternion is four of them,
 ``w, x, y, z``) so that Numba keeps everything in registers: no array is
 allocated per row. Batch kernels in the sibling modules read a row, call one of
 these, and write the row back.
+
+The helpers are inlined into their callers (``_jit.inline``) and written without
+branches on the data (selects, and the transcendental functions of
+:mod:`.vmath`), so a loop over rows that calls them can be vectorized. They
+compute in the type of their arguments: float32 in, float32 arithmetic
+(constants go through ``vm.like``). Helpers with a ``libm`` flag take libm's sine
+and cosine when it is true: kernels use that in a rare second pass for rows
+whose angle is beyond ``vmath.FAST_MAX``; left out, the flag is a compile-time
+False and the branch is pruned.
 """
 
 from __future__ import annotations
 
-from math import atan2, cos, sin, sqrt
+from math import sqrt
 
-from .._jit import jit
+from .._jit import inline as jit
+from . import vmath as vm
 
 
 @jit
@@ -45,7 +55,7 @@ def rotate(w, x, y, z, vx, vy, vz):
     instead of ``2`` so that input that is unit only to rounding (or not at
     all) still gives an exact rotation.
     """
-    s = 2.0 / (w * w + x * x + y * y + z * z)
+    s = vm.like(w, 2.0) / (w * w + x * x + y * y + z * z)
     tx = y * vz - z * vy
     ty = z * vx - x * vz
     tz = x * vy - y * vx
@@ -59,7 +69,8 @@ def rotate(w, x, y, z, vx, vy, vz):
 @jit
 def to_matrix(w, x, y, z):
     """Row-major 3x3 matrix of ``q`` (columns are the rotated axes), scaled by 2/|q|^2."""
-    s = 2.0 / (w * w + x * x + y * y + z * z)
+    s = vm.like(w, 2.0) / (w * w + x * x + y * y + z * z)
+    one = vm.like(w, 1.0)
     xx = x * x
     yy = y * y
     zz = z * z
@@ -70,9 +81,9 @@ def to_matrix(w, x, y, z):
     wy = w * y
     wz = w * z
     return (
-        1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy),
-        s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx),
-        s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy),
+        one - s * (yy + zz), s * (xy - wz), s * (xz + wy),
+        s * (xy + wz), one - s * (xx + zz), s * (yz - wx),
+        s * (xz - wy), s * (yz + wx), one - s * (xx + yy),
     )  # fmt: skip
 
 
@@ -126,31 +137,35 @@ def vector_norm(x, y, z):
     """``sqrt(x² + y² + z²)`` without underflow or overflow of the squares.
 
     The plain formula is taken when the sum of squares is a normal number (the
-    rule); otherwise the components are first scaled by the largest, so a
-    rotation by 1e-170 rad still has a unit axis.
+    rule, and then bit for bit the plain formula); otherwise the components are
+    first scaled by 2**±600 (float32: 2**±100, exact), so a rotation by 1e-170 rad still
+    has a unit axis. A select, not a branch: the loop stays vectorizable.
     """
     s2 = x * x + y * y + z * z
-    if 1e-290 < s2 < 1e290:
-        return sqrt(s2)
-    m = max(abs(x), max(abs(y), abs(z)))
-    if m == 0.0 or not m < 1e308:  # zero, inf or NaN: nothing to rescale
-        return sqrt(s2)
-    x, y, z = x / m, y / m, z / m
-    return m * sqrt(x * x + y * y + z * z)
+    up = vm.by_type(x, 2.0**600, 2.0**100)
+    down = vm.by_type(x, 2.0**-600, 2.0**-100)
+    f = up if s2 <= vm.by_type(x, 1e-290, 1e-30) else vm.like(x, 1.0)
+    f = down if s2 >= vm.by_type(x, 1e290, 1e30) else f
+    g = down if s2 <= vm.by_type(x, 1e-290, 1e-30) else vm.like(x, 1.0)
+    g = up if s2 >= vm.by_type(x, 1e290, 1e30) else g
+    x, y, z = x * f, y * f, z * f
+    return sqrt(x * x + y * y + z * z) * g
 
 
 @jit
 def canonical_sign(w, x, y, z):
-    """-1.0 when ``-q`` is the canonical representative of the rotation, else 1.0.
+    """-1 when ``-q`` is the canonical representative of the rotation, else 1 (type of ``w``).
 
     Canonical means ``w > 0``; on the ``w == 0`` sphere (180-degree turns, either
     sign of zero) the first non-zero of ``x, y, z`` is made positive: scipy's
     ``canonical=True`` rule, which also makes half-turn axes and rotation
-    vectors unique.
+    vectors unique. Bitwise ``&``/``|`` on the comparisons: no branches.
     """
-    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
-        return -1.0
-    return 1.0
+    zero = vm.like(w, 0.0)
+    neg = (w < zero) | (
+        (w == zero) & ((x < zero) | ((x == zero) & ((y < zero) | ((y == zero) & (z < zero)))))
+    )
+    return vm.like(w, -1.0) if neg else vm.like(w, 1.0)
 
 
 @jit
@@ -162,7 +177,7 @@ def half_angle(w, x, y, z):
     need not be unit.
     """
     s = vector_norm(x, y, z)
-    return s, atan2(s, abs(w))
+    return s, vm.atan2(s, abs(w))
 
 
 @jit
@@ -170,37 +185,58 @@ def to_rotvec(w, x, y, z):
     """Rotation vector (axis times angle, angle in [0, pi]) of any non-zero ``q``.
 
     Taken from the canonical sign of ``q``, so a half turn has one rotation
-    vector (scipy's choice), not two.
+    vector (scipy's choice), not two. ``x = y = z = 0`` gives ``0 x`` etc.
     """
     s, half = half_angle(w, x, y, z)
-    if s == 0.0:
-        return 0.0 * x, 0.0 * y, 0.0 * z
-    f = 2.0 * half / s * canonical_sign(w, x, y, z)
+    f = vm.like(w, 2.0) * half / s * canonical_sign(w, x, y, z)
+    f = vm.like(w, 0.0) if s == vm.like(w, 0.0) else f
     return f * x, f * y, f * z
 
 
 @jit
-def from_rotvec(rx, ry, rz):
-    """Unit quaternion of a rotation vector; a series below 1e-3 rad avoids 0/0."""
+def from_rotvec(rx, ry, rz, libm=False):
+    """Unit quaternion of a rotation vector; a series below 1e-3 rad avoids 0/0.
+
+    ``libm=True`` takes the sine and cosine from libm (for half angles beyond
+    ``vmath.FAST_MAX``; see :func:`rotvec_needs_libm`).
+    """
     theta2 = rx * rx + ry * ry + rz * rz
     theta = sqrt(theta2)
-    if theta <= 1e-3:
-        # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...; error < 1e-22 here.
-        f = 0.5 - theta2 / 48.0 + theta2 * theta2 / 3840.0
+    h = vm.like(rx, 0.5) * theta
+    if libm:
+        sn, cs = vm.libm_sincos(h)
     else:
-        f = sin(0.5 * theta) / theta
-    return cos(0.5 * theta), f * rx, f * ry, f * rz
+        sn, cs = vm.sincos(h)
+    # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...; error < 1e-22 here.
+    series = vm.like(rx, 0.5) - theta2 / vm.like(rx, 48.0) + theta2 * theta2 / vm.like(rx, 3840.0)
+    f = series if theta <= vm.like(rx, 1e-3) else sn / theta
+    return cs, f * rx, f * ry, f * rz
 
 
 @jit
-def power(w, x, y, z, t):
-    """``q^t`` of the rotation ``q`` (its canonical sign, angle in [0, pi]), unit result."""
+def rotvec_needs_libm(rx, ry, rz):
+    """True where :func:`from_rotvec` must take ``libm=True`` (half angle beyond the fast range)."""
+    return vm.needs_libm(vm.like(rx, 0.5) * sqrt(rx * rx + ry * ry + rz * rz))
+
+
+@jit
+def power(w, x, y, z, t, libm=False):
+    """``q^t`` of the rotation ``q`` (its canonical sign, angle in [0, pi]), unit result.
+
+    ``libm=True``: libm's sine and cosine, for ``|t half|`` beyond ``vmath.FAST_MAX``.
+    """
     s, half = half_angle(w, x, y, z)
-    if s == 0.0:
-        return 1.0 + 0.0 * w, 0.0 * x, 0.0 * y, 0.0 * z
     h = t * half
-    f = sin(h) / s * canonical_sign(w, x, y, z)
-    return cos(h), f * x, f * y, f * z
+    if libm:
+        sn, cs = vm.libm_sincos(h)
+    else:
+        sn, cs = vm.sincos(h)
+    zero = vm.like(w, 0.0)
+    f = sn / s * canonical_sign(w, x, y, z)
+    ident = s == zero
+    f = zero if ident else f
+    cs = (vm.like(w, 1.0) + zero * w) if ident else cs
+    return cs, f * x, f * y, f * z
 
 
 @jit
@@ -213,60 +249,78 @@ def slerp_setup(aw, ax, ay, az, bw, bx, by, bz, shortest):
     separation) and ``st = sin(th)``; ``th = -1`` marks exact antipodes on the
     long arc. Keyframe tracks compute this once per segment.
     """
+    zero = vm.like(aw, 0.0)
     aw, ax, ay, az = unit(aw, ax, ay, az)
     bw, bx, by, bz = unit(bw, bx, by, bz)
-    if shortest and aw * bw + ax * bx + ay * by + az * bz < 0.0:
-        bw, bx, by, bz = -bw, -bx, -by, -bz
+    flip = shortest & (aw * bw + ax * bx + ay * by + az * bz < zero)
+    g = vm.like(aw, -1.0) if flip else vm.like(aw, 1.0)
+    bw, bx, by, bz = g * bw, g * bx, g * by, g * bz
     dw, dx, dy, dz = aw - bw, ax - bx, ay - by, az - bz
     sw, sx, sy, sz = aw + bw, ax + bx, ay + by, az + bz
     ns = sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
-    if ns == 0.0:
-        return aw, ax, ay, az, bw, bx, by, bz, -1.0, 0.0
-    th = 2.0 * atan2(sqrt(dw * dw + dx * dx + dy * dy + dz * dz), ns)
-    return aw, ax, ay, az, bw, bx, by, bz, th, sin(th)
+    th = vm.like(aw, 2.0) * vm.atan2(sqrt(dw * dw + dx * dx + dy * dy + dz * dz), ns)
+    st = vm.sincos(th)[0]
+    anti = ns == zero
+    th = vm.like(aw, -1.0) if anti else th
+    st = zero if anti else st
+    return aw, ax, ay, az, bw, bx, by, bz, th, st
 
 
 @jit
-def slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t):
+def slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t, libm=False):
     """Slerp at ``t`` from what :func:`slerp_setup` returned.
 
     The weights ``sin((1-t)th)/sin(th)``, ``sin(t th)/sin(th)`` are exactly 1
     and 0 at ``t = 0`` (and 0 and 1 at ``t = 1``), so the ends are the
     normalized inputs bit for bit. Coincident ends give the plain linear
     weights; exact antipodes on the long arc go through a fixed perpendicular
-    quaternion (the arc is any great circle there), so no row is NaN.
+    quaternion ``p = (-x, w, -z, y)``, orthogonal to ``a`` (the arc is any great
+    circle there), so no row is NaN. Every case is computed and selected, and
+    ``libm=True`` (for ``|t th|`` beyond ``vmath.FAST_MAX``) takes libm's sines.
     """
-    if th < 0.0:
-        # b == -a: rotate through p = (-x, w, -z, y), which is orthogonal to a.
-        if t == 1.0:  # sin(pi) is not 0 in floating point: keep the end exact
-            return bw, bx, by, bz
-        h = 3.141592653589793 * t
-        c0 = cos(h)
-        c1 = sin(h)
-        return (
-            c0 * aw - c1 * ax,
-            c0 * ax + c1 * aw,
-            c0 * ay - c1 * az,
-            c0 * az + c1 * ay,
-        )
-    if st == 0.0:
-        c0 = 1.0 - t
-        c1 = t
+    zero = vm.like(aw, 0.0)
+    one = vm.like(aw, 1.0)
+    anti = th < zero
+    u = one - t
+    a1 = vm.like(aw, 3.141592653589793) * t if anti else u * th
+    a2 = t * th
+    if libm:
+        s1, c1 = vm.libm_sincos(a1)
+        s2 = vm.libm_sincos(a2)[0]
     else:
-        c0 = sin((1.0 - t) * th) / st
-        c1 = sin(t * th) / st
-    return c0 * aw + c1 * bw, c0 * ax + c1 * bx, c0 * ay + c1 * by, c0 * az + c1 * bz
+        s1, c1 = vm.sincos(a1)
+        s2 = vm.sincos(a2)[0]
+    flat = st == zero
+    w0 = u if flat else s1 / st
+    w1 = t if flat else s2 / st
+    w0 = c1 if anti else w0
+    w1 = s1 if anti else w1
+    # the far end: b, or p for antipodes (whose t = 1 end is b exactly: sin(pi) != 0)
+    end = anti & (t != one)
+    ew = -ax if end else bw
+    ex = aw if end else bx
+    ey = -az if end else by
+    ez = ay if end else bz
+    w0 = zero if (anti & (t == one)) else w0
+    w1 = one if (anti & (t == one)) else w1
+    return w0 * aw + w1 * ew, w0 * ax + w1 * ex, w0 * ay + w1 * ey, w0 * az + w1 * ez
 
 
 @jit
-def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
+def slerp_needs_libm(th, t):
+    """True where :func:`slerp_eval` must take ``libm=True``."""
+    return vm.needs_libm(t * th) | vm.needs_libm((vm.like(t, 1.0) - t) * th)
+
+
+@jit
+def slerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest, libm=False):
     """Spherical linear interpolation between the unit directions of ``a`` and ``b``.
 
     ``slerp_eval(*slerp_setup(a, b, shortest), t)``: see those two for the
     accuracy, the exact ends and the degenerate cases.
     """
     aw, ax, ay, az, bw, bx, by, bz, th, st = slerp_setup(aw, ax, ay, az, bw, bx, by, bz, shortest)
-    return slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t)
+    return slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, st, t, libm)
 
 
 @jit
@@ -277,13 +331,19 @@ def nlerp(aw, ax, ay, az, bw, bx, by, bz, t, shortest):
     antipodes at ``t = 1/2`` on the long arc, which gives NaN for the caller to
     report.
     """
+    zero = vm.like(aw, 0.0)
+    one = vm.like(aw, 1.0)
     aw, ax, ay, az = unit(aw, ax, ay, az)
     bw, bx, by, bz = unit(bw, bx, by, bz)
-    if shortest and aw * bw + ax * bx + ay * by + az * bz < 0.0:
-        bw, bx, by, bz = -bw, -bx, -by, -bz
-    if t == 0.0:
-        return aw, ax, ay, az
-    if t == 1.0:
-        return bw, bx, by, bz
-    c0 = 1.0 - t
-    return unit(c0 * aw + t * bw, c0 * ax + t * bx, c0 * ay + t * by, c0 * az + t * bz)
+    flip = shortest & (aw * bw + ax * bx + ay * by + az * bz < zero)
+    g = -one if flip else one
+    bw, bx, by, bz = g * bw, g * bx, g * by, g * bz
+    c0 = one - t
+    w, x, y, z = unit(c0 * aw + t * bw, c0 * ax + t * bx, c0 * ay + t * by, c0 * az + t * bz)
+    at0 = t == zero
+    at1 = t == one
+    w = bw if at1 else w
+    x = bx if at1 else x
+    y = by if at1 else y
+    z = bz if at1 else z
+    return (aw if at0 else w), (ax if at0 else x), (ay if at0 else y), (az if at0 else z)

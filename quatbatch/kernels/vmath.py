@@ -311,6 +311,11 @@ def like(x, value):
     raise NotImplementedError("compiled only")
 
 
+def by_type(x, v64, v32):
+    """``v64`` when ``x`` is a float64, ``np.float32(v32)`` when it is a float32."""
+    raise NotImplementedError("compiled only")
+
+
 def needs_libm(x):
     """True where :func:`sincos` is outside its fast range (``|x| > FAST_MAX``, inf or NaN)."""
     raise NotImplementedError("compiled only")
@@ -331,6 +336,25 @@ def _ov_like(x, value):
     if x == types.float32:
         return lambda x, value: np.float32(value)
     return lambda x, value: np.float64(value)
+
+
+@overload(by_type, jit_options=OPTIONS)
+def _ov_by_type(x, v64, v32):
+    if x == types.float32:
+        return lambda x, v64, v32: np.float32(v32)
+    return lambda x, v64, v32: np.float64(v64)
+
+
+def libm_sincos(x):
+    """``(sin(x), cos(x))`` from libm, in the type of ``x`` (the rare path)."""
+    raise NotImplementedError("compiled only")
+
+
+@overload(libm_sincos, jit_options=OPTIONS)
+def _ov_libm_sincos(x):
+    if x == types.float32:
+        return lambda x: (np.float32(np.sin(np.float64(x))), np.float32(np.cos(np.float64(x))))
+    return lambda x: (np.sin(x), np.cos(x))
 
 
 _FAST_MAX32 = _f32(FAST_MAX32)
