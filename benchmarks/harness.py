@@ -31,6 +31,7 @@ from __future__ import annotations
 import gc
 import importlib
 import pkgutil
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -350,3 +351,42 @@ def _run(fn: Callable[[], Any], loops: int) -> float:
     for _ in range(loops):
         fn()
     return perf() - t0
+
+
+# --------------------------------------------------------------------------- vectorization
+
+#: Packed arithmetic on 256-bit (AVX2) or 512-bit registers, in AT&T syntax.
+_PACKED = re.compile(
+    r"\bv(?:fn?m(?:add|sub)\w*|mul|add|sub|div|sqrt|max|min|blendv)p[sd]\s[^\n]*%[yz]mm"
+)
+
+
+def packed_count(dispatcher: Any, sig: Any) -> int:
+    """How many packed floating-point instructions the compiled ``sig`` of ``dispatcher`` has."""
+    return len(_PACKED.findall(dispatcher.inspect_asm(sig)))
+
+
+def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
+                  seed: int = 1234) -> list[dict[str, Any]]:
+    """Per kernel that ``op``'s quatbatch call dispatches: packed instructions and serial ns/row.
+
+    The kernel's serial twin is timed alone on the call's own arguments (one
+    thread, so the figure is per-row work, not the machine's parallelism); its
+    assembly (``inspect_asm``) is searched for packed arithmetic on ymm/zmm
+    registers. A loop LLVM did not vectorize has none, or only a handful from
+    set-up code outside the loop; the vectorized ones have hundreds.
+    """
+    dtype = np.dtype(dtype)
+    inputs = op.make(n, dtype, np.random.default_rng(seed))
+    call, _ = op.impls[peers.QB](inputs)
+    seen = capture_kernels(call)
+    out = []
+    for label, twins, rows, args in seen:
+        serial = twins.serial
+        serial(*args)
+        types = tuple(serial.typeof_pyval(a) for a in args)
+        sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
+        t = time_call(lambda a=args, f=serial: f(*a), repeats=3, min_time=0.01, budget=0.5)
+        out.append({"kernel": label, "dtype": dtype.name, "packed": packed_count(serial, sig),
+                    "ns_per_row": t / max(rows, 1) * 1e9})
+    return out

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from . import harness, peers
+from . import harness, peers, trig
 
 REPO = Path(__file__).resolve().parents[1]
 SIZES = (1, 1_000, 100_000, 1_000_000)
@@ -56,12 +56,17 @@ def _quick_plan(op: peers.Operation, dtype: str, n: int) -> tuple[str, ...] | No
     return (peers.QB, peers.QB_OUT, peers.NQ, peers.QN, peers.NUMPY)
 
 
+#: Compute-bound operations with a float32 target (issue 11), besides the memory-bound ones.
+F32_COMPUTE = ("slerp", *(f"from_euler[{s}]" for s in peers.EULER_SEQS),
+               *(f"to_euler[{s}]" for s in peers.EULER_SEQS))
+
+
 def _quick_include(op: peers.Operation, dtype: str, n: int) -> bool:
     """Quick run: 1e5 only for the compute-bound operations (scipy's figure there),
-    float32 only for the memory-bound ones (the float32 target)."""
+    float32 only for the memory-bound ones and F32_COMPUTE (the float32 targets)."""
     if n == 100_000:
         return op.kind == "compute"
-    return dtype == "float64" or op.kind == "memory"
+    return dtype == "float64" or op.kind == "memory" or op.name in F32_COMPUTE
 
 
 @dataclass
@@ -104,6 +109,10 @@ class Results:
     threshold: dict[str, Any] | None = None
     machine: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    #: Per trigonometric kernel: packed instructions, serial ns/row (benchmarks/trig.py).
+    vector: list[dict[str, Any]] | None = None
+    #: ``sample`` (linear) vs scipy ``Slerp``, seconds per call.
+    tracks: dict[str, float] | None = None
 
     def t(self, op: str, impl: str, n: int = BIG, dtype: str = "float64") -> float | None:
         c = self.cases.get((op, dtype, n))
@@ -186,6 +195,11 @@ def run(config: Config, progress: Callable[[str], None] = lambda s: None,
                          f"{'' if not fl else f', quatbatch/floor {qb_t / fl:.2f}'}")
             if name in res.skipped:
                 break
+    if config.ops is None or any(o in trig.TRIG_OPS for o in config.ops):
+        progress("trigonometric kernels: vectorization and serial time per row")
+        res.vector = trig.vectorization_rows(ops)
+        progress("sample (linear) vs scipy Slerp, 1e4 keys, 1e6 queries")
+        res.tracks = trig.sample_vs_scipy()
     if startup:
         from . import startup as st
 
@@ -374,7 +388,8 @@ def targets(res: Results) -> list[Target]:
             s = _ratio(best[1], t(op, peers.QB))
             out.append(Target(f"{op}: speed-up over fastest peer ({best[0]}), N=1e6", s, "≥ 3×",
                               None if s is None else s >= 3))
-    for op in memory_bound:
+    f32 = memory_bound + [op for op in F32_COMPUTE if op in ran]
+    for op in f32:
         s = _ratio(t(op, peers.QB), t(op, peers.QB, dtype="float32"))
         out.append(Target(f"{op}: float32 speed-up over float64, N=1e6", s, "≥ 1.5×",
                           None if s is None else s >= 1.5))
@@ -398,6 +413,16 @@ def targets(res: Results) -> list[Target]:
         s = _ratio(t(op, peers.SCIPY, 1), q1)
         out.append(Target(f"{op}: N=1 speed-up over scipy end to end", s, "≥ 10×",
                           None if s is None else s >= 10))
+    if res.tracks:
+        s = _ratio(res.tracks["scipy"], res.tracks["quatbatch"])
+        out.append(Target("sample (linear), 1e6 random times, 1e4 keys: speed-up over scipy "
+                          "Slerp", s, "≥ 30×", None if s is None else s >= 30))
+    for v in res.vector or []:
+        if v["op"] in ("nlerp",):
+            continue
+        out.append(Target(f"{v['op']} ({v['kernel']}, {v['dtype']}): hot loop vectorized",
+                          v["packed"], "packed ymm", v["vectorized"],
+                          f"serial {v['ns_per_row']:.1f} ns/row"))
     st = res.startup
     if st:
         r = st["imports"]["ratio"]
@@ -483,6 +508,25 @@ def markdown(res: Results) -> str:
     n_ok = sum(1 for x in tg if x.ok)
     n_miss = sum(1 for x in tg if x.ok is False)
     L += ["", f"{n_ok} met, {n_miss} missed.", ""]
+    if res.vector:
+        L += ["## Vectorization of the trigonometric kernels", "",
+              "Per kernel dispatched by the operation's quatbatch call (N = 1e5): packed "
+              "floating-point instructions on ymm/zmm registers in the serial twin's "
+              "`inspect_asm()` (vectorized: at least "
+              f"{trig.VECTORIZED_MIN}) and the serial twin's time per row, one thread.", "",
+              "| operation | kernel | dtype | packed instructions | vectorized | serial ns/row |",
+              "|---|---|---|---|---|---|"]
+        L += [f"| {v['op']} | {v['kernel']} | {v['dtype']} | {v['packed']} | "
+              f"{'yes' if v['vectorized'] else '**no**'} | {v['ns_per_row']:.1f} |"
+              for v in res.vector]
+        L += [""]
+    if res.tracks:
+        tr = res.tracks
+        L += ["## Track sampling (linear) against scipy `Slerp`", "",
+              f"1e4 keys, 1e6 random query times, float64: quatbatch {_fmt_t(tr['quatbatch'])}, "
+              f"scipy {_fmt_t(tr['scipy'])} (Slerp built outside the timing): "
+              f"{tr['scipy'] / tr['quatbatch']:.1f}×; results agree to "
+              f"{tr['max |1 - |dot||']:.1e} in 1 - |dot|.", ""]
     if res.startup:
         L += startup_section(res.startup)
     if res.memory:
@@ -638,7 +682,7 @@ def plot(res: Results, path: Path) -> bool:
 def to_json(res: Results) -> dict[str, Any]:
     return {"config": res.config.name, "machine": res.machine, "seconds": res.seconds,
             "skipped": res.skipped, "startup": res.startup, "memory": res.memory,
-            "threshold": res.threshold,
+            "threshold": res.threshold, "vector": res.vector, "tracks": res.tracks,
             "cases": [{"op": k[0], "dtype": k[1], "n": k[2], **v} for k, v in res.cases.items()],
             "targets": [t.__dict__ for t in targets(res)]}
 

@@ -16,6 +16,7 @@ from numba import prange
 
 from .._jit import jit, twins
 from . import scalar
+from . import vmath as vm
 
 
 @twins
@@ -119,21 +120,37 @@ def from_axis_angle(axis, angle, out):
 
 @twins
 def to_rotvec(q, scale, out):
+    n = q.shape[0]
+    qf = q.reshape(-1)
+    of = out.reshape(-1)
+    f = vm.elem(q, scale)
+    zero = vm.elem(q, 0.0)
     zeros = 0
-    for i in prange(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        if scalar.norm2(w, x, y, z) == 0.0:
-            zeros += 1
+    for i in prange(n):
+        w, x, y, z = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
+        zeros += scalar.norm2(w, x, y, z) == zero
         rx, ry, rz = scalar.to_rotvec(w, x, y, z)
-        f = scale
-        nan = 0.0 * abs(w)  # +0, or NaN for a NaN w (to_rotvec gives 0 when x = y = z = 0)
-        out[i, 0], out[i, 1], out[i, 2] = f * rx + nan, f * ry + nan, f * rz + nan
+        nan = zero * abs(w)  # +0, or NaN for a NaN w (to_rotvec gives 0 when x = y = z = 0)
+        of[3 * i], of[3 * i + 1], of[3 * i + 2] = f * rx + nan, f * ry + nan, f * rz + nan
     return zeros
 
 
 @twins
 def from_rotvec(r, scale, out):
-    for i in prange(r.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.from_rotvec(
-            scale * r[i, 0], scale * r[i, 1], scale * r[i, 2]
-        )
+    """Rows whose half angle is beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+    n = r.shape[0]
+    rf = r.reshape(-1)
+    of = out.reshape(-1)
+    f = vm.elem(r, scale)
+    big = 0
+    for i in prange(n):
+        rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
+        of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(rx, ry, rz)
+        big += scalar.rotvec_needs_libm(rx, ry, rz)
+    if big:
+        for i in range(n):
+            rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
+            if scalar.rotvec_needs_libm(rx, ry, rz):
+                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(
+                    rx, ry, rz, True
+                )

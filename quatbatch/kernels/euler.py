@@ -4,42 +4,45 @@ The Python layer decodes the sequence string once into small integers (axis
 indices 0, 1, 2 for x, y, z and flags); the kernels branch on those integers,
 which are the same for every row, so no string is looked at per row.
 
-Both directions compute in float64 whatever the storage dtype: a float32 row is
-widened on load and rounded once on store, so a float32 result is the float64
-result rounded once (and float32 gimbal-lock decisions are the ones scipy makes
-on the same values).
+Both directions compute in the storage dtype: float32 rows in float32 (with the
+float32 variants of :mod:`.vmath`; the bounds of tests/test_accuracy_float32.py
+hold without widening), float64 rows in float64. The per-row code is
+branch-free (selects on the gimbal-lock tests, the axis picks and the sequence
+flags), and the rows are read through flat views with a constant stride, so the
+loops vectorize (see ``benchmarks.report``'s vectorization table).
 """
 
 from __future__ import annotations
 
-from math import atan2, cos, frexp, ldexp, pi, sin, sqrt
+from math import sqrt
 
-import numpy as np
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import inline, twins
 from . import scalar
+from . import vmath as vm
 
 
-@jit
+@inline
 def _pick(axis, x, y, z):
     """Component ``axis`` (0, 1, 2) of the vector ``(x, y, z)``."""
-    if axis == 0:
-        return x
-    if axis == 1:
-        return y
-    return z
+    v = y if axis == 1 else z
+    return x if axis == 0 else v
 
 
-@jit
-def elementary(axis, half):
+@inline
+def elementary(axis, half, libm=False):
     """Unit quaternion of a turn by ``2 * half`` about basis axis ``axis`` (0, 1, 2)."""
-    s = sin(half)
-    return cos(half), s if axis == 0 else 0.0, s if axis == 1 else 0.0, s if axis == 2 else 0.0
+    if libm:
+        s, c = vm.libm_sincos(half)
+    else:
+        s, c = vm.sincos(half)
+    zero = vm.like(half, 0.0)
+    return c, s if axis == 0 else zero, s if axis == 1 else zero, s if axis == 2 else zero
 
 
-@jit
-def from_angles(a0, a1, a2, i0, i1, i2, extrinsic):
+@inline
+def from_angles(a0, a1, a2, i0, i1, i2, extrinsic, libm=False):
     """Quaternion of Euler angles ``(a0, a1, a2)`` (radians) about axes ``i0, i1, i2``.
 
     Intrinsic: ``E(i0, a0) E(i1, a1) E(i2, a2)``; extrinsic:
@@ -48,27 +51,30 @@ def from_angles(a0, a1, a2, i0, i1, i2, extrinsic):
     associated as scipy does (the two first-applied factors first), and the
     result is not renormalized (see the wrapper's docstring for the measurement).
     """
-    pw, px, py, pz = elementary(i0, 0.5 * a0)
-    qw, qx, qy, qz = elementary(i1, 0.5 * a1)
-    rw, rx, ry, rz = elementary(i2, 0.5 * a2)
+    h = vm.like(a0, 0.5)
+    pw, px, py, pz = elementary(i0, h * a0, libm)
+    qw, qx, qy, qz = elementary(i1, h * a1, libm)
+    rw, rx, ry, rz = elementary(i2, h * a2, libm)
+    # extrinsic: r (q p); intrinsic: (p q) r; both computed, one selected
+    ew, ex, ey, ez = scalar.mul(qw, qx, qy, qz, pw, px, py, pz)
+    ew, ex, ey, ez = scalar.mul(rw, rx, ry, rz, ew, ex, ey, ez)
+    iw, ix, iy, iz = scalar.mul(pw, px, py, pz, qw, qx, qy, qz)
+    iw, ix, iy, iz = scalar.mul(iw, ix, iy, iz, rw, rx, ry, rz)
     if extrinsic:
-        tw, tx, ty, tz = scalar.mul(qw, qx, qy, qz, pw, px, py, pz)
-        return scalar.mul(rw, rx, ry, rz, tw, tx, ty, tz)
-    tw, tx, ty, tz = scalar.mul(pw, px, py, pz, qw, qx, qy, qz)
-    return scalar.mul(tw, tx, ty, tz, rw, rx, ry, rz)
+        return ew, ex, ey, ez
+    return iw, ix, iy, iz
 
 
-@jit
+@inline
 def _wrap(angle):
     """Bring an angle from [-2 pi, 2 pi] into [-pi, pi] by one exact-ish turn (scipy's rule)."""
-    if angle < -pi:
-        return angle + 2.0 * pi
-    if angle > pi:
-        return angle - 2.0 * pi
-    return angle
+    pi = vm.like(angle, 3.141592653589793)
+    two_pi = vm.like(angle, 6.283185307179586)
+    angle = angle + two_pi if angle < -pi else angle
+    return angle - two_pi if angle > pi else angle
 
 
-@jit
+@inline
 def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     """Euler angles (radians) of a non-zero quaternion, Bernardes & Viollet (2022).
 
@@ -81,82 +87,100 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
 
     Where the middle angle is within 1e-7 of its limits (gimbal lock) the
     third angle is set to 0 and the first carries the whole turn about the
-    common axis, as in scipy (which also warns; this does not).
+    common axis, as in scipy (which also warns; this does not). Every case is
+    computed and one selected.
     """
+    two = vm.like(w, 2.0)
+    zero = vm.like(w, 0.0)
+    pi = vm.like(w, 3.141592653589793)
+    lock = vm.like(w, 1e-7)
     vi = _pick(i, x, y, z)
     vj = _pick(j, x, y, z)
-    vk = _pick(k, x, y, z) * sign
-    if symmetric:
-        a = w
-        b = vi
-        c = vj
-        d = vk
-    else:
-        a = w - vj
-        b = vi + vk
-        c = vj + w
-        d = vk - vi
+    vk = _pick(k, x, y, z) * vm.like(w, sign)
+    a = w if symmetric else w - vj
+    b = vi if symmetric else vi + vk
+    c = vj if symmetric else vj + w
+    d = vk if symmetric else vk - vi
     # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
-    # caller scaled q by a power of two into [0.5, 1), so nothing overflows or
+    # caller scaled q by a power of two into [2, 4), so nothing overflows or
     # underflows, and the angles differ from scipy's (which uses hypot) by an ulp.
-    middle = 2.0 * atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
-    half_sum = atan2(b, a)
-    half_diff = atan2(d, c)
-    if abs(middle) <= 1e-7:
-        first = 2.0 * half_sum
-        last = 0.0
-    elif abs(middle - pi) <= 1e-7:
-        first = -2.0 * half_diff if extrinsic else 2.0 * half_diff
-        last = 0.0
-    elif extrinsic:
+    middle = two * vm.atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
+    half_sum = vm.atan2(b, a)
+    half_diff = vm.atan2(d, c)
+    if extrinsic:
         first = half_sum - half_diff
         last = half_sum + half_diff
+        locked_pi = -two * half_diff
     else:  # the angle scipy calls "third" is the one stored first
         first = half_sum + half_diff
         last = half_sum - half_diff
+        locked_pi = two * half_diff
+    at_pi = abs(middle - pi) <= lock
+    at_0 = abs(middle) <= lock
+    first = locked_pi if at_pi else first
+    first = two * half_sum if at_0 else first
+    last = zero if (at_0 | at_pi) else last
     if not symmetric:
-        middle -= 0.5 * pi
+        middle -= vm.like(w, 0.5) * pi
         # the sign goes with the angle about the extrinsic third axis
+        s = vm.like(w, sign)
         if extrinsic:
-            last *= sign
+            last *= s
         else:
-            first *= sign
+            first *= s
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
 @twins
 def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
-    for r in prange(out.shape[0]):
-        out[r, 0], out[r, 1], out[r, 2], out[r, 3] = from_angles(
-            np.float64(angles[r, 0]) * scale,
-            np.float64(angles[r, 1]) * scale,
-            np.float64(angles[r, 2]) * scale,
-            i0,
-            i1,
-            i2,
-            extrinsic,
+    """Quaternions into ``out``; half angles beyond ``vmath.FAST_MAX`` are redone with libm."""
+    n = out.shape[0]
+    af = angles.reshape(-1)
+    of = out.reshape(-1)
+    f = vm.elem(angles, scale)
+    big = 0
+    for r in prange(n):
+        a0 = af[3 * r] * f
+        a1 = af[3 * r + 1] * f
+        a2 = af[3 * r + 2] * f
+        of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
+            a0, a1, a2, i0, i1, i2, extrinsic
         )
+        h = vm.like(a0, 0.5)
+        big += vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
+    if big:
+        for r in range(n):
+            a0 = af[3 * r] * f
+            a1 = af[3 * r + 1] * f
+            a2 = af[3 * r + 2] * f
+            h = vm.like(a0, 0.5)
+            if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
+                of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
+                    a0, a1, a2, i0, i1, i2, extrinsic, True
+                )
 
 
 @twins
 def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
     """Angles into ``out``; returns the number of zero quaternions met."""
+    n = out.shape[0]
+    qf = q.reshape(-1)
+    of = out.reshape(-1)
+    f = vm.elem(q, scale)
     zeros = 0
-    for r in prange(out.shape[0]):
+    for r in prange(n):
+        w = qf[4 * r]
+        x = qf[4 * r + 1]
+        y = qf[4 * r + 2]
+        z = qf[4 * r + 3]
         # zero test in the storage dtype, the same as raise_zero_norm's (|q|^2 == 0)
-        if scalar.norm2(q[r, 0], q[r, 1], q[r, 2], q[r, 3]) == 0.0:
-            zeros += 1
-        w = np.float64(q[r, 0])
-        x = np.float64(q[r, 1])
-        y = np.float64(q[r, 2])
-        z = np.float64(q[r, 3])
-        # An exact power-of-two rescale of the largest component into [0.5, 1):
+        zeros += scalar.norm2(w, x, y, z) == vm.like(w, 0.0)
+        # An exact power-of-two rescale of the largest component into [2, 4):
         # the angles are scale invariant, and the sums and squares in
         # to_angles can neither overflow nor underflow.
-        e = frexp(max(max(abs(w), abs(x)), max(abs(y), abs(z))))[1]
-        w, x, y, z = ldexp(w, -e), ldexp(x, -e), ldexp(y, -e), ldexp(z, -e)
-        a0, a1, a2 = to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic)
-        out[r, 0] = a0 * scale
-        out[r, 1] = a1 * scale
-        out[r, 2] = a2 * scale
+        g = vm.inv_scale(max(max(abs(w), abs(x)), max(abs(y), abs(z))))
+        a0, a1, a2 = to_angles(w * g, x * g, y * g, z * g, i, j, k, sign, symmetric, extrinsic)
+        of[3 * r] = a0 * f
+        of[3 * r + 1] = a1 * f
+        of[3 * r + 2] = a2 * f
     return zeros

@@ -21,96 +21,208 @@ from math import sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import twins
+from .._jit import inline, twins
 from . import scalar
+from . import vmath as vm
+
+# Each row kernel below is one inlined row function (scalars in, scalars out:
+# an array argument would bring reference counting into the loop) and two loops
+# over it: one where every operand has a row per output row (a constant stride
+# of 4, which LLVM vectorizes as interleaved loads) and one for broadcast
+# operands (a stride of 0 or 4 known only at run time: scalar code).
+
+
+@inline
+def _slerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest, libm=False):
+    zero = vm.like(aw, 0.0)
+    z0 = scalar.norm2(aw, ax, ay, az) == zero
+    z1 = scalar.norm2(bw, bx, by, bz) == zero
+    aw, ax, ay, az, bw, bx, by, bz, th, sn = scalar.slerp_setup(
+        aw, ax, ay, az, bw, bx, by, bz, shortest
+    )
+    w, x, y, z = scalar.slerp_eval(aw, ax, ay, az, bw, bx, by, bz, th, sn, ti, libm)
+    return w, x, y, z, z0, z1, scalar.slerp_needs_libm(th, ti)
 
 
 @twins
 def slerp(q0, q1, t, shortest, out):
-    s0 = 1 if q0.shape[0] > 1 else 0
-    s1 = 1 if q1.shape[0] > 1 else 0
+    """Rows with ``|t th|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+    n = out.shape[0]
+    f0 = q0.reshape(-1)
+    f1 = q1.reshape(-1)
+    of = out.reshape(-1)
+    s0 = 4 if q0.shape[0] > 1 else 0
+    s1 = 4 if q1.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
     z0 = 0
     z1 = 0
-    for i in prange(out.shape[0]):
-        a = i * s0
-        b = i * s1
-        if scalar.norm2(q0[a, 0], q0[a, 1], q0[a, 2], q0[a, 3]) == 0.0:
-            z0 += 1
-        if scalar.norm2(q1[b, 0], q1[b, 1], q1[b, 2], q1[b, 3]) == 0.0:
-            z1 += 1
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.slerp(
-            q0[a, 0], q0[a, 1], q0[a, 2], q0[a, 3],
-            q1[b, 0], q1[b, 1], q1[b, 2], q1[b, 3],
-            t[i * st], shortest,
-        )  # fmt: skip
+    big = 0
+    if s0 == 4 and s1 == 4 and st == 1:
+        for i in prange(n):
+            a = 4 * i
+            w, x, y, z, c0, c1, c2 = _slerp_row(
+                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+                f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i], shortest,
+            )  # fmt: skip
+            of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
+            z0 += c0
+            z1 += c1
+            big += c2
+    else:
+        for i in prange(n):
+            a = i * s0
+            b = i * s1
+            w, x, y, z, c0, c1, c2 = _slerp_row(
+                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest,
+            )  # fmt: skip
+            of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
+            z0 += c0
+            z1 += c1
+            big += c2
+    if big:
+        for i in range(n):
+            a = i * s0
+            b = i * s1
+            w, x, y, z, c0, c1, c2 = _slerp_row(
+                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest, True,
+            )  # fmt: skip
+            if c2:
+                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
     return z0, z1
+
+
+@inline
+def _nlerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest):
+    zero = vm.like(aw, 0.0)
+    n0 = scalar.norm2(aw, ax, ay, az)
+    n1 = scalar.norm2(bw, bx, by, bz)
+    w, x, y, z = scalar.nlerp(aw, ax, ay, az, bw, bx, by, bz, ti, shortest)
+    # NaN from finite, non-zero input can only be a zero blend (x - x == 0 tests finiteness).
+    blend = (
+        (w != w) & (n0 != zero) & (n1 != zero) & (n0 - n0 == zero) & (n1 - n1 == zero)
+        & (ti - ti == zero)
+    )  # fmt: skip
+    return w, x, y, z, n0 == zero, n1 == zero, blend
 
 
 @twins
 def nlerp(q0, q1, t, shortest, out):
     """Returns (zero-norm q0 rows, zero-norm q1 rows, zero blends of finite input)."""
-    s0 = 1 if q0.shape[0] > 1 else 0
-    s1 = 1 if q1.shape[0] > 1 else 0
+    n = out.shape[0]
+    f0 = q0.reshape(-1)
+    f1 = q1.reshape(-1)
+    of = out.reshape(-1)
+    s0 = 4 if q0.shape[0] > 1 else 0
+    s1 = 4 if q1.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
     z0 = 0
     z1 = 0
     blends = 0
-    for i in prange(out.shape[0]):
-        a = i * s0
-        b = i * s1
-        ti = t[i * st]
-        n0 = scalar.norm2(q0[a, 0], q0[a, 1], q0[a, 2], q0[a, 3])
-        n1 = scalar.norm2(q1[b, 0], q1[b, 1], q1[b, 2], q1[b, 3])
-        if n0 == 0.0:
-            z0 += 1
-        if n1 == 0.0:
-            z1 += 1
-        w, x, y, z = scalar.nlerp(
-            q0[a, 0], q0[a, 1], q0[a, 2], q0[a, 3],
-            q1[b, 0], q1[b, 1], q1[b, 2], q1[b, 3],
-            ti, shortest,
-        )  # fmt: skip
-        # NaN from finite, non-zero input can only be a zero blend (x - x == 0 tests finiteness).
-        if w != w and n0 != 0.0 and n1 != 0.0 and n0 - n0 == 0.0 and n1 - n1 == 0.0:
-            if ti - ti == 0.0:
-                blends += 1
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, x, y, z
+    if s0 == 4 and s1 == 4 and st == 1:
+        for i in prange(n):
+            a = 4 * i
+            w, x, y, z, c0, c1, c2 = _nlerp_row(
+                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+                f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i], shortest,
+            )  # fmt: skip
+            of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
+            z0 += c0
+            z1 += c1
+            blends += c2
+    else:
+        for i in prange(n):
+            a = i * s0
+            b = i * s1
+            w, x, y, z, c0, c1, c2 = _nlerp_row(
+                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest,
+            )  # fmt: skip
+            of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
+            z0 += c0
+            z1 += c1
+            blends += c2
     return z0, z1, blends
+
+
+@inline
+def _power_row(w, x, y, z, ti, libm=False):
+    zero = scalar.norm2(w, x, y, z) == vm.like(w, 0.0)
+    big = vm.needs_libm(ti * scalar.half_angle(w, x, y, z)[1])
+    pw, px, py, pz = scalar.power(w, x, y, z, ti, libm)
+    return pw, px, py, pz, zero, big
 
 
 @twins
 def power(q, t, out):
-    sq = 1 if q.shape[0] > 1 else 0
+    """Rows with ``|t half|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+    n = out.shape[0]
+    qf = q.reshape(-1)
+    of = out.reshape(-1)
+    sq = 4 if q.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
     zeros = 0
-    for i in prange(out.shape[0]):
-        a = i * sq
-        if scalar.norm2(q[a, 0], q[a, 1], q[a, 2], q[a, 3]) == 0.0:
-            zeros += 1
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = scalar.power(
-            q[a, 0], q[a, 1], q[a, 2], q[a, 3], t[i * st]
-        )
+    big = 0
+    if sq == 4 and st == 1:
+        for i in prange(n):
+            a = 4 * i
+            w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i])
+            of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
+            zeros += c0
+            big += c1
+    else:
+        for i in prange(n):
+            a = i * sq
+            w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st])
+            of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
+            zeros += c0
+            big += c1
+    if big:
+        for i in range(n):
+            a = i * sq
+            w, x, y, z, c0, c1 = _power_row(
+                qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], True
+            )
+            if c1:
+                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
     return zeros
+
+
+@inline
+def _angle_row(pw, px, py, pz, qw, qx, qy, qz):
+    zero = vm.like(pw, 0.0)
+    w, x, y, z = scalar.mul(pw, -px, -py, -pz, qw, qx, qy, qz)
+    angle = vm.like(pw, 2.0) * scalar.half_angle(w, x, y, z)[1]
+    return angle, scalar.norm2(pw, px, py, pz) == zero, scalar.norm2(qw, qx, qy, qz) == zero
 
 
 @twins
 def angle_between(p, q, out):
-    sp = 1 if p.shape[0] > 1 else 0
-    sq = 1 if q.shape[0] > 1 else 0
+    n = out.shape[0]
+    pf = p.reshape(-1)
+    qf = q.reshape(-1)
+    sp = 4 if p.shape[0] > 1 else 0
+    sq = 4 if q.shape[0] > 1 else 0
     zp = 0
     zq = 0
-    for i in prange(out.shape[0]):
-        a = i * sp
-        b = i * sq
-        if scalar.norm2(p[a, 0], p[a, 1], p[a, 2], p[a, 3]) == 0.0:
-            zp += 1
-        if scalar.norm2(q[b, 0], q[b, 1], q[b, 2], q[b, 3]) == 0.0:
-            zq += 1
-        w, x, y, z = scalar.mul(
-            p[a, 0], -p[a, 1], -p[a, 2], -p[a, 3], q[b, 0], q[b, 1], q[b, 2], q[b, 3]
-        )
-        out[i] = 2.0 * scalar.half_angle(w, x, y, z)[1]
+    if sp == 4 and sq == 4:
+        for i in prange(n):
+            a = 4 * i
+            out[i], c0, c1 = _angle_row(
+                pf[a], pf[a + 1], pf[a + 2], pf[a + 3], qf[a], qf[a + 1], qf[a + 2], qf[a + 3]
+            )
+            zp += c0
+            zq += c1
+    else:
+        for i in prange(n):
+            a = i * sp
+            b = i * sq
+            out[i], c0, c1 = _angle_row(
+                pf[a], pf[a + 1], pf[a + 2], pf[a + 3], qf[b], qf[b + 1], qf[b + 2], qf[b + 3]
+            )
+            zp += c0
+            zq += c1
     return zp, zq
 
 

@@ -22,7 +22,7 @@ atan2          all finite and infinite input  2 ulp      2 ulp
 asin, acos     [-1, 1]                        2 ulp      3 ulp
 ============== ============================== ========== ==========
 
-(measured maxima: float64 sin 0.75, cos 0.68, atan2 1.45, asin 1.75, acos 1.57;
+(measured maxima: float64 sin 0.75, cos 0.68, atan2 1.04, asin 1.35, acos 1.29;
 float32 sin 1.46, cos 1.45, atan2 1.81, asin 2.37, acos 2.11.)
 
 ``FAST_MAX`` is 2**26 rad (6.7e7) in float64 and ``FAST_MAX32`` 2**17 rad
@@ -76,6 +76,32 @@ def fma(typingctx, a, b, c):
             return builder.call(fn, args)
 
         return a(a, b, c), codegen
+    return None
+
+
+@intrinsic
+def _bits(typingctx, a):
+    """The bit pattern of a float as an integer of the same width (a no-op bitcast)."""
+    if a == types.float64 or a == types.float32:
+        it = types.int64 if a == types.float64 else types.int32
+
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], ir.IntType(it.bitwidth))
+
+        return it(a), codegen
+    return None
+
+
+@intrinsic
+def _from_bits(typingctx, i):
+    if i == types.int64 or i == types.int32:
+        ft = types.float64 if i == types.int64 else types.float32
+
+        def codegen(context, builder, signature, args):
+            ty = ir.DoubleType() if ft == types.float64 else ir.FloatType()
+            return builder.bitcast(args[0], ty)
+
+        return ft(i), codegen
     return None
 
 
@@ -160,27 +186,42 @@ def _atan2_64(y, x):
     swap = ay > ax
     mx = ay if swap else ax
     mn = ax if swap else ay
-    # t = min/max in [0, 1], 0/0 read as 0 and inf/inf as 1: signed zeros and
-    # infinities need no branch of their own
-    both_inf = mx == np.inf and mn == np.inf
-    t = mn / mx
-    t = 0.0 if mx == 0.0 else t
-    t = 1.0 if both_inf else t
-    big = t > _T3P8
-    # (mn - mx)/(mn + mx) in one rounding (not (t-1)/(t+1) from a rounded t);
-    # halved above 1 so that the sum cannot overflow
+    # atan(mn/mx) in [0, pi/4], as atan(N/D) with N/D = t in [0, 0.66] or, above
+    # (the pi/4 offset), (mn - mx)/(mn + mx) = (t - 1)/(t + 1); halved above 1
+    # so that the sum cannot overflow. mn - mx is exact there (Sterbenz).
+    both_inf = (mx == np.inf) & (mn == np.inf)  # atan2(inf, inf) = pi/4 + atan(0)
+    big = (mn > _T3P8 * mx) | both_inf
     h = 0.5 if mx > 1.0 else 1.0
-    ub = (mn * h - mx * h) / (mn * h + mx * h)
-    ub = 0.0 if both_inf else ub
-    u = ub if big else t
+    # every value computed, then selected (a branch with work in it stops the vectorizer)
+    mnh = mn * h
+    mxh = mx * h
+    num_b = mnh - mxh
+    den_b = mnh + mxh
+    # 0/0 (zeros) and x/inf (infinities: then atan = 0, plus pi/4 for inf/inf)
+    # read as 0/1, so that signed zeros and infinities need no branch of their own
+    zero_or_inf = (mx == 0.0) | (mx == np.inf)
+    num = num_b if big else mn
+    num = 0.0 if zero_or_inf else num
+    den = den_b if big else mx
+    den = 1.0 if zero_or_inf else den
+    inv = 1.0 / den
+    u = num * inv
+    # u + u_lo = num / den to twice the precision (r is the exact residual of
+    # u): the division's error is carried into the result. (The rounding of
+    # den = mn + mx is not: |u| < 0.2 there, so it is 0.13 ulp of the result,
+    # and carrying it makes the loop too costly for LLVM to vectorize.)
+    r = fma(-u, den, num)
     z = u * u
     p = (((_AP0 * z + _AP1) * z + _AP2) * z + _AP3) * z + _AP4
     qq = ((((z + _AQ0) * z + _AQ1) * z + _AQ2) * z + _AQ3) * z + _AQ4
-    a = u + u * (z * p / qq)
+    # atan(u + u_lo) = atan(u) + u_lo / (1 + u^2), with u_lo = r / den
+    # two divisions in all (1/den and P/Q): a third tips LLVM's cost model to scalar code
+    corr = (r * inv) * (1.0 - z + z * z)  # 1/(1 + z) to 9% of a 1e-16 correction
+    a = u + (u * (z * p / qq) + corr)
     xneg = np.copysign(1.0, x) < 0.0
-    # result = m pi/4 + sgn a, m in 0..4 (see the table in _octant's callers)
-    # m = b, 2 - b, 4 - b, 2 + b (b = 1 for the pi/4 offset) for the four
-    # (swap, xneg) cases, as arithmetic: nested selects stop the vectorizer
+    # result = m pi/4 + sgn a: m = b, 2 - b, 4 - b, 2 + b (b = 1 for the pi/4
+    # offset) for the four (swap, xneg) cases, as arithmetic: nested selects
+    # stop the vectorizer
     b = 1.0 if big else 0.0
     neg = swap != xneg
     c1 = 2.0 if swap else 0.0
@@ -189,9 +230,9 @@ def _atan2_64(y, x):
     bh = _PIO4 * m  # exact: m pi/4 for m = 0, 1, 2, 4; 3 pi/4 rounds once
     bl = _PIO4_LO * m
     bl = bl + fma(m, _PIO4, -bh)  # the rounding of 3 pi/4, exact (0 otherwise)
-    r = bh + (bl + (-a if neg else a))
-    r = np.copysign(r, y)
-    return (x + y) if (x != x or y != y) else r
+    res = bh + (bl + (-a if neg else a))
+    res = np.copysign(res, y)
+    return (x + y) if (x != x or y != y) else res
 
 
 # ---------------------------------------------------------------- float32
@@ -316,6 +357,21 @@ def by_type(x, v64, v32):
     raise NotImplementedError("compiled only")
 
 
+def elem(a, value):
+    """The number ``value`` in the element type of the array ``a``."""
+    raise NotImplementedError("compiled only")
+
+
+def inv_scale(m):
+    """A power of two ``g`` with ``m g`` in [2, 4) for normal ``m > 0``, vectorizable.
+
+    What ``ldexp(1, -frexp(m)[1])`` gives up to a factor 2, from the exponent
+    bits instead of a libm call. Subnormal ``m`` get the largest power of two
+    (``m g >= 2**-51``, or ``2**-22`` in float32), 0 gets 1, inf and NaN get 0.
+    """
+    raise NotImplementedError("compiled only")
+
+
 def needs_libm(x):
     """True where :func:`sincos` is outside its fast range (``|x| > FAST_MAX``, inf or NaN)."""
     raise NotImplementedError("compiled only")
@@ -343,6 +399,38 @@ def _ov_by_type(x, v64, v32):
     if x == types.float32:
         return lambda x, v64, v32: np.float32(v32)
     return lambda x, v64, v32: np.float64(v64)
+
+
+@overload(elem, jit_options=OPTIONS)
+def _ov_elem(a, value):
+    if a.dtype == types.float32:
+        return lambda a, value: np.float32(value)
+    return lambda a, value: np.float64(value)
+
+
+_I52 = np.int64(52)
+_I2047 = np.int64(2047)
+_I23 = np.int32(23)
+_I255 = np.int32(255)
+
+
+def _inv_scale64(m):
+    e = (_bits(m) >> _I52) & _I2047
+    g = _from_bits((_I2047 - e) << _I52)
+    g = 2.0**1023 if e == 0 else g  # subnormal: the largest scale (m g >= 2**-51)
+    return 1.0 if m == 0.0 else g
+
+
+def _inv_scale32(m):
+    e = (_bits(m) >> _I23) & _I255
+    g = _from_bits(np.int32((_I255 - e) << _I23))  # Numba widens int32 arithmetic
+    g = _f32(2.0**127) if e == 0 else g
+    return _ONE32 if m == _ZERO32 else g
+
+
+@overload(inv_scale, jit_options=OPTIONS)
+def _ov_inv_scale(m):
+    return _pick(_inv_scale32, _inv_scale64)(m)
 
 
 def libm_sincos(x):

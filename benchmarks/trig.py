@@ -1,0 +1,81 @@
+"""The trigonometric kernels' figures for the report: vectorization, and track sampling.
+
+``vectorization_rows`` runs each trigonometric operation's quatbatch call once,
+captures the kernels it dispatches, and reports per kernel and dtype whether
+its compiled loop has packed (ymm/zmm) arithmetic and what the serial twin
+costs per row (:func:`benchmarks.harness.vectorization`). ``sample_vs_scipy``
+times ``quatbatch.sample`` (linear) against scipy's ``Slerp`` on a 1e4-key track
+at 1e6 random query times, side by side.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import harness, peers
+
+#: Operations whose work is trigonometry (the issue's list), by benchmark name.
+TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ]",
+            "to_rotvec", "from_rotvec", "slerp", "power", "angle_between", "nlerp")
+#: Below this many packed instructions in a kernel's assembly its loop is not
+#: vectorized (scalar kernels have a few from set-up code; vectorized ones hundreds).
+VECTORIZED_MIN = 50
+
+
+def vectorization_rows(ops: dict[str, peers.Operation], n: int = 100_000) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    for name in TRIG_OPS:
+        if name not in ops:
+            continue
+        for dtype in ("float64", "float32"):
+            for r in harness.vectorization(ops[name], dtype, n):
+                rows.append({"op": name, **r, "vectorized": r["packed"] >= VECTORIZED_MIN})
+    rows += _sample_rows(n)
+    return rows
+
+
+def _track(n_keys: int, n_query: int, dtype: Any = np.float64, seed: int = 5):
+    rng = np.random.default_rng(seed)
+    times = np.sort(rng.uniform(0, 100, n_keys))
+    q = rng.normal(size=(n_keys, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t = rng.uniform(times[0], times[-1], n_query)
+    return times, q.astype(dtype), t
+
+
+def _sample_rows(n: int) -> list[dict[str, Any]]:
+    import quatbatch as qb
+
+    out = []
+    for dtype in ("float64",):
+        track = _track(10_000, n, dtype)
+        seen = harness.capture_kernels(lambda tr=track: qb.sample(*tr))
+        for label, twins, rows, args in seen:
+            serial = twins.serial
+            serial(*args)
+            types = tuple(serial.typeof_pyval(a) for a in args)
+            sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
+            dt = harness.time_call(lambda a=args, f=serial: f(*a), repeats=3, budget=0.5)
+            packed = harness.packed_count(serial, sig)
+            out.append({"op": "sample (linear)", "kernel": label, "dtype": dtype,
+                        "packed": packed, "ns_per_row": dt / max(rows, 1) * 1e9,
+                        "vectorized": packed >= VECTORIZED_MIN})
+    return out
+
+
+def sample_vs_scipy(n_keys: int = 10_000, n_query: int = 1_000_000) -> dict[str, float]:
+    """Seconds per call: quatbatch ``sample`` (linear) and scipy ``Slerp`` (built outside)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    import quatbatch as qb
+
+    times, q, t = _track(n_keys, n_query)
+    slerp = Slerp(times, Rotation.from_quat(q, scalar_first=True))
+    ours = qb.sample(times, q, t)
+    theirs = slerp(t).as_quat(scalar_first=True)
+    agree = float(np.abs(np.abs(np.sum(ours * theirs, axis=1)) - 1).max())
+    return {"quatbatch": harness.time_call(lambda: qb.sample(times, q, t), repeats=3, budget=3),
+            "scipy": harness.time_call(lambda: slerp(t), repeats=3, budget=6),
+            "max |1 - |dot||": agree}
