@@ -422,7 +422,8 @@ def targets(res: Results) -> list[Target]:
             continue
         out.append(Target(f"{v['op']} ({v['kernel']}, {v['dtype']}): hot loop vectorized",
                           v["packed"], "packed ymm", v["vectorized"],
-                          f"serial {v['ns_per_row']:.1f} ns/row"))
+                          f"serial {v['ns_per_row']:.1f} ns/row" + (f"; {v['why']}" if v["why"]
+                                                                   else "")))
     st = res.startup
     if st:
         r = st["imports"]["ratio"]
@@ -514,10 +515,10 @@ def markdown(res: Results) -> str:
               "floating-point instructions on ymm/zmm registers in the serial twin's "
               "`inspect_asm()` (vectorized: at least "
               f"{trig.VECTORIZED_MIN}) and the serial twin's time per row, one thread.", "",
-              "| operation | kernel | dtype | packed instructions | vectorized | serial ns/row |",
-              "|---|---|---|---|---|---|"]
+              "| operation | kernel | dtype | packed instructions | vectorized | serial ns/row "
+              "| why not |", "|---|---|---|---|---|---|---|"]
         L += [f"| {v['op']} | {v['kernel']} | {v['dtype']} | {v['packed']} | "
-              f"{'yes' if v['vectorized'] else '**no**'} | {v['ns_per_row']:.1f} |"
+              f"{'yes' if v['vectorized'] else '**no**'} | {v['ns_per_row']:.1f} | {v['why']} |"
               for v in res.vector]
         L += [""]
     if res.tracks:

@@ -22,6 +22,13 @@ TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ
 #: Below this many packed instructions in a kernel's assembly its loop is not
 #: vectorized (scalar kernels have a few from set-up code; vectorized ones hundreds).
 VECTORIZED_MIN = 50
+#: Why a kernel's loop is left scalar (shown where the diagnostic says "no").
+WHY_NOT = {
+    "to_euler": "keeps libm's atan2: tests/test_euler.py holds the angles to 1 ulp of pi from "
+                "scipy's, and vmath.atan2 (1.04 ulp) puts a sum of two angles 2 ulp away",
+    "sample (linear)": "tracks.py is outside issue 11's change (another engineer's file); its "
+                       "per-query segment search and gather stay scalar",
+}
 
 
 def vectorization_rows(ops: dict[str, peers.Operation], n: int = 100_000) -> list[dict[str, Any]]:
@@ -31,7 +38,9 @@ def vectorization_rows(ops: dict[str, peers.Operation], n: int = 100_000) -> lis
             continue
         for dtype in ("float64", "float32"):
             for r in harness.vectorization(ops[name], dtype, n):
-                rows.append({"op": name, **r, "vectorized": r["packed"] >= VECTORIZED_MIN})
+                ok = r["packed"] >= VECTORIZED_MIN
+                why = "" if ok else WHY_NOT.get(name.split("[")[0], "")
+                rows.append({"op": name, **r, "vectorized": ok, "why": why})
     rows += _sample_rows(n)
     return rows
 
@@ -61,7 +70,8 @@ def _sample_rows(n: int) -> list[dict[str, Any]]:
             packed = harness.packed_count(serial, sig)
             out.append({"op": "sample (linear)", "kernel": label, "dtype": dtype,
                         "packed": packed, "ns_per_row": dt / max(rows, 1) * 1e9,
-                        "vectorized": packed >= VECTORIZED_MIN})
+                        "vectorized": packed >= VECTORIZED_MIN,
+                        "why": "" if packed >= VECTORIZED_MIN else WHY_NOT["sample (linear)"]})
     return out
 
 

@@ -4,18 +4,22 @@ The Python layer decodes the sequence string once into small integers (axis
 indices 0, 1, 2 for x, y, z and flags); the kernels branch on those integers,
 which are the same for every row, so no string is looked at per row.
 
-Both directions compute in the storage dtype: float32 rows in float32 (with the
-float32 variants of :mod:`.vmath`; the bounds of tests/test_accuracy_float32.py
-hold without widening), float64 rows in float64. The per-row code is
-branch-free (selects on the gimbal-lock tests, the axis picks and the sequence
-flags), and the rows are read through flat views with a constant stride, so the
-loops vectorize (see ``benchmarks.report``'s vectorization table).
+Both directions compute in float64 whatever the storage dtype: a float32 row is
+widened on load and rounded once on store. That is where float64 is kept for a
+float32 bound: tests/test_euler.py holds float32 results to one float32 ulp of
+scipy's float64 result on the same values (from_euler within 1 eps32, to_euler
+within one ulp of pi), which float32 arithmetic (1.1 and 2.7 ulp measured)
+does not meet. The per-row code is branch-free (selects on the gimbal-lock
+tests, the axis picks and the sequence flags) and the rows are read through
+flat views with a constant stride, so the loops vectorize (see
+``benchmarks.report``'s vectorization table).
 """
 
 from __future__ import annotations
 
-from math import sqrt
+from math import atan2, sqrt
 
+import numpy as np
 from numba import prange
 
 from .._jit import inline, twins
@@ -104,9 +108,13 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
     # caller scaled q by a power of two into [2, 4), so nothing overflows or
     # underflows, and the angles differ from scipy's (which uses hypot) by an ulp.
-    middle = two * vm.atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
-    half_sum = vm.atan2(b, a)
-    half_diff = vm.atan2(d, c)
+    # libm's atan2, not vmath's: tests/test_euler.py holds the angles to one ulp
+    # of pi from scipy's (libm, <= 0.5 ulp); vmath.atan2 (<= 1.04 ulp) puts the sum
+    # of two angles 2 ulp of pi away (8.9e-16 measured). The call keeps this loop
+    # scalar (see the benchmark report's vectorization table).
+    middle = two * atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
+    half_sum = atan2(b, a)
+    half_diff = atan2(d, c)
     if extrinsic:
         first = half_sum - half_diff
         last = half_sum + half_diff
@@ -137,12 +145,12 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
     n = out.shape[0]
     af = angles.reshape(-1)
     of = out.reshape(-1)
-    f = vm.elem(angles, scale)
+    f = np.float64(scale)
     big = 0
     for r in prange(n):
-        a0 = af[3 * r] * f
-        a1 = af[3 * r + 1] * f
-        a2 = af[3 * r + 2] * f
+        a0 = np.float64(af[3 * r]) * f
+        a1 = np.float64(af[3 * r + 1]) * f
+        a2 = np.float64(af[3 * r + 2]) * f
         of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
             a0, a1, a2, i0, i1, i2, extrinsic
         )
@@ -150,9 +158,9 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
         big += vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
     if big:
         for r in range(n):
-            a0 = af[3 * r] * f
-            a1 = af[3 * r + 1] * f
-            a2 = af[3 * r + 2] * f
+            a0 = np.float64(af[3 * r]) * f
+            a1 = np.float64(af[3 * r + 1]) * f
+            a2 = np.float64(af[3 * r + 2]) * f
             h = vm.like(a0, 0.5)
             if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
                 of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
@@ -166,15 +174,15 @@ def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
     n = out.shape[0]
     qf = q.reshape(-1)
     of = out.reshape(-1)
-    f = vm.elem(q, scale)
+    f = np.float64(scale)
     zeros = 0
     for r in prange(n):
-        w = qf[4 * r]
-        x = qf[4 * r + 1]
-        y = qf[4 * r + 2]
-        z = qf[4 * r + 3]
         # zero test in the storage dtype, the same as raise_zero_norm's (|q|^2 == 0)
-        zeros += scalar.norm2(w, x, y, z) == vm.like(w, 0.0)
+        zeros += scalar.norm2(qf[4 * r], qf[4 * r + 1], qf[4 * r + 2], qf[4 * r + 3]) == 0.0
+        w = np.float64(qf[4 * r])
+        x = np.float64(qf[4 * r + 1])
+        y = np.float64(qf[4 * r + 2])
+        z = np.float64(qf[4 * r + 3])
         # An exact power-of-two rescale of the largest component into [2, 4):
         # the angles are scale invariant, and the sums and squares in
         # to_angles can neither overflow nor underflow.
