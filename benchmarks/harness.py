@@ -355,15 +355,32 @@ def _run(fn: Callable[[], Any], loops: int) -> float:
 
 # --------------------------------------------------------------------------- vectorization
 
-#: Packed arithmetic on 256-bit (AVX2) or 512-bit registers, in AT&T syntax.
-_PACKED = re.compile(
-    r"\bv(?:fn?m(?:add|sub)\w*|mul|add|sub|div|sqrt|max|min|blendv)p[sd]\s[^\n]*%[yz]mm"
-)
+#: Packed floating-point instructions (arithmetic, moves, shuffles, blends) on 256-bit
+#: (AVX2) or 512-bit registers, in AT&T syntax.
+_PACKED = re.compile(r"\bv\w+p[sd]\s[^\n]*%[yz]mm")
 
 
-def packed_count(dispatcher: Any, sig: Any) -> int:
-    """How many packed floating-point instructions the compiled ``sig`` of ``dispatcher`` has."""
-    return len(_PACKED.findall(dispatcher.inspect_asm(sig)))
+_LIBM = re.compile(r"\$(sin|cos|tan|atan2|atan|asin|acos|exp|log|pow|frexp|ldexp)f?\b")
+
+
+def packed_count(dispatcher: Any, sig: Any) -> tuple[int, set[str]]:
+    """Packed floating-point instructions in the compiled ``sig`` of ``dispatcher``, and the
+    libm functions its code calls.
+
+    Numba cannot inspect code it loaded from its cache, so the function is
+    compiled again, uncached, with the same options, for the inspection alone.
+    """
+    import warnings
+
+    import numba
+
+    opts = {k: v for k, v in dispatcher.targetoptions.items() if k not in ("cache", "nopython")}
+    fresh = numba.njit(**opts)(dispatcher.py_func)
+    fresh.compile(sig)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        asm = fresh.inspect_asm(fresh.signatures[0])
+    return len(_PACKED.findall(asm)), set(_LIBM.findall(asm))
 
 
 def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
@@ -387,6 +404,7 @@ def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
         types = tuple(serial.typeof_pyval(a) for a in args)
         sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
         t = time_call(lambda a=args, f=serial: f(*a), repeats=3, min_time=0.01, budget=0.5)
-        out.append({"kernel": label, "dtype": dtype.name, "packed": packed_count(serial, sig),
-                    "ns_per_row": t / max(rows, 1) * 1e9})
+        packed, libm = packed_count(serial, sig)
+        out.append({"kernel": label, "dtype": dtype.name, "packed": packed,
+                    "libm": sorted(libm), "ns_per_row": t / max(rows, 1) * 1e9})
     return out

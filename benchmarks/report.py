@@ -513,11 +513,14 @@ def markdown(res: Results) -> str:
         L += ["## Vectorization of the trigonometric kernels", "",
               "Per kernel dispatched by the operation's quatbatch call (N = 1e5): packed "
               "floating-point instructions on ymm/zmm registers in the serial twin's "
-              "`inspect_asm()` (vectorized: at least "
-              f"{trig.VECTORIZED_MIN}) and the serial twin's time per row, one thread.", "",
-              "| operation | kernel | dtype | packed instructions | vectorized | serial ns/row "
-              "| why not |", "|---|---|---|---|---|---|---|"]
+              "`inspect_asm()`, the libm functions it calls (sin/cos of the kernels with a rare "
+              "out-of-range pass are there only), vectorized: at least "
+              f"{trig.VECTORIZED_MIN} packed instructions and no libm call in the hot loop; and "
+              "the serial twin's time per row, one thread.", "",
+              "| operation | kernel | dtype | packed instructions | libm called | vectorized "
+              "| serial ns/row | why not |", "|---|---|---|---|---|---|---|---|"]
         L += [f"| {v['op']} | {v['kernel']} | {v['dtype']} | {v['packed']} | "
+              f"{', '.join(v['libm']) or '–'} | "
               f"{'yes' if v['vectorized'] else '**no**'} | {v['ns_per_row']:.1f} | {v['why']} |"
               for v in res.vector]
         L += [""]

@@ -20,8 +20,18 @@ from . import harness, peers
 TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ]",
             "to_rotvec", "from_rotvec", "slerp", "power", "angle_between", "nlerp")
 #: Below this many packed instructions in a kernel's assembly its loop is not
-#: vectorized (scalar kernels have a few from set-up code; vectorized ones hundreds).
-VECTORIZED_MIN = 50
+#: vectorized (scalar kernels have a few dozen from set-up code; vectorized ones 150-600).
+VECTORIZED_MIN = 100
+#: Kernels whose rows beyond vmath.FAST_MAX are redone with libm's sin/cos in a
+#: second, rare loop: those calls are not in the hot loop.
+RARE_PASS = ("euler.from_euler", "convert.from_rotvec", "interp.slerp", "interp.power")
+
+
+def _vectorized(kernel: str, packed: int, libm: list[str]) -> bool:
+    hot = set(libm) - ({"sin", "cos"} if kernel in RARE_PASS else set())
+    return packed >= VECTORIZED_MIN and not hot
+
+
 #: Why a kernel's loop is left scalar (shown where the diagnostic says "no").
 WHY_NOT = {
     "to_euler": "keeps libm's atan2: tests/test_euler.py holds the angles to 1 ulp of pi from "
@@ -38,7 +48,7 @@ def vectorization_rows(ops: dict[str, peers.Operation], n: int = 100_000) -> lis
             continue
         for dtype in ("float64", "float32"):
             for r in harness.vectorization(ops[name], dtype, n):
-                ok = r["packed"] >= VECTORIZED_MIN
+                ok = _vectorized(r["kernel"], r["packed"], r["libm"])
                 why = "" if ok else WHY_NOT.get(name.split("[")[0], "")
                 rows.append({"op": name, **r, "vectorized": ok, "why": why})
     rows += _sample_rows(n)
@@ -67,11 +77,12 @@ def _sample_rows(n: int) -> list[dict[str, Any]]:
             types = tuple(serial.typeof_pyval(a) for a in args)
             sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
             dt = harness.time_call(lambda a=args, f=serial: f(*a), repeats=3, budget=0.5)
-            packed = harness.packed_count(serial, sig)
+            packed, libm = harness.packed_count(serial, sig)
+            ok = _vectorized(label, packed, sorted(libm))
             out.append({"op": "sample (linear)", "kernel": label, "dtype": dtype,
-                        "packed": packed, "ns_per_row": dt / max(rows, 1) * 1e9,
-                        "vectorized": packed >= VECTORIZED_MIN,
-                        "why": "" if packed >= VECTORIZED_MIN else WHY_NOT["sample (linear)"]})
+                        "packed": packed, "libm": sorted(libm),
+                        "ns_per_row": dt / max(rows, 1) * 1e9, "vectorized": ok,
+                        "why": "" if ok else WHY_NOT["sample (linear)"]})
     return out
 
 
