@@ -31,6 +31,7 @@ from __future__ import annotations
 import gc
 import importlib
 import pkgutil
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -350,3 +351,60 @@ def _run(fn: Callable[[], Any], loops: int) -> float:
     for _ in range(loops):
         fn()
     return perf() - t0
+
+
+# --------------------------------------------------------------------------- vectorization
+
+#: Packed floating-point instructions (arithmetic, moves, shuffles, blends) on 256-bit
+#: (AVX2) or 512-bit registers, in AT&T syntax.
+_PACKED = re.compile(r"\bv\w+p[sd]\s[^\n]*%[yz]mm")
+
+
+_LIBM = re.compile(r"\$(sin|cos|tan|atan2|atan|asin|acos|exp|log|pow|frexp|ldexp)f?\b")
+
+
+def packed_count(dispatcher: Any, sig: Any) -> tuple[int, set[str]]:
+    """Packed floating-point instructions in the compiled ``sig`` of ``dispatcher``, and the
+    libm functions its code calls.
+
+    Numba cannot inspect code it loaded from its cache, so the function is
+    compiled again, uncached, with the same options, for the inspection alone.
+    """
+    import warnings
+
+    import numba
+
+    opts = {k: v for k, v in dispatcher.targetoptions.items() if k not in ("cache", "nopython")}
+    fresh = numba.njit(**opts)(dispatcher.py_func)
+    fresh.compile(sig)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        asm = fresh.inspect_asm(fresh.signatures[0])
+    return len(_PACKED.findall(asm)), set(_LIBM.findall(asm))
+
+
+def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
+                  seed: int = 1234) -> list[dict[str, Any]]:
+    """Per kernel that ``op``'s quatbatch call dispatches: packed instructions and serial ns/row.
+
+    The kernel's serial twin is timed alone on the call's own arguments (one
+    thread, so the figure is per-row work, not the machine's parallelism); its
+    assembly (``inspect_asm``) is searched for packed arithmetic on ymm/zmm
+    registers. A loop LLVM did not vectorize has none, or only a handful from
+    set-up code outside the loop; the vectorized ones have hundreds.
+    """
+    dtype = np.dtype(dtype)
+    inputs = op.make(n, dtype, np.random.default_rng(seed))
+    call, _ = op.impls[peers.QB](inputs)
+    seen = capture_kernels(call)
+    out = []
+    for label, twins, rows, args in seen:
+        serial = twins.serial
+        serial(*args)
+        types = tuple(serial.typeof_pyval(a) for a in args)
+        sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
+        t = time_call(lambda a=args, f=serial: f(*a), repeats=3, min_time=0.01, budget=0.5)
+        packed, libm = packed_count(serial, sig)
+        out.append({"kernel": label, "dtype": dtype.name, "packed": packed,
+                    "libm": sorted(libm), "ns_per_row": t / max(rows, 1) * 1e9})
+    return out
