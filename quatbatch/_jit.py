@@ -12,6 +12,7 @@ profiling the compiler or on read-only installs without ``NUMBA_CACHE_DIR``).
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 import types
@@ -90,3 +91,70 @@ def twins(func: Callable[..., Any]) -> Twins:
     clone.__module__ = func.__module__
     clone.__doc__ = func.__doc__
     return Twins(jit(func), jit(parallel=True)(clone))
+
+
+class RowBlocks:
+    """A parallel twin that runs the serial kernel on row blocks, one per thread.
+
+    For row kernels whose serial loop vectorizes (the branch-free trigonometric
+    ones): Numba's ``prange`` outlining kept their loops scalar, about 2x slower
+    than the serial kernel alone, while the serial kernel on halves of the rows
+    in two threads (kernels release the GIL) ran 2x faster than it (slerp,
+    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). The
+    kernel's last argument is its output, whose first axis counts the rows;
+    every array argument with that many rows is split, 1-row (broadcast)
+    operands and scalars pass whole; the counts the blocks return are added.
+    Nothing is compiled beyond the serial kernel.
+    """
+
+    def __init__(self, serial: Callable[..., Any]):
+        self.serial = serial
+
+    def __call__(self, *args: Any) -> Any:
+        rows = args[-1].shape[0]
+        blocks = _threads()
+        edges = [rows * b // blocks for b in range(blocks + 1)]
+        jobs = [
+            [a[lo:hi] if getattr(a, "ndim", 0) and a.shape[0] == rows else a for a in args]
+            for lo, hi in itertools.pairwise(edges)
+            if hi > lo
+        ]
+        results = list(_pool().map(lambda block: self.serial(*block), jobs))
+        first = results[0]
+        if first is None:
+            return None
+        if isinstance(first, tuple):
+            return tuple(sum(r[i] for r in results) for i in range(len(first)))
+        return sum(results)
+
+
+def _threads() -> int:
+    return max(1, numba.config.NUMBA_NUM_THREADS)
+
+
+_executor: Any = None
+_executor_pid = 0
+_executor_lock = threading.Lock()
+
+
+def _pool() -> Any:
+    """The threads of :class:`RowBlocks`, made on first use in each process.
+
+    A forked child (``--jobs``) inherits the parent's executor without its
+    threads: it makes its own.
+    """
+    global _executor, _executor_pid
+    if _executor is None or _executor_pid != os.getpid():
+        with _executor_lock:
+            if _executor is None or _executor_pid != os.getpid():
+                from concurrent.futures import ThreadPoolExecutor
+
+                _executor = ThreadPoolExecutor(_threads(), thread_name_prefix="quatbatch")
+                _executor_pid = os.getpid()
+    return _executor
+
+
+def row_twins(func: Callable[..., Any]) -> Twins:
+    """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy)."""
+    serial = jit(func)
+    return Twins(serial, RowBlocks(serial))

@@ -721,3 +721,11 @@ def test_from_axis_angle_type_errors():
 def test_ragged_input_is_value_error():
     with pytest.raises(ValueError, match=r"Expected `r` to be a rectangular array of numbers"):
         qb.from_rotvec([[1, 2, 3], [1, 2]])
+
+
+def test_axis_of_a_subnormal_rotation_is_unit():
+    """|v| = 3.9e-311 (subnormal): 1 / |v| overflows, x / |v| does not (found by hypothesis)."""
+    tiny = 2.22507386e-311
+    axis, angle = qb.to_axis_angle(np.array([[1.0, tiny, tiny, tiny]]))
+    np.testing.assert_allclose(axis, [[1 / np.sqrt(3)] * 3], rtol=1e-12)
+    np.testing.assert_allclose(angle, [2.0 * np.sqrt(3.0) * tiny], rtol=1e-6)

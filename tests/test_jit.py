@@ -24,7 +24,8 @@ def dispatchers():
         for name, obj in vars(mod).items():
             if isinstance(obj, _jit.Twins):
                 yield f"{info.name}.{name}.serial", obj.serial
-                yield f"{info.name}.{name}.parallel", obj.parallel
+                if isinstance(obj.parallel, numba.core.registry.CPUDispatcher):
+                    yield f"{info.name}.{name}.parallel", obj.parallel  # (not RowBlocks)
             elif isinstance(obj, numba.core.registry.CPUDispatcher):
                 yield f"{info.name}.{name}", obj
 

@@ -14,7 +14,7 @@ from math import cos, sin, sqrt
 
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import jit, row_twins, twins
 from . import scalar
 from . import vmath as vm
 
@@ -95,8 +95,9 @@ def to_axis_angle(q, axis, angle):
             angle[i] = nan
         else:
             # the canonical sign of q: angle in [0, pi], one axis for a half turn
-            f = scalar.canonical_sign(w, x, y, z) / s
-            axis[i, 0], axis[i, 1], axis[i, 2] = f * x, f * y, f * z
+            # x / s, not x * (1 / s): 1 / s overflows for a subnormal |v| (2e-311)
+            f = scalar.canonical_sign(w, x, y, z)
+            axis[i, 0], axis[i, 1], axis[i, 2] = f * x / s, f * y / s, f * z / s
             angle[i] = 2.0 * half
     return zeros
 
@@ -118,7 +119,7 @@ def from_axis_angle(axis, angle, out):
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = cos(h) + 0.0 * n, f * ax, f * ay, f * az
 
 
-@twins
+@row_twins
 def to_rotvec(q, scale, out):
     n = q.shape[0]
     qf = q.reshape(-1)
@@ -135,7 +136,7 @@ def to_rotvec(q, scale, out):
     return zeros
 
 
-@twins
+@row_twins
 def from_rotvec(r, scale, out):
     """Rows whose half angle is beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
     n = r.shape[0]

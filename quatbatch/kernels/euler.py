@@ -22,7 +22,7 @@ from math import atan2, sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import inline, twins
+from .._jit import inline, row_twins
 from . import scalar
 from . import vmath as vm
 
@@ -139,7 +139,7 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
-@twins
+@row_twins
 def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
     """Quaternions into ``out``; half angles beyond ``vmath.FAST_MAX`` are redone with libm."""
     n = out.shape[0]
@@ -168,7 +168,7 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
                 )
 
 
-@twins
+@row_twins
 def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
     """Angles into ``out``; returns the number of zero quaternions met."""
     n = out.shape[0]

@@ -21,7 +21,7 @@ from math import sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import inline, twins
+from .._jit import inline, row_twins, twins
 from . import scalar
 from . import vmath as vm
 
@@ -44,7 +44,7 @@ def _slerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest, libm=False):
     return w, x, y, z, z0, z1, scalar.slerp_needs_libm(th, ti)
 
 
-@twins
+@row_twins
 def slerp(q0, q1, t, shortest, out):
     """Rows with ``|t th|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
     n = out.shape[0]
@@ -107,7 +107,7 @@ def _nlerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest):
     return w, x, y, z, n0 == zero, n1 == zero, blend
 
 
-@twins
+@row_twins
 def nlerp(q0, q1, t, shortest, out):
     """Returns (zero-norm q0 rows, zero-norm q1 rows, zero blends of finite input)."""
     n = out.shape[0]
@@ -154,7 +154,7 @@ def _power_row(w, x, y, z, ti, libm=False):
     return pw, px, py, pz, zero, big
 
 
-@twins
+@row_twins
 def power(q, t, out):
     """Rows with ``|t half|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
     n = out.shape[0]
@@ -197,7 +197,7 @@ def _angle_row(pw, px, py, pz, qw, qx, qy, qz):
     return angle, scalar.norm2(pw, px, py, pz) == zero, scalar.norm2(qw, qx, qy, qz) == zero
 
 
-@twins
+@row_twins
 def angle_between(p, q, out):
     n = out.shape[0]
     pf = p.reshape(-1)
