@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import re
 
+import numba
 import numpy as np
 import pytest
 
@@ -206,12 +207,14 @@ def test_asin_acos_within_bound(dtype):
 
 @pytest.mark.parametrize("kernel", [_sincos, _atan2])
 def test_loops_that_use_the_layer_vectorize(kernel):
+    # a fresh, uncached compile: code loaded from Numba's cache has no assembly to inspect
+    fresh = numba.njit(cache=False, nogil=True, error_model="numpy")(kernel.py_func)
     x = np.ones(8)
     if kernel is _sincos:
-        sincos(x)
+        fresh(x, np.empty(8), np.empty(8))
     else:
-        apply(_atan2, x, x)
-    asm = kernel.inspect_asm(kernel.signatures[0])
+        fresh(x, x, np.empty(8))
+    asm = fresh.inspect_asm(fresh.signatures[0])
     # packed arithmetic on 256-bit registers, and no call into libm
     assert re.search(r"\bv(fn?madd\w*|mul|add|div)p[sd]\s.*%ymm", asm)
     assert not re.search(r"call\w*\s.*(sin|cos|atan)", asm)

@@ -166,6 +166,14 @@ def evaluate(mode, times, keys, into, out_of, k, k1, j, u):
     return w, x, y, z, 0
 
 
+@jit
+def nan_row(out, i, g):
+    """Query ``i`` of group ``g`` is NaN: every track's quaternion is NaN."""
+    for j in range(out.shape[2]):
+        for c in range(4):
+            out[i, g, j, c] = np.nan
+
+
 @twins
 def sample_linear(times, offsets, buckets, t, segments, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
@@ -188,11 +196,7 @@ def sample_linear(times, offsets, buckets, t, segments, out):
             i = r - g * n
             k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
             if k < 0:
-                for j in range(tracks):
-                    out[i, g, j, 0] = np.nan
-                    out[i, g, j, 1] = np.nan
-                    out[i, g, j, 2] = np.nan
-                    out[i, g, j, 3] = np.nan
+                nan_row(out, i, g)
                 continue
             hint = k
             for j in range(tracks):
@@ -225,11 +229,7 @@ def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
             i = r - g * n
             k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
             if k < 0:
-                for j in range(tracks):
-                    out[i, g, j, 0] = np.nan
-                    out[i, g, j, 1] = np.nan
-                    out[i, g, j, 2] = np.nan
-                    out[i, g, j, 3] = np.nan
+                nan_row(out, i, g)
                 continue
             hint = k
             for j in range(tracks):
