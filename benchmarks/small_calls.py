@@ -120,10 +120,20 @@ def small_calls() -> dict[str, Any]:
     return out
 
 
+_SCRIPTS = Path(tempfile.mkdtemp(prefix="quatbatch-first-calls-"))
+
+
 def _child(code: str, env: dict[str, str]) -> float:
-    """Wall seconds of one fresh interpreter running `code`."""
+    """Wall seconds of one fresh interpreter running `code`.
+
+    From a file that stays the same between runs: Numba caches only functions
+    that live in a file, keyed by its path and modification time.
+    """
+    script = _SCRIPTS / f"call_{abs(hash(code)):x}.py"
+    if not script.exists():
+        script.write_text(code)
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
+    subprocess.run([sys.executable, str(script)], env=env, check=True, capture_output=True)
     return time.perf_counter() - start
 
 
