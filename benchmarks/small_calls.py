@@ -11,6 +11,10 @@
   loads one trivial cached function; ``quatbatch demo`` with an empty cache
   against a warm one. Median of several fresh processes.
 
+* Per kernel: compile seconds in a new process with an empty cache (the numba
+  ``numba:compile`` events, inclusive of the helpers a kernel compiles), and
+  each public call's first-call seconds cold and loaded from the cache.
+
 ``python -m benchmarks.small_calls [--runs N] [--no-demo]`` prints JSON.
 """
 
@@ -177,6 +181,52 @@ def first_calls(runs: int) -> dict[str, Any]:
     return res
 
 
+COMPILE_TABLE = """
+import json, sys, time
+from numba.core import event
+recorder = event.RecordingListener()
+event.register("numba:compile", recorder)
+import numpy as np, quatbatch as qb
+q = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+calls = %s
+rows = []
+for name, call in calls.items():
+    start = time.perf_counter()
+    exec(call)
+    first = time.perf_counter() - start
+    rows.append((name, first))
+opened = {}
+spent = {}
+for ts, ev in recorder.buffer:
+    d = ev.data["dispatcher"].py_func
+    key = d.__module__.replace("quatbatch.kernels.", "") + "." + d.__qualname__
+    if ev.is_start:
+        opened[key] = ts
+    else:
+        spent[key] = spent.get(key, 0.0) + ts - opened.pop(key)
+print(json.dumps({"first_call_s": dict(rows), "compile_s": spent}))
+"""
+
+
+def compile_table() -> dict[str, Any]:
+    """Per public call, its first-call seconds, and per kernel its compile seconds (inclusive of
+    the helpers it compiles), in one new process with an empty cache; then the same calls'
+    first-call seconds in a new process loading them from the cache."""
+    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
+                                                            "QUATBATCH_DISABLE_CACHE")}  # fmt: skip
+    code = COMPILE_TABLE % repr(FIRST)
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as d:
+        env = {**base, "NUMBA_CACHE_DIR": d}
+        for label in ("cold", "warm"):
+            script = _SCRIPTS / "compile_table.py"
+            script.write_text(code)
+            done = subprocess.run([sys.executable, str(script)], env=env, check=True,
+                                  capture_output=True, text=True)  # fmt: skip
+            out[label] = json.loads(done.stdout.splitlines()[-1])
+    return out
+
+
 def demo_times() -> dict[str, float]:
     """Seconds of ``quatbatch demo`` (default size) with an empty cache, then a warm one."""
     base = {k: v for k, v in os.environ.items() if k != "QUATBATCH_DISABLE_CACHE"}
@@ -201,7 +251,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="fresh processes per figure")
     parser.add_argument("--no-demo", action="store_true", help="skip the demo cold/warm pair")
     args = parser.parse_args()
-    out = {"small_calls": small_calls(), "first_calls": first_calls(args.runs)}
+    out = {"small_calls": small_calls(), "first_calls": first_calls(args.runs),
+           "compile_table": compile_table()}
     if not args.no_demo:
         out["demo"] = demo_times()
     print(json.dumps(out, indent=2))
