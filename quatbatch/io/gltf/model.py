@@ -90,16 +90,8 @@ class Channel:
         """
         times, values, a, b = checked_channel(self, "channel")
         tt = np.asarray(t, dtype=values.dtype)
-        if self.path == "rotation":
-            return _tracks.sample(
-                times,
-                values,
-                tt,
-                interpolation=INTERPOLATIONS[self.interpolation],
-                in_tangents=a,
-                out_tangents=b,
-            )
-        return _tracks.sample_components(
+        sampler = _tracks.sample if self.path == "rotation" else _tracks.sample_components
+        return sampler(
             times,
             values,
             tt,
