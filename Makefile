@@ -29,7 +29,8 @@ demo: $(DEMO_VENV)/.installed
 # without Node/npm those tests skip with the reason.
 $(NODE_DIR)/.installed:
 	@if command -v npm >/dev/null 2>&1; then \
-		npm install --silent --no-audit --no-fund --prefix $(NODE_DIR) $(GLTF_VALIDATOR) && touch $@; \
+		npm install --silent --no-audit --no-fund --prefix $(NODE_DIR) $(GLTF_VALIDATOR) && touch $@ \
+		|| echo "npm install failed: the glTF-Validator tests will skip"; \
 	else echo "npm not found: the glTF-Validator tests will skip"; fi
 
 node-tools: $(NODE_DIR)/.installed
