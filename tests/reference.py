@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 
-def hamilton(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product from the lecture's formula (w1w2 - v1.v2, w1 v2 + w2 v1 + v1 x v2)."""
-    p, q = np.broadcast_arrays(np.asarray(p, float), np.asarray(q, float))
+def hamilton(p: np.ndarray, q: np.ndarray, dtype=float) -> np.ndarray:
+    """Hamilton product from the lecture's formula (w1w2 - v1.v2, w1 v2 + w2 v1 + v1 x v2).
+
+    Computed in `dtype` (float64 by default; ``np.longdouble`` for references of references).
+    """
+    p, q = np.broadcast_arrays(np.asarray(p, dtype), np.asarray(q, dtype))
     w1, v1 = p[..., 0], p[..., 1:]
     w2, v2 = q[..., 0], q[..., 1:]
     w = w1 * w2 - np.sum(v1 * v2, axis=-1)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import EPS32, EULER_SEQS, edge_quaternions, random_quaternions
+from reference import hamilton
 from scipy.spatial.transform import Rotation, Slerp
 
 import quatbatch as qb
@@ -48,20 +49,6 @@ def _err(ours, ref):
     return float(np.abs(ours.astype(np.float64) - ref).max()) / EPS32
 
 
-def _hamilton(a, b):
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
 def _report(name, err, bound):
     print(f"{name:<20} {err:7.2f} eps32 (bound {bound})")
     assert err <= bound, f"{name}: {err:.2f} eps32 > {bound}"
@@ -71,7 +58,7 @@ def test_multiply_rotate_to_matrix_normalize():
     p = _q32(1)
     q = _q32(2)
     assert qb.multiply(p, q).dtype == F32
-    _report("multiply", _err(qb.multiply(p, q), _hamilton(p.astype(float), q.astype(float))), 4)
+    _report("multiply", _err(qb.multiply(p, q), hamilton(p.astype(float), q.astype(float))), 4)
     v = np.random.default_rng(3).normal(size=(len(q), 3)).astype(F32)
     rot = Rotation.from_quat(q.astype(float), scalar_first=True)
     # relative to |v| (a rotation keeps lengths)
@@ -156,6 +143,6 @@ def test_angle_between():
     q[:20] = p[:20] + F32(1e-6)
     got = qb.angle_between(p, q)
     assert got.dtype == F32
-    d = _hamilton(_unit64(p) * [1, -1, -1, -1], _unit64(q))
+    d = hamilton(_unit64(p) * [1, -1, -1, -1], _unit64(q))
     ref = 2 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0]))
     _report("angle_between", _err(got, ref), 16)

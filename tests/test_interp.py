@@ -18,6 +18,7 @@ from conftest import (
     edge_quaternions,
     random_quaternions,
 )
+from reference import hamilton
 from scipy.spatial.transform import Rotation as R
 from scipy.spatial.transform import Slerp
 
@@ -459,27 +460,12 @@ def test_cumprod_matches_scipy_loop(dtype):
     )
 
 
-def hamilton_ld(a, b):
-    """Hamilton product in long double (the reference for the running product)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
 def test_cumprod_matches_long_double_loop(dtype):
     steps = np.concatenate([edge_quaternions(), random_quaternions(1000, 44)]).astype(dtype)
     acc = steps[0].astype(LD)
     ref = [acc]
     for k in range(1, len(steps)):
-        acc = hamilton_ld(acc, steps[k].astype(LD))
+        acc = hamilton(acc, steps[k], dtype=LD)
         ref.append(acc)
     err = np.abs(qb.cumprod(steps) - np.array(ref)).max()
     if dtype == np.float32:

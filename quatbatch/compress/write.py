@@ -83,21 +83,7 @@ def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Pl
             if p.source is not None:
                 _source_channel(p, accessors, view, blob, inputs, samplers, channels)
                 continue
-            t32 = frames[p.keep].astype("<f4")
-            key = t32.tobytes()
-            if key not in inputs:
-                inputs[key] = len(accessors)
-                accessors.append(
-                    {
-                        "bufferView": view,
-                        "byteOffset": blob.add(key),
-                        "componentType": _FLOAT,
-                        "count": int(t32.shape[0]),
-                        "type": "SCALAR",
-                        "min": [float(t32[0])],
-                        "max": [float(t32[-1])],
-                    }
-                )
+            time_acc = _time_accessor(frames[p.keep].astype("<f4"), accessors, view, blob, inputs)
             vals = p.values[p.keep]
             acc: dict[str, Any] = {"bufferView": view, "count": int(vals.shape[0])}
             if p.path == "rotation":
@@ -117,7 +103,7 @@ def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Pl
             accessors.append(acc)
             samplers.append(
                 {
-                    "input": inputs[key],
+                    "input": time_acc,
                     "output": len(accessors) - 1,
                     "interpolation": p.interpolation,
                 }
