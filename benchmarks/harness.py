@@ -156,8 +156,8 @@ def capture_kernels(call: Callable[[], Any]) -> list[tuple[str, Any, int, tuple]
         def __init__(self, twins: Twins, label: str):
             self.twins, self.label = twins, label
 
-        def __call__(self, n: int):
-            fn = self.twins(n)
+        def __call__(self, n: int, key: Any = None):
+            fn = self.twins(n)  # (no key: the recorded call goes through the dispatcher)
 
             def record(*args):
                 seen.append((self.label, self.twins, n, args))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import inspect
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -44,26 +45,41 @@ def register(public: Callable[..., Any], implementation: Callable[..., Any]) -> 
 def dask_dispatch(func: F) -> F:
     """Decorate a public array function: Dask arguments go to its registered implementation.
 
-    The wrapper keeps ``func``'s name, docstring and signature (``__wrapped__``)
-    and pickles by reference like ``func`` would.
+    The wrapper has ``func``'s own parameter list (written out and compiled
+    once here, as :mod:`dataclasses` writes its methods), not ``*args,
+    **kwargs``: packing and unpacking those cost a tenth of a one-rotation
+    call. It keeps ``func``'s name, docstring, defaults and signature
+    (``__wrapped__``) and pickles by reference like ``func`` would.
     """
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        if "dask.array" in _modules:  # (inline: a helper call would double the cost)
-            array = _modules["dask.array"].Array
-            for a in args:
-                if type(a) is not ndarray and isinstance(a, array):
-                    return _route(wrapper, args, kwargs)
-            if kwargs:
-                for a in kwargs.values():
-                    if type(a) is not ndarray and isinstance(a, array):
-                        return _route(wrapper, args, kwargs)
-        if kwargs:
-            return func(*args, **kwargs)
-        return func(*args)  # (without the empty dict: the common call, a little faster)
-
-    return wrapper  # type: ignore[return-value]
+    params = inspect.signature(func).parameters.values()
+    for p in params:
+        if p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
+            raise TypeError(f"`{func.__name__}`: dask_dispatch takes named parameters only.")
+    positional = [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD]
+    keyword = [p.name for p in params if p.kind is p.KEYWORD_ONLY]
+    # defaults are set from func's own after the definition (None is a placeholder)
+    head = [n if func.__defaults__ is None or i < len(positional) - len(func.__defaults__)
+            else f"{n}=None" for i, n in enumerate(positional)]  # fmt: skip
+    if keyword:
+        head += ["*", *keyword]
+    names = positional + keyword
+    kwargs = "{" + ", ".join(f"{n!r}: {n}" for n in keyword) + "}"
+    call = ", ".join(positional + [f"{n}={n}" for n in keyword])
+    source = (
+        f"def wrapper({', '.join(head)}):\n"
+        f"    if 'dask.array' in _modules:\n"
+        f"        array = _modules['dask.array'].Array\n"
+        f"        for a in ({', '.join(names)},):\n"
+        f"            if type(a) is not ndarray and isinstance(a, array):\n"
+        f"                return _route(wrapper, ({', '.join(positional)},), {kwargs})\n"
+        f"    return func({call})\n"
+    )
+    namespace = {"_modules": _modules, "ndarray": ndarray, "_route": _route, "func": func}
+    exec(source, namespace)  # (our own text, built from the parameter names)
+    wrapper = namespace["wrapper"]
+    wrapper.__defaults__ = func.__defaults__
+    wrapper.__kwdefaults__ = func.__kwdefaults__
+    return functools.wraps(func)(wrapper)  # type: ignore[return-value]
 
 
 def _route(public: Callable[..., Any], args: tuple, kwargs: dict) -> Any:

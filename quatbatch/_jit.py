@@ -19,7 +19,7 @@ import types
 from collections.abc import Callable
 from contextlib import contextmanager
 from functools import partial
-from typing import Any, NamedTuple
+from typing import Any
 
 import numba
 
@@ -64,17 +64,51 @@ def serial_only():
         _local.serial = before
 
 
-class Twins(NamedTuple):
-    """A kernel compiled twice: a serial loop and a ``prange`` one."""
+class Twins:
+    """A kernel compiled twice: a serial loop and a ``prange`` one.
 
-    serial: Callable[..., Any]
-    parallel: Callable[..., Any]
+    ``entries`` holds, per key, the serial twin's compiled entry point for one
+    fixed set of argument types (see :meth:`__call__`). (A plain class with
+    slots, not a NamedTuple: its attributes are read on every call.)
+    """
 
-    def __call__(self, n: int) -> Callable[..., Any]:
-        """Return the twin suited to a batch of ``n`` rows."""
-        if n >= PARALLEL_THRESHOLD and not getattr(_local, "serial", False):
-            return self.parallel
-        return self.serial
+    __slots__ = ("entries", "parallel", "serial")
+
+    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any]):
+        self.serial = serial
+        self.parallel = parallel
+        self.entries: dict[Any, Callable[..., Any]] = {}
+
+    def __call__(self, n: int, key: Any = None) -> Callable[..., Any]:
+        """Return the twin suited to a batch of ``n`` rows.
+
+        With a ``key`` (the small-call paths pass the dtype) the serial twin
+        is returned as the compiled entry point of the overload that the key's
+        first call resolved: Numba's dispatcher types every argument on every
+        call (a fifth of a one-rotation call), the entry point does not. The
+        caller promises that every call with that key passes arguments of the
+        same Numba types (same dtype and ndim, C-contiguous, aligned and
+        writeable arrays: :func:`quatbatch._validate.ready_rows` checks them).
+        """
+        if n < PARALLEL_THRESHOLD or getattr(_local, "serial", False):
+            # (the threshold first: small calls skip the thread-local)
+            if key is None:
+                return self.serial
+            entry = self.entries.get(key)
+            return entry if entry is not None else partial(_first_call, self, key)
+        return self.parallel
+
+
+def _first_call(kernel: Twins, key: Any, *args: Any) -> Any:
+    """Call the serial twin through its dispatcher, then keep its entry point under ``key``."""
+    result = kernel.serial(*args)
+    try:
+        signature = tuple(numba.typeof(a) for a in args)
+        entry = kernel.serial.overloads[signature].entry_point  # type: ignore[attr-defined]
+    except (AttributeError, KeyError, TypeError, ValueError):  # not a plain dispatcher
+        entry = kernel.serial
+    kernel.entries[key] = entry
+    return result
 
 
 def twins(func: Callable[..., Any]) -> Twins:

@@ -282,37 +282,49 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
     """The row count when the operands need no coercion at all, else -1.
 
     The small-call fast path: ``a`` of shape ``(n, core_a)`` and (optionally) ``b``
-    of shape ``(n, core_b)``, both plain C-contiguous arrays of one dtype,
+    of shape ``(n, core_b)``, both plain C-contiguous, aligned, writeable arrays of one dtype,
     float32 or float64, or both single rows (shapes ``(core_a,)`` and
     ``(core_b,)``: ``n`` is then 1, and the kernel gets ``(1, core)`` views).
     For such operands the general path (:func:`float_array`,
     :func:`same_dtype`, :func:`broadcast_rows`) returns them unchanged, so a
     wrapper may go straight to the kernel; anything else takes the general
-    path, with its checks and messages.
+    path, with its checks and messages. (Written as few attribute reads as
+    possible: at N = 1 this test is a third of the call.)
     """
-    if type(a) is not np.ndarray:
+    if type(a) is not _ndarray:
         return -1
     dt = a.dtype
-    shape = a.shape
-    nd = len(shape)
-    if not (
-        (dt is _FLOAT64 or dt is _FLOAT32)
-        and (nd == 2 or nd == 1)
-        and shape[nd - 1] == core_a
-        and a.flags.c_contiguous
-    ):
+    if dt is not _FLOAT64 and dt is not _FLOAT32:
         return -1
-    if b is not None:
-        if not (
-            type(b) is np.ndarray
+    if not a.flags.carray:  # C-contiguous, aligned and writeable: one attribute
+        return -1
+    shape = a.shape
+    if len(shape) == 2:
+        if shape[1] != core_a:
+            return -1
+        if b is not None and not (
+            type(b) is _ndarray
             and b.dtype is dt
-            and b.shape == ((shape[0], core_b) if nd == 2 else (core_b,))
-            and b.flags.c_contiguous
+            and b.shape == (shape[0], core_b)
+            and b.flags.carray
         ):
             return -1
-    return shape[0] if nd == 2 else 1
+        return shape[0]
+    if shape != (core_a,):
+        return -1
+    if b is not None and not (
+        type(b) is _ndarray
+        and b.dtype is dt
+        and b.shape == (core_b,)
+        and b.flags.carray
+    ):
+        return -1
+    return 1
+
+
+_ndarray = np.ndarray
 
 
 def rows_view(x: np.ndarray) -> np.ndarray:
     """A ready operand (:func:`ready_rows`) as the kernel's 2-D rows."""
-    return x if x.ndim == 2 else x.reshape(1, x.shape[0])
+    return x if x.ndim == 2 else x[None]  # (indexing: cheaper than reshape)

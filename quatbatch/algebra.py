@@ -13,13 +13,13 @@ import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from ._dispatch import dask_dispatch
+from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     broadcast_rows,
     float_array,
     output,
     raise_zero_norm,
     ready_rows,
-    rows_view,
     same_dtype,
 )
 from .kernels import algebra as k
@@ -263,8 +263,14 @@ def multiply(
     """
     n = ready_rows(p, q) if out is None else -1
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
-        out = np.empty(p.shape, p.dtype)
-        k.multiply(n)(rows_view(p), rows_view(q), rows_view(out))
+        dt = p.dtype
+        out = np.empty(p.shape, dt)
+        run = k.multiply.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = run or k.multiply(n, dt)
+        if out.ndim == 2:
+            run(p, q, out)
+        else:
+            run(p[None], q[None], out[None])  # (4,): (1, 4) views
         return out
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
@@ -306,14 +312,18 @@ def rotate(
     """
     n = ready_rows(q, v, 3) if out is None else -1
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
-        out = np.empty(v.shape, v.dtype)
-        qf, vf, flat = rows_view(q), rows_view(v), rows_view(out)
+        dt = v.dtype
+        out = np.empty(v.shape, dt)
+        run = k.rotate.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = run or k.rotate(n, dt)
+        zeros = run(q, v, out) if out.ndim == 2 else run(q[None], v[None], out[None])
     else:
         q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
         shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
         out = output(out, (*shape, 3), q.dtype)
         flat = out.reshape(-1, 3)
-    if k.rotate(flat.shape[0])(qf, vf, flat):
+        zeros = k.rotate(flat.shape[0])(qf, vf, flat)
+    if zeros:
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
     return out
 

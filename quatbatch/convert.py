@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
+from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     IndexedMessage,
     broadcast_rows,
@@ -26,7 +27,6 @@ from ._validate import (
     output,
     raise_zero_norm,
     ready_rows,
-    rows_view,
 )
 from .kernels import convert as k
 from .kernels import scalar
@@ -82,12 +82,21 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     """
     n = ready_rows(q) if out is None else -1
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
-        flat, out = rows_view(q), np.empty((*q.shape[:-1], 3, 3), q.dtype)
+        dt = q.dtype
+        run = k.to_matrix.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = run or k.to_matrix(n, dt)
+        if q.ndim == 2:
+            out = np.empty((n, 3, 3), dt)
+            zeros = run(q, out)
+        else:
+            out = np.empty((3, 3), dt)
+            zeros = run(q[None], out[None])
     else:
         q = float_array(q, "q")
         flat = q.reshape(-1, 4)
         out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
-    if k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3)):
+        zeros = k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3))
+    if zeros:
         raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
     return out
 

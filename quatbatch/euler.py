@@ -14,7 +14,6 @@ Quaternions are scalar first ``(w, x, y, z)``.
 
 from __future__ import annotations
 
-from functools import lru_cache
 from math import pi
 from typing import Any
 
@@ -22,7 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
-from ._validate import float_array, raise_zero_norm, ready_rows, rows_view
+from ._jit import PARALLEL_THRESHOLD
+from ._validate import float_array, raise_zero_norm, ready_rows
 from .kernels import euler as k
 
 __all__ = ["from_euler", "to_euler"]
@@ -34,17 +34,26 @@ _AXIS = {"x": 0, "y": 1, "z": 2}
 
 def _check_seq(seq: Any, angles: Any = None) -> tuple[int, int, int, bool]:
     """``(axis0, axis1, axis2, extrinsic)`` of a sequence string, or the error for it."""
-    if not isinstance(seq, str):
+    if type(seq) is str:
+        decoded = _DECODED.get(seq)
+        if decoded is not None:  # a sequence seen before: one dictionary look-up
+            return decoded
+    elif not isinstance(seq, str):
         hint = ""
         if isinstance(angles, str):
             hint = " (the arguments are `angles, seq`: the reverse of scipy's order)"
         raise TypeError(
             f"Expected `seq` to be a str such as 'xyz' or 'ZYX', got {type(seq).__name__}{hint}."
         )
-    return _decode(str(seq))
+    seq = str(seq)
+    decoded = _decode(seq)
+    _DECODED[seq] = decoded  # valid sequences only (at most 24): _decode raised otherwise
+    return decoded
 
 
-@lru_cache(maxsize=64)
+_DECODED: dict[str, tuple[int, int, int, bool]] = {}
+
+
 def _decode(seq: str) -> tuple[int, int, int, bool]:
     if len(seq) != 3:
         raise ValueError(
@@ -144,17 +153,23 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     (2, 5, 4)
     """
     i0, i1, i2, extrinsic = _check_seq(seq, angles)
+    scale = _DEG2RAD if degrees else 1.0
     n = ready_rows(angles, core_a=3)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
-        flat = rows_view(angles)
-        out = np.empty((*angles.shape[:-1], 4), dtype=angles.dtype)
-    else:
-        a = float_array(angles, "angles", (3,))
-        flat = a.reshape(-1, 3)
-        out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
-    k.from_euler(flat.shape[0])(
-        flat, i0, i1, i2, extrinsic, _DEG2RAD if degrees else 1.0, out.reshape(-1, 4)
-    )
+        dt = angles.dtype
+        run = k.from_euler.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = run or k.from_euler(n, dt)
+        if angles.ndim == 2:
+            out = np.empty((n, 4), dt)
+            run(angles, i0, i1, i2, extrinsic, scale, out)
+        else:
+            out = np.empty(4, dt)
+            run(angles[None], i0, i1, i2, extrinsic, scale, out[None])
+        return out
+    a = float_array(angles, "angles", (3,))
+    out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
+    flat = out.reshape(-1, 4)
+    k.from_euler(flat.shape[0])(a.reshape(-1, 3), i0, i1, i2, extrinsic, scale, flat)
     return out
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
+from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     IndexedMessage,
     broadcast_rows,
@@ -125,10 +126,23 @@ def slerp(
     >>> float(np.degrees(qb.angle_between([1, 0, 0, 0], long)).round(6))
     135.0
     """
-    q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
-    out = np.empty((*shape, 4), dtype=q0.dtype)
-    flat = out.reshape(-1, 4)
-    z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, bool(shortest), flat)
+    n = ready_rows(q0, q1) if type(t) is float else -1
+    if n >= 0:  # one Python float t, nothing to coerce or broadcast: straight to the kernel
+        dt = q0.dtype
+        run = k.slerp.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = run or k.slerp(n, dt)
+        ft = np.array((t,), dt)
+        if q0.ndim == 2:
+            out = np.empty((n, 4), dt)
+            z0, z1 = run(q0, q1, ft, bool(shortest), out)
+        else:
+            out = np.empty(4, dt)
+            z0, z1 = run(q0[None], q1[None], ft, bool(shortest), out[None])
+    else:
+        q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
+        out = np.empty((*shape, 4), dtype=q0.dtype)
+        flat = out.reshape(-1, 4)
+        z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, bool(shortest), flat)
     if z0:
         raise_zero_norm(q0, "q0", "slerp needs non-zero endpoints")
     if z1:
