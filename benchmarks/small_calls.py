@@ -84,15 +84,29 @@ floor()
 """
 
 
-def _best(stmt: str, setup: str, number: int = 20_000, repeat: int = 7) -> float:
-    """Seconds per call: the best of `repeat` runs of `number` calls."""
-    return min(timeit.repeat(stmt, setup, number=number, repeat=repeat)) / number
+def _interleaved(stmts: dict[str, tuple[str, int]], setup: str, rounds: int) -> dict[str, float]:
+    """Seconds per call of each ``name: (statement, calls per sample)``: best of ``rounds``.
+
+    Every round times each statement once, one after another, so a busy spell
+    of the machine (other jobs) touches all of them alike, and the best of
+    many rounds is each statement's quiet time: ratios between them hold up on
+    a loaded machine where sequential best-of-7 runs did not.
+    """
+    namespace: dict[str, Any] = {}
+    exec(setup, namespace)
+    timers = {k: (timeit.Timer(s, globals=namespace), n) for k, (s, n) in stmts.items()}
+    for timer, _ in timers.values():
+        timer.timeit(3)  # compile and warm every call first
+    best = dict.fromkeys(stmts, float("inf"))
+    for _ in range(rounds):
+        for k, (timer, n) in timers.items():
+            best[k] = min(best[k], timer.timeit(n) / n)
+    return best
 
 
-def small_calls() -> dict[str, Any]:
-    """µs per call, side by side in this process (every statement run once first)."""
+def small_calls(rounds: int = 40) -> dict[str, Any]:
+    """µs per call, side by side in this process (interleaved rounds, see :func:`_interleaved`)."""
     setup = SETUP + FLOOR
-    out: dict[str, Any] = {"floor_us": None, "ops": {}}
     try:
         import quaternion  # noqa: F401
 
@@ -108,19 +122,25 @@ def small_calls() -> dict[str, Any]:
         has_scipy = True
     except ImportError:
         has_scipy = False
-    exec(setup + "\n".join(s for stmts in CALLS.values() for s in stmts), {})  # compile first
-    floors = []
+    stmts = {"floor": ("floor()", 2_000)}
     for name, (arr, single, lists) in CALLS.items():
-        floors.append(_best("floor()", setup))
-        row = {
-            "array_us": 1e6 * _best(arr, setup),
-            "single_us": 1e6 * _best(single, setup),
-            "list_us": 1e6 * _best(lists, setup),
-            "scipy_us": 1e6 * _best(SCIPY[name], setup, 2_000, 5) if has_scipy else None,
-            "nq_us": 1e6 * _best(NQ[name], setup) if has_nq else None,
+        stmts[f"{name} array"] = (arr, 2_000)
+        stmts[f"{name} single"] = (single, 2_000)
+        stmts[f"{name} list"] = (lists, 2_000)
+        if has_scipy:
+            stmts[f"{name} scipy"] = (SCIPY[name], 100)
+        if has_nq:
+            stmts[f"{name} nq"] = (NQ[name], 2_000)
+    best = _interleaved(stmts, setup, rounds)
+    out: dict[str, Any] = {"floor_us": 1e6 * best["floor"], "ops": {}}
+    for name in CALLS:
+        out["ops"][name] = {
+            "array_us": 1e6 * best[f"{name} array"],
+            "single_us": 1e6 * best[f"{name} single"],
+            "list_us": 1e6 * best[f"{name} list"],
+            "scipy_us": 1e6 * best[f"{name} scipy"] if has_scipy else None,
+            "nq_us": 1e6 * best[f"{name} nq"] if has_nq else None,
         }
-        out["ops"][name] = row
-    out["floor_us"] = 1e6 * min(floors)
     return out
 
 

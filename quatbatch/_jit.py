@@ -134,22 +134,37 @@ class RowBlocks:
     ones): Numba's ``prange`` outlining kept their loops scalar, about 2x slower
     than the serial kernel alone, while the serial kernel on halves of the rows
     in two threads (kernels release the GIL) ran 2x faster than it (slerp,
-    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). The
-    kernel's last argument is its output, whose first axis counts the rows;
-    every array argument with that many rows is split, 1-row (broadcast)
-    operands and scalars pass whole; the counts the blocks return are added.
-    Nothing is compiled beyond the serial kernel.
+    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). And
+    nothing is compiled beyond the serial kernel: a ``parallel=True`` copy
+    costs seconds of compilation on a cold cache (tracks.sample: 7.6 s of the
+    demo's 43).
+
+    The rows are counted on the argument at position ``count`` (default: the
+    last, the output). The arguments at positions ``split`` (default: every
+    array) that have that many rows are cut into the blocks; the others (1-row
+    broadcast operands, per-joint tables, scalars) pass whole. The counts the
+    blocks return are added.
     """
 
-    def __init__(self, serial: Callable[..., Any]):
+    def __init__(
+        self,
+        serial: Callable[..., Any],
+        split: tuple[int, ...] | None = None,
+        count: int = -1,
+    ):
         self.serial = serial
+        self.split = split
+        self.count = count
 
     def __call__(self, *args: Any) -> Any:
-        rows = args[-1].shape[0]
+        rows = args[self.count].shape[0]
         blocks = _threads()
         edges = [rows * b // blocks for b in range(blocks + 1)]
+        split = range(len(args)) if self.split is None else self.split
+        cut = [i in split and getattr(a, "ndim", 0) > 0 and a.shape[0] == rows
+               for i, a in enumerate(args)]  # fmt: skip
         jobs = [
-            [a[lo:hi] if getattr(a, "ndim", 0) and a.shape[0] == rows else a for a in args]
+            [a[lo:hi] if c else a for a, c in zip(args, cut)]
             for lo, hi in itertools.pairwise(edges)
             if hi > lo
         ]
@@ -188,7 +203,19 @@ def _pool() -> Any:
     return _executor
 
 
-def row_twins(func: Callable[..., Any]) -> Twins:
-    """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy)."""
+def row_twins(
+    func: Callable[..., Any] | None = None,
+    *,
+    split: tuple[int, ...] | None = None,
+    count: int = -1,
+) -> Any:
+    """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy).
+
+    ``@row_twins`` splits every array with the output's rows;
+    ``@row_twins(split=..., count=...)`` names the split arguments and the one
+    whose first axis counts the rows (see :class:`RowBlocks`).
+    """
+    if func is None:
+        return partial(row_twins, split=split, count=count)
     serial = jit(func)
-    return Twins(serial, RowBlocks(serial))
+    return Twins(serial, RowBlocks(serial, split, count))

@@ -328,3 +328,26 @@ _ndarray = np.ndarray
 def rows_view(x: np.ndarray) -> np.ndarray:
     """A ready operand (:func:`ready_rows`) as the kernel's 2-D rows."""
     return x if x.ndim == 2 else x[None]  # (indexing: cheaper than reshape)
+
+
+def ready_lists(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> tuple[Any, Any, int]:
+    """Python lists among the operands made arrays, then :func:`ready_rows` of them.
+
+    For a wrapper whose operands were not ready: ``np.asarray`` of a list is
+    what :func:`float_array` would make of it first, so a list of floats can
+    still take the small-call path. A list ``np.asarray`` cannot take (ragged,
+    say) is returned as it is, and the general path words the error in its
+    own order of operands. Returns ``(a, b, n)``.
+    """
+    if type(a) is list:
+        a = _listed(a)
+    if type(b) is list:
+        b = _listed(b)
+    return a, b, ready_rows(a, b, core_b, core_a)
+
+
+def _listed(x: list) -> Any:
+    try:
+        return np.asarray(x)
+    except (ValueError, TypeError):
+        return x

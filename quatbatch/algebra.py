@@ -12,13 +12,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
 
+from . import _jit
 from ._dispatch import dask_dispatch
-from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     broadcast_rows,
     float_array,
     output,
     raise_zero_norm,
+    ready_lists,
     ready_rows,
     same_dtype,
 )
@@ -262,10 +263,12 @@ def multiply(
     array([ 0.,  0.,  0., -1.])
     """
     n = ready_rows(p, q) if out is None else -1
+    if n < 0 and out is None:
+        p, q, n = ready_lists(p, q)
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
         dt = p.dtype
         out = np.empty(p.shape, dt)
-        run = k.multiply.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = k.multiply.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.multiply(n, dt)
         if out.ndim == 2:
             run(p, q, out)
@@ -311,10 +314,12 @@ def rotate(
            [-1.,  0.,  0.]])
     """
     n = ready_rows(q, v, 3) if out is None else -1
+    if n < 0 and out is None:
+        q, v, n = ready_lists(q, v, 3)
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
         dt = v.dtype
         out = np.empty(v.shape, dt)
-        run = k.rotate.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = k.rotate.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.rotate(n, dt)
         zeros = run(q, v, out) if out.ndim == 2 else run(q[None], v[None], out[None])
     else:

@@ -18,14 +18,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _jit
 from ._dispatch import dask_dispatch
-from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     IndexedMessage,
     broadcast_rows,
     float_array,
     output,
     raise_zero_norm,
+    ready_lists,
     ready_rows,
 )
 from .kernels import convert as k
@@ -81,9 +82,11 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
            [0., 0., 1.]])
     """
     n = ready_rows(q) if out is None else -1
+    if n < 0 and out is None:
+        q, _, n = ready_lists(q)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
         dt = q.dtype
-        run = k.to_matrix.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = k.to_matrix.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.to_matrix(n, dt)
         if q.ndim == 2:
             out = np.empty((n, 3, 3), dt)

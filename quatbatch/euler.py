@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _jit
 from ._dispatch import dask_dispatch
-from ._jit import PARALLEL_THRESHOLD
-from ._validate import float_array, raise_zero_norm, ready_rows
+from ._validate import float_array, raise_zero_norm, ready_lists, ready_rows
 from .kernels import euler as k
 
 __all__ = ["from_euler", "to_euler"]
@@ -152,12 +152,15 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     >>> qb.from_euler(np.zeros((2, 5, 3), dtype=np.float32), "zyz").shape
     (2, 5, 4)
     """
-    i0, i1, i2, extrinsic = _check_seq(seq, angles)
+    axes = _DECODED.get(seq) if type(seq) is str else None  # (the call saved: N = 1 speed)
+    i0, i1, i2, extrinsic = axes if axes is not None else _check_seq(seq, angles)
     scale = _DEG2RAD if degrees else 1.0
     n = ready_rows(angles, core_a=3)
+    if n < 0:
+        angles, _, n = ready_lists(angles, core_a=3)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
         dt = angles.dtype
-        run = k.from_euler.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = k.from_euler.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.from_euler(n, dt)
         if angles.ndim == 2:
             out = np.empty((n, 4), dt)

@@ -16,8 +16,8 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _jit
 from ._dispatch import dask_dispatch
-from ._jit import PARALLEL_THRESHOLD
 from ._validate import (
     IndexedMessage,
     broadcast_rows,
@@ -25,6 +25,7 @@ from ._validate import (
     first_index,
     float_array,
     raise_zero_norm,
+    ready_lists,
     ready_rows,
     same_dtype,
 )
@@ -127,9 +128,11 @@ def slerp(
     135.0
     """
     n = ready_rows(q0, q1) if type(t) is float else -1
+    if n < 0 and type(t) is float:
+        q0, q1, n = ready_lists(q0, q1)
     if n >= 0:  # one Python float t, nothing to coerce or broadcast: straight to the kernel
         dt = q0.dtype
-        run = k.slerp.entries.get(dt) if n < PARALLEL_THRESHOLD else None
+        run = k.slerp.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.slerp(n, dt)
         ft = np.array((t,), dt)
         if q0.ndim == 2:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import jit, row_twins, twins
 from . import scalar
 
 
@@ -71,7 +71,7 @@ def unwrap_euler(a, full, half, symmetric, out):
             have = True
 
 
-@twins
+@row_twins(split=(0, 3, 4, 5, 6), count=5)  # frames: rot, off, root and both outputs
 def forward_kinematics(rot, order, parents, off, root, out_rot, out_pos):
     """Global rotations (and positions when ``out_pos`` has rows) of each frame.
 
