@@ -414,6 +414,23 @@ def test_forward_kinematics_random_trees_and_shuffled_order(dtype, rng):
     np.testing.assert_array_equal(pos_s, pos[:, perm])
 
 
+@pytest.mark.usefixtures("parallel_path")
+def test_forward_kinematics_row_blocks_cut_frames_only(rng):
+    # As many frames as joints: the per-joint tables (order, parents) have the
+    # frames' length, and must still pass whole to every block of frames.
+    nj = nf = 24
+    parents = _random_tree(nj, rng, roots=2)
+    local = random_quaternions(nf * nj, seed=5).reshape(nf, nj, 4)
+    for offsets in (rng.normal(size=(nj, 3)), rng.normal(size=(nf, nj, 3))):
+        root = rng.normal(size=(1, 3))  # one row, reused for every frame
+        rot, pos = qb.forward_kinematics(local, parents, offsets=offsets, root_positions=root)
+        off = np.broadcast_to(offsets, (nf, nj, 3)).copy()
+        ref_rot, ref_pos = zip(*(_fk_reference(local[f:f + 1], parents, off[f], root)
+                                 for f in range(nf)))  # fmt: skip
+        assert_same_rotation(rot, np.concatenate(ref_rot), atol=4 * nj * EPS64)
+        np.testing.assert_allclose(pos, np.concatenate(ref_pos), rtol=0, atol=1e-12)
+
+
 def test_forward_kinematics_deep_chain():
     nj = 200
     parents = np.arange(nj) - 1
