@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import harness, peers, trig
+from .small_calls import SECTION
 
 REPO = Path(__file__).resolve().parents[1]
 SIZES = (1, 1_000, 100_000, 1_000_000)
@@ -714,7 +715,11 @@ def main(argv: list[str] | None = None) -> int:
     res = run(config, progress, startup=not args.no_startup, memory=not args.no_memory)
     if plot(res, Path(args.plot)):
         progress(f"wrote {args.plot}")
-    Path(args.output).write_text(markdown(res) + "\n", encoding="utf-8")
+    out = Path(args.output)
+    # the small-call section is written by benchmarks.small_calls --write: kept as it is
+    kept = out.read_text(encoding="utf-8").partition(SECTION) if out.exists() else ("", "", "")
+    out.write_text(markdown(res) + "\n" + ("\n" + SECTION + kept[2] if kept[1] else ""),
+                   encoding="utf-8")  # fmt: skip
     progress(f"wrote {args.output} ({res.seconds:.0f} s)")
     if args.json:
         Path(args.json).write_text(json.dumps(to_json(res), indent=1, default=str))

@@ -15,7 +15,8 @@
   ``numba:compile`` events, inclusive of the helpers a kernel compiles), and
   each public call's first-call seconds cold and loaded from the cache.
 
-``python -m benchmarks.small_calls [--runs N] [--no-demo]`` prints JSON.
+``python -m benchmarks.small_calls [--runs N] [--no-demo] [--write]`` prints JSON;
+``--write`` also saves it and rewrites the small-call section of BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -266,15 +267,107 @@ def demo_times() -> dict[str, float]:
     return {"cold_s": cold, "warm_s": warm}
 
 
+LABELS = {"multiply": "multiply", "rotate": "rotate", "to_matrix": "to_matrix",
+          "from_euler": 'from_euler `"xyz"`', "slerp": "slerp (scalar `t`)"}
+SECTION = "## Small calls and start-up"
+
+
+def _met(value: float, limit: float, above: bool = False) -> str:
+    ok = value >= limit if above else value <= limit
+    return "met" if ok else "**missed**"
+
+
+def markdown(res: dict[str, Any], command: str) -> str:
+    """The report's small-call and start-up section, from :func:`main`'s results."""
+    sc = res["small_calls"]
+    floor = sc["floor_us"]
+    lines = [
+        SECTION, "",
+        f"From `{command}` (`benchmarks/small_calls.json` holds the raw figures). The Numba call "
+        "floor is a trivial jitted Hamilton product through its dispatcher plus one `np.empty` of "
+        f"the result: {floor:.2f} µs in this run. One rotation, `(1, 4)` arrays; every statement "
+        "timed in interleaved rounds, best of 40 rounds each "
+        "(`benchmarks.small_calls._interleaved`).",
+        "",
+        "| operation | µs per call | × the Numba floor (target ≤ 2) | scipy end to end / ours "
+        "(target ≥ 25) | numpy-quaternion, µs | `(4,)` / `(1, 4)` (target ≤ 1.25) | Python lists / "
+        "arrays (target ≤ 2.5) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, row in sc["ops"].items():
+        a = row["array_us"]
+        nq = row["nq_us"]
+        nq_note = " (ufunc on prebuilt arrays)" if name in ("multiply", "slerp") else ""
+        scipy = row["scipy_us"] / a if row["scipy_us"] else float("nan")
+        lines.append(
+            f"| {LABELS[name]} | {a:.2f} | {a / floor:.2f} ({_met(a / floor, 2)}) | {scipy:.0f} "
+            f"({_met(scipy, 25, above=True)}) | {nq:.2f}{nq_note} | {row['single_us'] / a:.2f} "
+            f"({_met(row['single_us'] / a, 1.25)}) | {row['list_us'] / a:.2f} "
+            f"({_met(row['list_us'] / a, 2.5)}) |"
+        )
+    fc = res["first_calls"]
+    tc, tw = fc["trivial_cold_s"], fc["trivial_warm_s"]
+    lines += [
+        "",
+        "First call in a new process, import included, median of the fresh processes: cold (empty "
+        f"`NUMBA_CACHE_DIR`) against a new process that compiles one trivial `@njit` function "
+        f"({tc:.2f} s), warm (cache filled) against a new process that loads one trivial cached "
+        f"function ({tw:.2f} s):",
+        "",
+        "| first call | cold, s | cold / trivial compile (target ≤ 2) | warm, s | warm / trivial "
+        "load (target ≤ 1.2) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, cold in fc["cold"].items():
+        warm = fc["warm"][name]
+        lines.append(f"| {name} | {cold:.2f} | {cold / tc:.2f} ({_met(cold / tc, 2)}) | {warm:.2f} "
+                     f"| {warm / tw:.2f} ({_met(warm / tw, 1.2)}) |")  # fmt: skip
+    if "demo" in res:
+        d = res["demo"]
+        ratio = d["cold_s"] / d["warm_s"]
+        lines += ["", f"`quatbatch demo` (default size): {d['cold_s']:.1f} s with an empty cache, "
+                  f"{d['warm_s']:.1f} s with a warm one ({ratio:.1f}×; target ≤ 2×: "
+                  f"{_met(ratio, 2)})."]  # fmt: skip
+    ct = res["compile_table"]
+    spent = sorted(ct["cold"]["compile_s"].items(), key=lambda kv: -kv[1])
+    firsts = ct["cold"]["first_call_s"].items()
+    loads = ct["warm"]["first_call_s"]
+    lines += [
+        "",
+        "Per kernel, compile seconds in one new process with an empty cache (numba's "
+        "`numba:compile` events, inclusive of the helpers each compiles; "
+        "`benchmarks.small_calls.compile_table`), the five first calls above made one after "
+        "another: " + ", ".join(f"{k} {v:.2f}" for k, v in spent if v >= 0.05) + ". First-call "
+        "seconds, cold then loaded from that cache in a new process: "
+        + ", ".join(f"{k} {v:.2f} / {loads[k]:.3f}" for k, v in firsts)
+        + ".",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write(res: dict[str, Any], command: str, report: Path = REPO / "BENCHMARKS.md") -> None:
+    """Save the raw figures and replace the report's small-call section (appended if absent)."""
+    (REPO / "benchmarks" / "small_calls.json").write_text(json.dumps(res, indent=2) + "\n")
+    text = report.read_text() if report.exists() else ""
+    head = text.split(SECTION)[0].rstrip("\n")
+    report.write_text((head + "\n\n" if head else "") + markdown(res, command))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="fresh processes per figure")
     parser.add_argument("--no-demo", action="store_true", help="skip the demo cold/warm pair")
+    parser.add_argument("--write", action="store_true",
+                        help="save small_calls.json and the section of BENCHMARKS.md")  # fmt: skip
     args = parser.parse_args()
     out = {"small_calls": small_calls(), "first_calls": first_calls(args.runs),
            "compile_table": compile_table()}
     if not args.no_demo:
         out["demo"] = demo_times()
+    if args.write:
+        command = "python -m benchmarks.small_calls " + " ".join(sys.argv[1:])
+        write(out, command.strip())
     print(json.dumps(out, indent=2))
 
 
