@@ -17,8 +17,6 @@ flat views with a constant stride, so the loops vectorize (see
 
 from __future__ import annotations
 
-from math import atan2, sqrt
-
 import numpy as np
 from numba import prange
 
@@ -107,14 +105,12 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     d = vk if symmetric else vk - vi
     # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
     # caller scaled q by a power of two into [2, 4), so nothing overflows or
-    # underflows, and the angles differ from scipy's (which uses hypot) by an ulp.
-    # libm's atan2, not vmath's: tests/test_euler.py holds the angles to one ulp
-    # of pi from scipy's (libm, <= 0.5 ulp); vmath.atan2 (<= 1.04 ulp) puts the sum
-    # of two angles 2 ulp of pi away (8.9e-16 measured). The call keeps this loop
-    # scalar (see the benchmark report's vectorization table).
-    middle = two * atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
-    half_sum = atan2(b, a)
-    half_diff = atan2(d, c)
+    # underflows.
+    nab = a * a + b * b
+    ncd = c * c + d * d
+    middle = two * vm.atan2(np.sqrt(ncd), np.sqrt(nab))
+    half_sum = vm.atan2(b, a)
+    half_diff = vm.atan2(d, c)
     if extrinsic:
         first = half_sum - half_diff
         last = half_sum + half_diff
@@ -139,28 +135,37 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
+@inline
+def _scaled(a, f_hi, f_lo):
+    """``a * (f_hi + f_lo)`` rounded once to nearly the exact product (``f_lo`` is 0 in float64)."""
+    return vm.fma(a, f_hi, a * f_lo)
+
+
 @row_twins
 def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
     """Quaternions into ``out``; half angles beyond ``vmath.FAST_MAX`` are redone with libm."""
     n = out.shape[0]
     af = angles.reshape(-1)
     of = out.reshape(-1)
-    f = np.float64(scale)
-    big = 0
+    # float32: the factor split in two float32 parts, so that degrees convert as
+    # accurately as float64 would round them; float64: the plain product, as scipy
+    f_hi = vm.elem(angles, scale)
+    f_lo = vm.elem(angles, scale - np.float64(f_hi))
+    big = False  # a boolean OR: an integer count keeps float32 loops at 4 lanes
     for r in prange(n):
-        a0 = np.float64(af[3 * r]) * f
-        a1 = np.float64(af[3 * r + 1]) * f
-        a2 = np.float64(af[3 * r + 2]) * f
+        a0 = _scaled(af[3 * r], f_hi, f_lo)
+        a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
+        a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
         of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
             a0, a1, a2, i0, i1, i2, extrinsic
         )
         h = vm.like(a0, 0.5)
-        big += vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
+        big = big | vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
     if big:
         for r in range(n):
-            a0 = np.float64(af[3 * r]) * f
-            a1 = np.float64(af[3 * r + 1]) * f
-            a2 = np.float64(af[3 * r + 2]) * f
+            a0 = _scaled(af[3 * r], f_hi, f_lo)
+            a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
+            a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
             h = vm.like(a0, 0.5)
             if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
                 of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
@@ -170,25 +175,26 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
 
 @row_twins
 def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
-    """Angles into ``out``; returns the number of zero quaternions met."""
+    """Angles into ``out``; returns whether a zero quaternion was met."""
     n = out.shape[0]
     qf = q.reshape(-1)
     of = out.reshape(-1)
-    f = np.float64(scale)
-    zeros = 0
+    f_hi = vm.elem(q, scale)
+    f_lo = vm.elem(q, scale - np.float64(f_hi))
+    zeros = False  # a boolean OR, as in from_euler
     for r in prange(n):
+        w = qf[4 * r]
+        x = qf[4 * r + 1]
+        y = qf[4 * r + 2]
+        z = qf[4 * r + 3]
         # zero test in the storage dtype, the same as raise_zero_norm's (|q|^2 == 0)
-        zeros += scalar.norm2(qf[4 * r], qf[4 * r + 1], qf[4 * r + 2], qf[4 * r + 3]) == 0.0
-        w = np.float64(qf[4 * r])
-        x = np.float64(qf[4 * r + 1])
-        y = np.float64(qf[4 * r + 2])
-        z = np.float64(qf[4 * r + 3])
+        zeros = zeros | (scalar.norm2(w, x, y, z) == vm.like(w, 0.0))
         # An exact power-of-two rescale of the largest component into [2, 4):
         # the angles are scale invariant, and the sums and squares in
         # to_angles can neither overflow nor underflow.
         g = vm.inv_scale(max(max(abs(w), abs(x)), max(abs(y), abs(z))))
         a0, a1, a2 = to_angles(w * g, x * g, y * g, z * g, i, j, k, sign, symmetric, extrinsic)
-        of[3 * r] = a0 * f
-        of[3 * r + 1] = a1 * f
-        of[3 * r + 2] = a2 * f
+        of[3 * r] = _scaled(a0, f_hi, f_lo)
+        of[3 * r + 1] = _scaled(a1, f_hi, f_lo)
+        of[3 * r + 2] = _scaled(a2, f_hi, f_lo)
     return zeros
