@@ -25,6 +25,12 @@ from . import scalar
 from . import vmath as vm
 
 
+#: 2 pi - float32(2 pi), the tail float32 wraps add
+_TWO_PI_LO32 = float(2 * np.pi - np.float64(np.float32(2 * np.pi)))
+#: tan(5e-8)**2: the lock band of 1e-7 on the middle angle, as a ratio of squared norms
+_TAN2_HALF_LOCK = 2.5e-15
+
+
 @inline
 def _pick(axis, x, y, z):
     """Component ``axis`` (0, 1, 2) of the vector ``(x, y, z)``."""
@@ -69,11 +75,21 @@ def from_angles(a0, a1, a2, i0, i1, i2, extrinsic, libm=False):
 
 @inline
 def _wrap(angle):
-    """Bring an angle from [-2 pi, 2 pi] into [-pi, pi] by one exact-ish turn (scipy's rule)."""
+    """Bring an angle from [-2 pi, 2 pi] into [-pi, pi] by one turn (scipy's rule).
+
+    ``angle -+ 2 pi`` is exact for ``|angle| > pi`` (Sterbenz), so float64 wraps
+    as scipy does. float32's ``2 pi`` is 1.7e-7 (0.73 ulp of pi) off, so its tail
+    is added after the exact step.
+    """
     pi = vm.like(angle, 3.141592653589793)
     two_pi = vm.like(angle, 6.283185307179586)
-    angle = angle + two_pi if angle < -pi else angle
-    return angle - two_pi if angle > pi else angle
+    two_pi_lo = vm.by_type(angle, 0.0, _TWO_PI_LO32)
+    up = angle < -pi
+    down = angle > pi
+    angle = angle + two_pi if up else angle
+    angle = angle - two_pi if down else angle
+    turn = up | down
+    return angle + (two_pi_lo if up else -two_pi_lo) if turn else angle
 
 
 @inline
@@ -119,8 +135,14 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
         first = half_sum + half_diff
         last = half_sum - half_diff
         locked_pi = two * half_diff
-    at_pi = abs(middle - pi) <= lock
-    at_0 = abs(middle) <= lock
+    # float64: scipy's test on the middle angle. float32: the same test on the
+    # squared norms (middle = 2 atan2(|cd|, |ab|) is within 1e-7 of pi where
+    # |ab| <= tan(5e-8) |cd|), since float32's grid near pi (2.4e-7) is coarser
+    # than the band and put a third of the rows within 1e-7 on the wrong side.
+    f32 = vm.by_type(w, 0.0, 1.0) != zero  # a constant after compilation
+    t2 = vm.like(w, _TAN2_HALF_LOCK)
+    at_pi = (nab <= t2 * ncd) if f32 else (abs(middle - pi) <= lock)
+    at_0 = (ncd <= t2 * nab) if f32 else (abs(middle) <= lock)
     first = locked_pi if at_pi else first
     first = two * half_sum if at_0 else first
     last = zero if (at_0 | at_pi) else last
