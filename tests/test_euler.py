@@ -1,19 +1,41 @@
-"""quatbatch.euler against scipy's Rotation, the lecture's worked examples and closed forms.
+"""quatbatch.euler against scipy's Rotation, mpmath, the lecture's worked examples and closed forms.
 
 Tolerances are in units of eps of the dtype under test, or in ulps of the
-largest possible angle (pi rad, 180 deg), written ``ulp(limit)``:
+largest possible angle (pi rad, 180 deg), written ``ulp(limit)``. ``B`` is
+vmath's stated atan2 bound (2 ulp, float64 and float32; kernels/vmath.py,
+asserted by test_vmath.py); scipy's libm atan2 is taken as 0.5 ulp.
 
-* On the same float64 input our kernels do scipy's arithmetic in scipy's order
-  (measured bit-for-bit equal on 100k random rows, all 24 sequences, both
-  directions), so float64 angles must agree to 1 ulp(limit) and quaternions to
-  2 eps; the slack covers a different libm.
-* float32 is computed in float64 and rounded once, so it is within half an ulp
-  of scipy's float64 answer on the same values: 1 ulp(limit) for angles, 1 eps32
-  for quaternion components (all of which are at most 1).
-* Round trips ``from_euler(to_euler(q))`` are within 8 eps (measured 2.75), except
-  within 1e-7 of gimbal lock, where scipy's rule sets the third angle to 0: the
-  dropped part changes each component by at most the distance to the lock
-  (the commutator of the two turns; measured 0.99998 of it).
+* from_euler does scipy's products in scipy's order, with vmath's sine and
+  cosine (float64: measured 1.5 eps from scipy), so float64 quaternions agree to
+  2 eps. float32 computes in float32: each of the three sines and cosines is
+  within 1 eps32 (2 ulp below 1), the degree factor is split in two float32
+  parts (0.25 eps32 on a half angle), and the two Hamilton products add their
+  rounding, which is about the issue's float32 contract: 16 eps32 against scipy's
+  float64 result on the same values (measured 2.2).
+* to_euler: the first and third angles are ``fl(h1 +- h2)`` of two atan2 results
+  in [-pi, pi], as in scipy, then wrapped by an exact subtraction of one turn.
+  Per atan2 ours and scipy's differ by ``B + 0.5`` ulp of a result at most pi;
+  the sum is rounded on a grid of up to 2 ulp(pi), 1 ulp(pi) each way; degrees
+  add one rounding (1 ulp(180) for the two). So float64 first/third angles agree
+  to ``(2B + 3)`` ulp(limit), plus 1 in degrees (measured 2.0: an atan2 one ulp
+  off scipy's moves a sum near 2 pi by a whole grid step). The middle angle is
+  ``2 atan2(sqrt(c^2 + d^2), sqrt(a^2 + b^2))`` against scipy's hypot: the
+  ratio within 8 roundoffs (8 u = 2 ulp(pi)) of scipy's moves the half angle by
+  1 ulp(pi), doubled 2; the atan2 of a result at most pi/2 adds (B + 0.5)/2,
+  doubled B + 0.5, and the -pi/2 rounds 0.25 each way: ``(B + 3)`` ulp(limit),
+  plus 1 in degrees (measured 1.0). float32 computes in float32 against scipy's
+  float64 (exact at this scale): a, b, c, d rounded once move an atan2 by 0.25
+  ulp(pi), the sum and the wrap's tail round once each: ``(2B + 2)`` ulp(limit)
+  for the first and third angles (measured 2.2), ``(B + 2.5)`` for the middle one
+  (square roots and the float32 pi/2; measured 1.6). Against mpmath (the same
+  formula in 40 digits on the same float64 input) the float64 angles are within
+  ``2(B + 0.25) + 1 + 0.55`` ulp(pi) (the last: scipy's wrap by float64 2 pi,
+  which we keep) and the middle within ``B + 2``, and never worse than twice
+  scipy's error on the same rows.
+* Round trips ``from_euler(to_euler(q))`` are within 8 eps (measured 2.9 float64,
+  2.2 float32), except within 1e-7 of gimbal lock, where scipy's rule sets the
+  third angle to 0: the dropped part changes each component by at most the
+  distance to the lock (the commutator of the two turns; measured 0.99998 of it).
 """
 
 from __future__ import annotations
@@ -40,6 +62,7 @@ import quatbatch as qb
 from quatbatch.kernels import euler as kern
 
 LOCK = 1e-7  # scipy's gimbal-lock threshold on the middle angle
+B = 2.0  # vmath's stated atan2 bound in ulp (float64 and float32)
 
 
 def eps(dtype):
@@ -49,6 +72,15 @@ def eps(dtype):
 def ulp_limit(dtype, degrees=False):
     """One ulp of the largest angle magnitude (pi or 180) in ``dtype``."""
     return float(np.spacing(dtype(180.0 if degrees else np.pi)))
+
+
+def angle_tol(dtype, degrees=False, middle=False):
+    """How far to_euler's angles may be from scipy's on the same input (module docstring)."""
+    if dtype == np.float64:
+        units = (B + 3 if middle else 2 * B + 3) + (1 if degrees else 0)
+    else:
+        units = B + 2.5 if middle else 2 * B + 2
+    return units * ulp_limit(dtype, degrees)
 
 
 def symmetric(seq):
@@ -133,7 +165,7 @@ def test_from_euler_matches_scipy(seq, degrees, dtype):
     assert ours.dtype == dtype and ours.shape == (angles.shape[0], 4)
     ref = scipy_from_euler(angles, seq, degrees)
     # Same products in the same order: the same sign too, so no sign alignment needed.
-    tol = 2 * EPS64 if dtype == np.float64 else EPS32
+    tol = 2 * EPS64 if dtype == np.float64 else 16 * EPS32
     err = np.abs(ours.astype(float) - ref).max()
     assert err <= tol, f"{err / eps(dtype):.2f} eps"
     assert np.abs(np.linalg.norm(ours.astype(float), axis=1) - 1).max() <= 2 * eps(dtype)
@@ -154,17 +186,105 @@ def test_to_euler_matches_scipy(seq, degrees, dtype, quats):
     # could go either way): first/third as angles, the middle one plainly.
     away = lock_distance(ref, seq, degrees) > 10 * LOCK
     assert away.mean() > 0.9
-    tol = ulp_limit(dtype, degrees)
+    tol = angle_tol(dtype, degrees)
     d13 = angle_diff(ours[away][:, [0, 2]], ref[away][:, [0, 2]], degrees)
-    assert d13.max() <= tol, f"{d13.max() / eps(dtype):.1f} eps"
+    assert d13.max() <= tol, f"{d13.max() / ulp_limit(dtype, degrees):.2f} ulp(limit)"
     d2 = np.abs(ours[away, 1].astype(float) - ref[away, 1])
-    assert d2.max() <= tol
+    tol = angle_tol(dtype, degrees, middle=True)
+    assert d2.max() <= tol, f"{d2.max() / ulp_limit(dtype, degrees):.2f} ulp(limit)"
     # Rotations everywhere: our angles give back q through scipy's own from_euler.
     dist = lock_distance(ours, seq, degrees)
     back = scipy_from_euler(ours, seq, degrees)
     err = np.abs(sign_align(back, unit(q)) - unit(q)).max(axis=1)
     allowed = 8 * eps(dtype) + np.where(dist <= LOCK, dist, 0.0)
     assert np.all(err <= allowed), float((err / allowed).max())
+
+
+def mp_angles(q, seq):
+    """Exact Euler angles (scipy's formula and conventions, mpmath) of float64 rows."""
+    mp = pytest.importorskip("mpmath").mp
+    mp.dps = 40
+    extrinsic = seq.islower()
+    i, j, k = ("xyz".index(c) for c in seq.lower())
+    if not extrinsic:
+        i, k = k, i
+    sym = i == k
+    k = 3 - i - j if sym else k
+    sign = (i - j) * (j - k) * (k - i) // 2
+
+    def wrap(t):
+        return t + 2 * mp.pi if t < -mp.pi else (t - 2 * mp.pi if t > mp.pi else t)
+
+    out = []
+    for row in q:
+        w, *v = (mp.mpf(float(c)) for c in row)
+        if sym:
+            a, b, c, d = w, v[i], v[j], v[k] * sign
+        else:
+            a, b, c, d = w - v[j], v[i] + v[k] * sign, v[j] + w, v[k] * sign - v[i]
+        mid = 2 * mp.atan2(mp.sqrt(c * c + d * d), mp.sqrt(a * a + b * b))
+        hs, hd = mp.atan2(b, a), mp.atan2(d, c)
+        first, last = (hs - hd, hs + hd) if extrinsic else (hs + hd, hs - hd)
+        if not sym:
+            mid -= mp.pi / 2
+            if extrinsic:
+                last *= sign
+            else:
+                first *= sign
+        out.append([wrap(first), mid, wrap(last)])
+    return out
+
+
+def mp_angle_errors(got, exact, keep):
+    """Worst first/third (a turn counts as none) and middle errors, in ulp(pi)."""
+    mp = pytest.importorskip("mpmath").mp
+    turn = 2 * mp.pi
+    e13 = e2 = mp.mpf(0)
+    for g, r, k in zip(got.tolist(), exact, keep):
+        if k:
+            for t in (0, 2):
+                d = abs(mp.mpf(g[t]) - r[t])
+                e13 = max(e13, min(d, turn - d))
+            e2 = max(e2, abs(mp.mpf(g[1]) - r[1]))
+    u = float(np.spacing(np.pi))
+    return float(e13) / u, float(e2) / u
+
+
+def test_to_euler_angles_against_mpmath():
+    """The float64 angles themselves against the exact angles of the same input."""
+    q = np.concatenate([random_quaternions(300, seed=17), edge_quaternions()])
+    bound13 = 2 * (B + 0.25) + 1 + 0.55
+    bound2 = B + 2
+    for seq in EULER_SEQS:
+        exact = mp_angles(q, seq)
+        # away from the lock, where the exact and the computed middle angle could
+        # fall on different sides of scipy's 1e-7
+        keep = lock_distance(np.array([[float(t) for t in r] for r in exact]), seq) > 1e-6
+        assert keep.mean() > 0.8  # the edge sampler has many rows at the lock
+        o13, o2 = mp_angle_errors(qb.to_euler(q, seq), exact, keep)
+        s13, s2 = mp_angle_errors(scipy_as_euler(q, seq), exact, keep)
+        assert o13 <= bound13 and o2 <= bound2, (seq, o13, o2)
+        assert o13 <= max(2 * s13, 1.0) and o2 <= max(2 * s2, 1.0), (seq, o13, s13, o2, s2)
+
+
+@pytest.mark.parametrize("seq", ["zyz", "XYX", "ZYX", "yzx"])
+def test_float32_lock_decision_like_scipy(seq):
+    """Near the 1e-7 band, float32 rows lock exactly where scipy locks them (float64)."""
+    rng = np.random.default_rng(4)
+    n = 4000
+    delta = rng.uniform(0, 3 * LOCK, n)
+    limits = (0.0, np.pi) if symmetric(seq) else (np.pi / 2, -np.pi / 2)
+    mid = np.where(rng.random(n) < 0.5, limits[0], limits[1])
+    mid = mid + np.where(mid > 0, -delta, delta)
+    angles = np.column_stack([rng.uniform(-3, 3, n), mid, rng.uniform(-3, 3, n)])
+    q = scipy_from_euler(angles, seq).astype(np.float32)
+    ref = scipy_as_euler(q, seq)
+    dist = lock_distance(ref, seq)
+    clear = np.abs(dist - LOCK) > 1e-12  # not within rounding of the threshold itself
+    locked = dist <= LOCK
+    assert 0.2 < locked.mean() < 0.5
+    ours = qb.to_euler(q, seq)
+    np.testing.assert_array_equal((ours[:, 2] == 0)[clear], locked[clear])
 
 
 @pytest.mark.parametrize("seq", EULER_SEQS)
@@ -390,7 +510,7 @@ def test_parallel_path_agrees(parallel_path, seq, quats):
     np.testing.assert_array_equal(angles, serial)
     away = lock_distance(angles, seq, True) > 10 * LOCK
     ref = scipy_as_euler(quats, seq, True)
-    assert angle_diff(angles[away], ref[away], True).max() <= ulp_limit(np.float64, True)
+    assert angle_diff(angles[away], ref[away], True).max() <= angle_tol(np.float64, True)
     q = qb.from_euler(angles, seq, degrees=True)
     np.testing.assert_allclose(q, scipy_from_euler(angles, seq, True), rtol=0, atol=2 * EPS64)
     bad = quats.copy()

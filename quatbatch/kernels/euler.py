@@ -24,7 +24,6 @@ from .._jit import inline, row_twins
 from . import scalar
 from . import vmath as vm
 
-
 #: 2 pi - float32(2 pi), the tail float32 wraps add
 _TWO_PI_LO32 = float(2 * np.pi - np.float64(np.float32(2 * np.pi)))
 #: tan(5e-8)**2: the lock band of 1e-7 on the middle angle, as a ratio of squared norms
@@ -119,12 +118,18 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     b = vi if symmetric else vi + vk
     c = vj if symmetric else vj + w
     d = vk if symmetric else vk - vi
-    # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
-    # caller scaled q by a power of two into [2, 4), so nothing overflows or
-    # underflows.
+    # The middle angle 2 t, t = atan2(|cd|, |ab|), in one atan2 of the double
+    # angle (sin 2t, cos 2t) ~ (2 |ab| |cd|, |ab|^2 - |cd|^2), and for a
+    # Tait-Bryan sequence of 2t - pi/2 directly (~ (-cos 2t, sin 2t)): scipy
+    # doubles an atan2 and subtracts a rounded pi/2, which doubles the atan2's
+    # error (vmath's is 1.04 ulp, libm's 0.5). One square root instead of hypot
+    # twice; the caller scaled q by a power of two into [2, 4), so nothing
+    # overflows, and an underflow of nab * ncd is a lock anyway.
     nab = a * a + b * b
     ncd = c * c + d * d
-    middle = two * vm.atan2(np.sqrt(ncd), np.sqrt(nab))
+    p = two * np.sqrt(nab * ncd)
+    dn = nab - ncd
+    middle = vm.atan2(p if symmetric else -dn, dn if symmetric else p)
     half_sum = vm.atan2(b, a)
     half_diff = vm.atan2(d, c)
     if extrinsic:
@@ -141,13 +146,15 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     # than the band and put a third of the rows within 1e-7 on the wrong side.
     f32 = vm.by_type(w, 0.0, 1.0) != zero  # a constant after compilation
     t2 = vm.like(w, _TAN2_HALF_LOCK)
-    at_pi = (nab <= t2 * ncd) if f32 else (abs(middle - pi) <= lock)
-    at_0 = (ncd <= t2 * nab) if f32 else (abs(middle) <= lock)
+    half_pi = vm.like(w, 0.5) * pi
+    top = pi if symmetric else half_pi  # the middle angle at the two locks
+    bottom = zero if symmetric else -half_pi
+    at_pi = (nab <= t2 * ncd) if f32 else (abs(middle - top) <= lock)
+    at_0 = (ncd <= t2 * nab) if f32 else (abs(middle - bottom) <= lock)
     first = locked_pi if at_pi else first
     first = two * half_sum if at_0 else first
     last = zero if (at_0 | at_pi) else last
     if not symmetric:
-        middle -= vm.like(w, 0.5) * pi
         # the sign goes with the angle about the extrinsic third axis
         s = vm.like(w, sign)
         if extrinsic:
