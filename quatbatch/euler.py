@@ -111,7 +111,8 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     -------
     ndarray, shape (..., 4)
         Unit quaternions ``(w, x, y, z)``, float32 for float32 angles and
-        float64 otherwise (computed in float64 and rounded once). NaN angles
+        float64 otherwise (float32 computes in float32, within 16 eps32 of the
+        float64 result on the same values). NaN angles
         give NaN rows.
 
     Raises
@@ -184,9 +185,10 @@ def to_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.flo
     the same angles. Like everywhere in quatbatch, a ``q`` whose squared norm
     underflows to 0 (``|q|`` below about 1e-162 in float64, 1e-23 in float32)
     counts as zero. On the same float64 input the angles agree with scipy's
-    ``Rotation(q, normalize=False, scalar_first=True).as_euler(seq)`` to an ulp
-    or two (the same method; ``sqrt`` of a sum of squares where scipy calls
-    ``hypot``, after an exact power-of-two rescale).
+    ``Rotation(q, normalize=False, scalar_first=True).as_euler(seq)`` to a few
+    ulp of pi (the same method with a vectorizable atan2, the middle angle in one
+    atan2 of the double angle, after an exact power-of-two rescale; as accurate
+    as scipy's against a 40-digit reference, measured).
 
     Parameters
     ----------
@@ -203,7 +205,7 @@ def to_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.flo
     -------
     ndarray, shape (..., 3)
         The angles in the order of the letters of ``seq``; float32 for float32
-        ``q`` (computed in float64 and rounded once), float64 otherwise. NaN
+        ``q`` (computed in float32), float64 otherwise. NaN
         components give NaN rows.
 
     Raises

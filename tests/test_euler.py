@@ -18,19 +18,21 @@ asserted by test_vmath.py); scipy's libm atan2 is taken as 0.5 ulp.
   the sum is rounded on a grid of up to 2 ulp(pi), 1 ulp(pi) each way; degrees
   add one rounding (1 ulp(180) for the two). So float64 first/third angles agree
   to ``(2B + 3)`` ulp(limit), plus 1 in degrees (measured 2.0: an atan2 one ulp
-  off scipy's moves a sum near 2 pi by a whole grid step). The middle angle is
-  ``2 atan2(sqrt(c^2 + d^2), sqrt(a^2 + b^2))`` against scipy's hypot: the
-  ratio within 8 roundoffs (8 u = 2 ulp(pi)) of scipy's moves the half angle by
-  1 ulp(pi), doubled 2; the atan2 of a result at most pi/2 adds (B + 0.5)/2,
-  doubled B + 0.5, and the -pi/2 rounds 0.25 each way: ``(B + 3)`` ulp(limit),
-  plus 1 in degrees (measured 1.0). float32 computes in float32 against scipy's
+  off scipy's moves a sum near 2 pi by a whole grid step). The middle angle is one
+  atan2 of ``(2 |ab| |cd|, |ab|^2 - |cd|^2)`` (a quarter turn of it for
+  Tait-Bryan sequences): within B ulp(pi), plus 1.2 for the rounded squared
+  norms, of the exact value for the same a, b, c, d; scipy's
+  ``2 atan2(hypot, hypot) - pi/2`` is within 1.4 (half-ulp atan2 and hypots,
+  doubled, and the rounded pi/2): ``(B + 3)`` ulp(limit),
+  plus 1 in degrees (measured 1.12). float32 computes in float32 against scipy's
   float64 (exact at this scale): a, b, c, d rounded once move an atan2 by 0.25
   ulp(pi), the sum and the wrap's tail round once each: ``(2B + 2)`` ulp(limit)
   for the first and third angles (measured 2.2), ``(B + 2.5)`` for the middle one
-  (square roots and the float32 pi/2; measured 1.6). Against mpmath (the same
+  (B + 1.2 as above and 0.5 for a, b, c, d; measured 1.13). Against mpmath (the same
   formula in 40 digits on the same float64 input) the float64 angles are within
   ``2(B + 0.25) + 1 + 0.55`` ulp(pi) (the last: scipy's wrap by float64 2 pi,
-  which we keep) and the middle within ``B + 2``, and never worse than twice
+  which we keep; measured 2.62, scipy's too) and the middle within ``B + 2``
+  (measured 0.81, scipy's 1.12), and never worse than twice
   scipy's error on the same rows.
 * Round trips ``from_euler(to_euler(q))`` are within 8 eps (measured 2.9 float64,
   2.2 float32), except within 1e-7 of gimbal lock, where scipy's rule sets the

@@ -4,15 +4,19 @@ The Python layer decodes the sequence string once into small integers (axis
 indices 0, 1, 2 for x, y, z and flags); the kernels branch on those integers,
 which are the same for every row, so no string is looked at per row.
 
-Both directions compute in float64 whatever the storage dtype: a float32 row is
-widened on load and rounded once on store. That is where float64 is kept for a
-float32 bound: tests/test_euler.py holds float32 results to one float32 ulp of
-scipy's float64 result on the same values (from_euler within 1 eps32, to_euler
-within one ulp of pi), which float32 arithmetic (1.1 and 2.7 ulp measured)
-does not meet. The per-row code is branch-free (selects on the gimbal-lock
-tests, the axis picks and the sequence flags) and the rows are read through
-flat views with a constant stride, so the loops vectorize (see
-``benchmarks.report``'s vectorization table).
+Both directions compute in the storage dtype, with vmath's sincos and atan2
+(float32 rows in float32, float32 constants): tests/test_euler.py derives how
+far that puts the results from scipy's float64 ones (to_euler's angles within
+2B + 3 ulp of pi in float64, B = vmath's stated atan2 bound; float32 within
+16 eps32 as the issue asks, measured 2.2). No float64 is kept for a float32
+bound: where float32 needed more, it gets a float32 tail instead (the degree
+factor split in two parts, 2 pi's tail in the wrap) or a test that does not lose
+precision (the gimbal-lock test on squared norms). The per-row code is
+branch-free (selects on the gimbal-lock tests, the axis picks and the sequence
+flags), the rows are read through flat views with a constant stride, and the
+per-loop flags are boolean ORs (an integer count keeps float32 loops at 4
+lanes), so both loops vectorize, float32 on 8 lanes (see ``benchmarks.report``'s
+vectorization table).
 """
 
 from __future__ import annotations
