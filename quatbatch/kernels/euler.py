@@ -170,8 +170,10 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
 
 @inline
 def _scaled(a, f_hi, f_lo):
-    """``a * (f_hi + f_lo)`` rounded once to nearly the exact product (``f_lo`` is 0 in float64)."""
-    return vm.fma(a, f_hi, a * f_lo)
+    """``a * (f_hi + f_lo)`` rounded once to nearly the exact product in float32;
+    ``a * f_hi`` in float64 (scipy's product; ``f_lo`` is 0 there)."""
+    f32 = vm.by_type(a, 0.0, 1.0) != vm.like(a, 0.0)  # a constant after compilation
+    return vm.fma(a, f_hi, a * f_lo) if f32 else a * f_hi
 
 
 @row_twins
