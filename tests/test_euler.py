@@ -205,7 +205,6 @@ def test_to_euler_matches_scipy(seq, degrees, dtype, quats):
 def mp_angles(q, seq):
     """Exact Euler angles (scipy's formula and conventions, mpmath) of float64 rows."""
     mp = pytest.importorskip("mpmath").mp
-    mp.dps = 40
     extrinsic = seq.islower()
     i, j, k = ("xyz".index(c) for c in seq.lower())
     if not extrinsic:
@@ -237,19 +236,17 @@ def mp_angles(q, seq):
     return out
 
 
-def mp_angle_errors(got, exact, keep):
-    """Worst first/third (a turn counts as none) and middle errors, in ulp(pi)."""
+def mp_angle_errors(got, exact):
+    """Per row: first/third (a turn counts as none) and middle errors, in ulp(pi)."""
     mp = pytest.importorskip("mpmath").mp
     turn = 2 * mp.pi
-    e13 = e2 = mp.mpf(0)
-    for g, r, k in zip(got.tolist(), exact, keep):
-        if k:
-            for t in (0, 2):
-                d = abs(mp.mpf(g[t]) - r[t])
-                e13 = max(e13, min(d, turn - d))
-            e2 = max(e2, abs(mp.mpf(g[1]) - r[1]))
     u = float(np.spacing(np.pi))
-    return float(e13) / u, float(e2) / u
+    e13, e2 = [], []
+    for g, r in zip(got.tolist(), exact):
+        d = [abs(mp.mpf(g[t]) - r[t]) for t in (0, 2)]
+        e13.append(float(max(min(x, turn - x) for x in d)) / u)
+        e2.append(float(abs(mp.mpf(g[1]) - r[1])) / u)
+    return np.array(e13), np.array(e2)
 
 
 def test_to_euler_angles_against_mpmath():
@@ -257,14 +254,18 @@ def test_to_euler_angles_against_mpmath():
     q = np.concatenate([random_quaternions(300, seed=17), edge_quaternions()])
     bound13 = 2 * (B + 0.25) + 1 + 0.55
     bound2 = B + 2
+    mp = pytest.importorskip("mpmath").mp
     for seq in EULER_SEQS:
-        exact = mp_angles(q, seq)
+        with mp.workdps(40):  # local: other test modules set their own precision
+            exact = mp_angles(q, seq)
+            o13, o2 = mp_angle_errors(qb.to_euler(q, seq), exact)
+            s13, s2 = mp_angle_errors(scipy_as_euler(q, seq), exact)
         # away from the lock, where the exact and the computed middle angle could
         # fall on different sides of scipy's 1e-7
         keep = lock_distance(np.array([[float(t) for t in r] for r in exact]), seq) > 1e-6
         assert keep.mean() > 0.8  # the edge sampler has many rows at the lock
-        o13, o2 = mp_angle_errors(qb.to_euler(q, seq), exact, keep)
-        s13, s2 = mp_angle_errors(scipy_as_euler(q, seq), exact, keep)
+        o13, o2 = o13[keep].max(), o2[keep].max()
+        s13, s2 = s13[keep].max(), s2[keep].max()
         assert o13 <= bound13 and o2 <= bound2, (seq, o13, o2)
         assert o13 <= max(2 * s13, 1.0) and o2 <= max(2 * s2, 1.0), (seq, o13, s13, o2, s2)
 
