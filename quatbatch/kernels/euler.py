@@ -4,20 +4,22 @@ The Python layer decodes the sequence string once into small integers (axis
 indices 0, 1, 2 for x, y, z and flags); the kernels branch on those integers,
 which are the same for every row, so no string is looked at per row.
 
-Both directions compute in float64 whatever the storage dtype: a float32 row is
-widened on load and rounded once on store. That is where float64 is kept for a
-float32 bound: tests/test_euler.py holds float32 results to one float32 ulp of
-scipy's float64 result on the same values (from_euler within 1 eps32, to_euler
-within one ulp of pi), which float32 arithmetic (1.1 and 2.7 ulp measured)
-does not meet. The per-row code is branch-free (selects on the gimbal-lock
-tests, the axis picks and the sequence flags) and the rows are read through
-flat views with a constant stride, so the loops vectorize (see
-``benchmarks.report``'s vectorization table).
+Both directions compute in the storage dtype, with vmath's sincos and atan2
+(float32 rows in float32, float32 constants): tests/test_euler.py derives how
+far that puts the results from scipy's float64 ones (to_euler's angles within
+2B + 3 ulp of pi in float64, B = vmath's stated atan2 bound; float32 within
+16 eps32 as the issue asks, measured 2.2). No float64 is kept for a float32
+bound: where float32 needed more, it gets a float32 tail instead (the degree
+factor split in two parts, 2 pi's tail in the wrap) or a test that does not lose
+precision (the gimbal-lock test on squared norms). The per-row code is
+branch-free (selects on the gimbal-lock tests, the axis picks and the sequence
+flags), the rows are read through flat views with a constant stride, and the
+per-loop flags are boolean ORs (an integer count keeps float32 loops at 4
+lanes), so both loops vectorize, float32 on 8 lanes (see ``benchmarks.report``'s
+vectorization table).
 """
 
 from __future__ import annotations
-
-from math import atan2, sqrt
 
 import numpy as np
 from numba import prange
@@ -25,6 +27,11 @@ from numba import prange
 from .._jit import inline, row_twins
 from . import scalar
 from . import vmath as vm
+
+#: 2 pi - float32(2 pi), the tail float32 wraps add
+_TWO_PI_LO32 = float(2 * np.pi - np.float64(np.float32(2 * np.pi)))
+#: tan(5e-8)**2: the lock band of 1e-7 on the middle angle, as a ratio of squared norms
+_TAN2_HALF_LOCK = 2.5e-15
 
 
 @inline
@@ -71,11 +78,21 @@ def from_angles(a0, a1, a2, i0, i1, i2, extrinsic, libm=False):
 
 @inline
 def _wrap(angle):
-    """Bring an angle from [-2 pi, 2 pi] into [-pi, pi] by one exact-ish turn (scipy's rule)."""
+    """Bring an angle from [-2 pi, 2 pi] into [-pi, pi] by one turn (scipy's rule).
+
+    ``angle -+ 2 pi`` is exact for ``|angle| > pi`` (Sterbenz), so float64 wraps
+    as scipy does. float32's ``2 pi`` is 1.7e-7 (0.73 ulp of pi) off, so its tail
+    is added after the exact step.
+    """
     pi = vm.like(angle, 3.141592653589793)
     two_pi = vm.like(angle, 6.283185307179586)
-    angle = angle + two_pi if angle < -pi else angle
-    return angle - two_pi if angle > pi else angle
+    two_pi_lo = vm.by_type(angle, 0.0, _TWO_PI_LO32)
+    up = angle < -pi
+    down = angle > pi
+    angle = angle + two_pi if up else angle
+    angle = angle - two_pi if down else angle
+    turn = up | down
+    return angle + (two_pi_lo if up else -two_pi_lo) if turn else angle
 
 
 @inline
@@ -105,16 +122,20 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     b = vi if symmetric else vi + vk
     c = vj if symmetric else vj + w
     d = vk if symmetric else vk - vi
-    # sqrt(c*c + d*d), not hypot: about 1.5x faster for the whole conversion; the
-    # caller scaled q by a power of two into [2, 4), so nothing overflows or
-    # underflows, and the angles differ from scipy's (which uses hypot) by an ulp.
-    # libm's atan2, not vmath's: tests/test_euler.py holds the angles to one ulp
-    # of pi from scipy's (libm, <= 0.5 ulp); vmath.atan2 (<= 1.04 ulp) puts the sum
-    # of two angles 2 ulp of pi away (8.9e-16 measured). The call keeps this loop
-    # scalar (see the benchmark report's vectorization table).
-    middle = two * atan2(sqrt(c * c + d * d), sqrt(a * a + b * b))
-    half_sum = atan2(b, a)
-    half_diff = atan2(d, c)
+    # The middle angle 2 t, t = atan2(|cd|, |ab|), in one atan2 of the double
+    # angle (sin 2t, cos 2t) ~ (2 |ab| |cd|, |ab|^2 - |cd|^2), and for a
+    # Tait-Bryan sequence of 2t - pi/2 directly (~ (-cos 2t, sin 2t)): scipy
+    # doubles an atan2 and subtracts a rounded pi/2, which doubles the atan2's
+    # error (vmath's is 1.04 ulp, libm's 0.5). One square root instead of hypot
+    # twice; the caller scaled q by a power of two into [2, 4), so nothing
+    # overflows, and an underflow of nab * ncd is a lock anyway.
+    nab = a * a + b * b
+    ncd = c * c + d * d
+    p = two * np.sqrt(nab * ncd)
+    dn = nab - ncd
+    middle = vm.atan2(p if symmetric else -dn, dn if symmetric else p)
+    half_sum = vm.atan2(b, a)
+    half_diff = vm.atan2(d, c)
     if extrinsic:
         first = half_sum - half_diff
         last = half_sum + half_diff
@@ -123,13 +144,21 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
         first = half_sum + half_diff
         last = half_sum - half_diff
         locked_pi = two * half_diff
-    at_pi = abs(middle - pi) <= lock
-    at_0 = abs(middle) <= lock
+    # float64: scipy's test on the middle angle. float32: the same test on the
+    # squared norms (middle = 2 atan2(|cd|, |ab|) is within 1e-7 of pi where
+    # |ab| <= tan(5e-8) |cd|), since float32's grid near pi (2.4e-7) is coarser
+    # than the band and put a third of the rows within 1e-7 on the wrong side.
+    f32 = vm.by_type(w, 0.0, 1.0) != zero  # a constant after compilation
+    t2 = vm.like(w, _TAN2_HALF_LOCK)
+    half_pi = vm.like(w, 0.5) * pi
+    top = pi if symmetric else half_pi  # the middle angle at the two locks
+    bottom = zero if symmetric else -half_pi
+    at_pi = (nab <= t2 * ncd) if f32 else (abs(middle - top) <= lock)
+    at_0 = (ncd <= t2 * nab) if f32 else (abs(middle - bottom) <= lock)
     first = locked_pi if at_pi else first
     first = two * half_sum if at_0 else first
     last = zero if (at_0 | at_pi) else last
     if not symmetric:
-        middle -= vm.like(w, 0.5) * pi
         # the sign goes with the angle about the extrinsic third axis
         s = vm.like(w, sign)
         if extrinsic:
@@ -139,28 +168,39 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
+@inline
+def _scaled(a, f_hi, f_lo):
+    """``a * (f_hi + f_lo)`` rounded once to nearly the exact product in float32;
+    ``a * f_hi`` in float64 (scipy's product; ``f_lo`` is 0 there)."""
+    f32 = vm.by_type(a, 0.0, 1.0) != vm.like(a, 0.0)  # a constant after compilation
+    return vm.fma(a, f_hi, a * f_lo) if f32 else a * f_hi
+
+
 @row_twins
 def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
     """Quaternions into ``out``; half angles beyond ``vmath.FAST_MAX`` are redone with libm."""
     n = out.shape[0]
     af = angles.reshape(-1)
     of = out.reshape(-1)
-    f = np.float64(scale)
-    big = 0
+    # float32: the factor split in two float32 parts, so that degrees convert as
+    # accurately as float64 would round them; float64: the plain product, as scipy
+    f_hi = vm.elem(angles, scale)
+    f_lo = vm.elem(angles, scale - np.float64(f_hi))
+    big = False  # a boolean OR: an integer count keeps float32 loops at 4 lanes
     for r in prange(n):
-        a0 = np.float64(af[3 * r]) * f
-        a1 = np.float64(af[3 * r + 1]) * f
-        a2 = np.float64(af[3 * r + 2]) * f
+        a0 = _scaled(af[3 * r], f_hi, f_lo)
+        a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
+        a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
         of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
             a0, a1, a2, i0, i1, i2, extrinsic
         )
         h = vm.like(a0, 0.5)
-        big += vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
+        big = big | vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
     if big:
         for r in range(n):
-            a0 = np.float64(af[3 * r]) * f
-            a1 = np.float64(af[3 * r + 1]) * f
-            a2 = np.float64(af[3 * r + 2]) * f
+            a0 = _scaled(af[3 * r], f_hi, f_lo)
+            a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
+            a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
             h = vm.like(a0, 0.5)
             if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
                 of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
@@ -170,25 +210,26 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
 
 @row_twins
 def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
-    """Angles into ``out``; returns the number of zero quaternions met."""
+    """Angles into ``out``; returns whether a zero quaternion was met."""
     n = out.shape[0]
     qf = q.reshape(-1)
     of = out.reshape(-1)
-    f = np.float64(scale)
-    zeros = 0
+    f_hi = vm.elem(q, scale)
+    f_lo = vm.elem(q, scale - np.float64(f_hi))
+    zeros = False  # a boolean OR, as in from_euler
     for r in prange(n):
+        w = qf[4 * r]
+        x = qf[4 * r + 1]
+        y = qf[4 * r + 2]
+        z = qf[4 * r + 3]
         # zero test in the storage dtype, the same as raise_zero_norm's (|q|^2 == 0)
-        zeros += scalar.norm2(qf[4 * r], qf[4 * r + 1], qf[4 * r + 2], qf[4 * r + 3]) == 0.0
-        w = np.float64(qf[4 * r])
-        x = np.float64(qf[4 * r + 1])
-        y = np.float64(qf[4 * r + 2])
-        z = np.float64(qf[4 * r + 3])
+        zeros = zeros | (scalar.norm2(w, x, y, z) == vm.like(w, 0.0))
         # An exact power-of-two rescale of the largest component into [2, 4):
         # the angles are scale invariant, and the sums and squares in
         # to_angles can neither overflow nor underflow.
         g = vm.inv_scale(max(max(abs(w), abs(x)), max(abs(y), abs(z))))
         a0, a1, a2 = to_angles(w * g, x * g, y * g, z * g, i, j, k, sign, symmetric, extrinsic)
-        of[3 * r] = a0 * f
-        of[3 * r + 1] = a1 * f
-        of[3 * r + 2] = a2 * f
+        of[3 * r] = _scaled(a0, f_hi, f_lo)
+        of[3 * r + 1] = _scaled(a1, f_hi, f_lo)
+        of[3 * r + 2] = _scaled(a2, f_hi, f_lo)
     return zeros
