@@ -24,6 +24,13 @@ from quatbatch.kernels import vmath as vm
 mpmath = pytest.importorskip("mpmath")
 mp = mpmath.mp
 
+
+@pytest.fixture(autouse=True)
+def _forty_digits():
+    """40 digits for this file's references, restored after each test (others use 50)."""
+    with mp.workdps(40):
+        yield
+
 # the bounds stated in vmath's docstring
 _B64 = {"sin": 1.0, "cos": 1.0, "atan2": 2.0, "asin": 2.0, "acos": 2.0}
 _B32 = {"sin": 2.0, "cos": 2.0, "atan2": 2.0, "asin": 3.0, "acos": 3.0}
@@ -99,7 +106,6 @@ def _grid(dtype, rng):
 
 def _near_multiples(dtype, kmax, step=1):
     """The float nearest to k pi/2 and its two neighbours, for k = 1 .. kmax."""
-    mp.dps = 40
     k = np.arange(1, kmax, step)
     x = np.array([float(mp.pi / 2 * int(j)) for j in k]).astype(dtype)
     inf = np.array(np.inf, dtype)
@@ -108,7 +114,6 @@ def _near_multiples(dtype, kmax, step=1):
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_sincos_within_bound(dtype):
-    mp.dps = 40
     rng = np.random.default_rng(1)
     step = 7 if dtype == np.float64 else 3  # the float64 test below takes every one
     x = np.concatenate([_grid(dtype, rng), _near_multiples(dtype, 63_662, step)])
@@ -145,7 +150,6 @@ def test_sincos_special_values(dtype):
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_atan2_within_bound(dtype):
-    mp.dps = 40
     rng = np.random.default_rng(2)
     n = 6000
     mag = np.exp(rng.uniform(np.log(1e-40), np.log(1e30), (2, n))) * rng.choice([-1, 1], (2, n))
@@ -185,7 +189,6 @@ def test_atan2_special_values_are_c99(dtype):
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_asin_acos_within_bound(dtype):
-    mp.dps = 40
     rng = np.random.default_rng(3)
     x = np.concatenate(
         [
