@@ -34,8 +34,6 @@ def _vectorized(kernel: str, packed: int, libm: list[str]) -> bool:
 
 #: Why a kernel's loop is left scalar (shown where the diagnostic says "no").
 WHY_NOT = {
-    "to_euler": "keeps libm's atan2: tests/test_euler.py holds the angles to 1 ulp of pi from "
-                "scipy's, and vmath.atan2 (1.04 ulp) puts a sum of two angles 2 ulp away",
     "sample (linear)": "not restructured yet: the per-query segment search (a data-dependent "
                        "binary search) and the gather of each segment's set-up stay scalar",
 }
