@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from .._jit import inline, row_twins
+from .._jit import inline, jit, row_twins
 from . import scalar
 from . import vmath as vm
 
@@ -168,6 +168,11 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
+#: The rare libm pass's row function: compiled once as a call, not inlined into the
+#: kernel a second time (a second inlined copy doubled the kernel's compile time).
+_from_angles_libm = jit(from_angles.py_func)
+
+
 @inline
 def _scaled(a, f_hi, f_lo):
     """``a * (f_hi + f_lo)`` rounded once to nearly the exact product in float32;
@@ -203,7 +208,7 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
             a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
             h = vm.like(a0, 0.5)
             if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
-                of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
+                of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = _from_angles_libm(
                     a0, a1, a2, i0, i1, i2, extrinsic, True
                 )
 
