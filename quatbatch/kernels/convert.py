@@ -5,7 +5,11 @@ Inputs are C-contiguous arrays with one row per rotation: quaternions
 ``(rows,)``. In ``from_axis_angle`` either operand may have a single row, which
 is then reused for every output row (stride 0). Kernels that meet rows with no
 answer (zero quaternions, matrices with determinant <= 0) return how many there
-were; the wrapper finds and names the first one.
+were (or, in the vectorized kernels, a non-zero count of blocks that had any:
+see kernels/algebra.py); the wrapper finds and names the first one.
+
+In a vectorized loop every flag is or-ed into a bool: an int64 counter would be
+the loop's widest type and hold float32 to 4 lanes (xmm) instead of 8 (ymm).
 """
 
 from __future__ import annotations
@@ -14,23 +18,37 @@ from math import cos, sin, sqrt
 
 from numba import prange
 
-from .._jit import jit, row_twins, twins
+from .._jit import inline, jit, row_twins, twins
 from . import scalar
 from . import vmath as vm
+from .algebra import blocks, part
+
+
+@inline
+def _to_matrix_rows(q, out):
+    zero = vm.elem(q, 0.0)
+    zeros = False
+    for i in range(out.shape[0] // 9):
+        a = 4 * i
+        b = 9 * i
+        w, x, y, z = q[a], q[a + 1], q[a + 2], q[a + 3]
+        zeros |= scalar.norm2(w, x, y, z) == zero
+        (
+            out[b], out[b + 1], out[b + 2],
+            out[b + 3], out[b + 4], out[b + 5],
+            out[b + 6], out[b + 7], out[b + 8],
+        ) = scalar.to_matrix(w, x, y, z)  # fmt: skip
+    return zeros
 
 
 @twins
 def to_matrix(q, out):
+    """Row blocks around a vectorized row loop, as in kernels/algebra.py."""
+    n = out.shape[0]
+    qf, of = q.reshape(-1), out.reshape(-1)
     zeros = 0
-    for i in prange(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        if scalar.norm2(w, x, y, z) == 0.0:
-            zeros += 1
-        (
-            out[i, 0, 0], out[i, 0, 1], out[i, 0, 2],
-            out[i, 1, 0], out[i, 1, 1], out[i, 1, 2],
-            out[i, 2, 0], out[i, 2, 1], out[i, 2, 2],
-        ) = scalar.to_matrix(w, x, y, z)  # fmt: skip
+    for b in prange(blocks(n)):
+        zeros += _to_matrix_rows(part(qf, 4, b, n), part(of, 9, b, n))
     return zeros
 
 
@@ -126,10 +144,10 @@ def to_rotvec(q, scale, out):
     of = out.reshape(-1)
     f = vm.elem(q, scale)
     zero = vm.elem(q, 0.0)
-    zeros = 0
+    zeros = False  # a bool, not an int64 count: see the module docstring
     for i in prange(n):
         w, x, y, z = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
-        zeros += scalar.norm2(w, x, y, z) == zero
+        zeros |= scalar.norm2(w, x, y, z) == zero
         rx, ry, rz = scalar.to_rotvec(w, x, y, z)
         nan = zero * abs(w)  # +0, or NaN for a NaN w (to_rotvec gives 0 when x = y = z = 0)
         of[3 * i], of[3 * i + 1], of[3 * i + 2] = f * rx + nan, f * ry + nan, f * rz + nan
@@ -143,11 +161,11 @@ def from_rotvec(r, scale, out):
     rf = r.reshape(-1)
     of = out.reshape(-1)
     f = vm.elem(r, scale)
-    big = 0
+    big = False
     for i in prange(n):
         rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
         of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(rx, ry, rz)
-        big += scalar.rotvec_needs_libm(rx, ry, rz)
+        big |= scalar.rotvec_needs_libm(rx, ry, rz)
     if big:
         for i in range(n):
             rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]

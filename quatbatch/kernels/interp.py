@@ -10,8 +10,11 @@ C-contiguous ``(A, K, B, 4)`` view: ``K`` is the axis being scanned or reduced,
 C-contiguous array is reached without a copy. They run in parallel over the
 ``A * B`` independent columns and serially along ``K``.
 
-Kernels count what the wrapper must report (zero norms, zero blends) and return
-the counts; they never raise.
+Kernels flag what the wrapper must report (zero norms, zero blends) and return
+the flags (row kernels: a bool or a sum of per-block bools, non-zero when any
+row had one); they never raise. A flag in a row loop is or-ed into a bool: an
+int64 counter would be the loop's widest type and hold float32 to 4 lanes of
+256 bits instead of 8.
 """
 
 from __future__ import annotations
@@ -54,9 +57,9 @@ def slerp(q0, q1, t, shortest, out):
     s0 = 4 if q0.shape[0] > 1 else 0
     s1 = 4 if q1.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
-    z0 = 0
-    z1 = 0
-    big = 0
+    z0 = False
+    z1 = False
+    big = False
     if s0 == 4 and s1 == 4 and st == 1:
         for i in prange(n):
             a = 4 * i
@@ -65,9 +68,9 @@ def slerp(q0, q1, t, shortest, out):
                 f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i], shortest,
             )  # fmt: skip
             of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
-            z0 += c0
-            z1 += c1
-            big += c2
+            z0 |= c0
+            z1 |= c1
+            big |= c2
     else:
         for i in prange(n):
             a = i * s0
@@ -77,9 +80,9 @@ def slerp(q0, q1, t, shortest, out):
                 f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest,
             )  # fmt: skip
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
-            z0 += c0
-            z1 += c1
-            big += c2
+            z0 |= c0
+            z1 |= c1
+            big |= c2
     if big:
         for i in range(n):
             a = i * s0
@@ -117,9 +120,9 @@ def nlerp(q0, q1, t, shortest, out):
     s0 = 4 if q0.shape[0] > 1 else 0
     s1 = 4 if q1.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
-    z0 = 0
-    z1 = 0
-    blends = 0
+    z0 = False
+    z1 = False
+    blends = False
     if s0 == 4 and s1 == 4 and st == 1:
         for i in prange(n):
             a = 4 * i
@@ -128,9 +131,9 @@ def nlerp(q0, q1, t, shortest, out):
                 f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i], shortest,
             )  # fmt: skip
             of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
-            z0 += c0
-            z1 += c1
-            blends += c2
+            z0 |= c0
+            z1 |= c1
+            blends |= c2
     else:
         for i in prange(n):
             a = i * s0
@@ -140,9 +143,9 @@ def nlerp(q0, q1, t, shortest, out):
                 f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest,
             )  # fmt: skip
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
-            z0 += c0
-            z1 += c1
-            blends += c2
+            z0 |= c0
+            z1 |= c1
+            blends |= c2
     return z0, z1, blends
 
 
@@ -162,22 +165,22 @@ def power(q, t, out):
     of = out.reshape(-1)
     sq = 4 if q.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
-    zeros = 0
-    big = 0
+    zeros = False
+    big = False
     if sq == 4 and st == 1:
         for i in prange(n):
             a = 4 * i
             w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i])
             of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
-            zeros += c0
-            big += c1
+            zeros |= c0
+            big |= c1
     else:
         for i in prange(n):
             a = i * sq
             w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st])
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
-            zeros += c0
-            big += c1
+            zeros |= c0
+            big |= c1
     if big:
         for i in range(n):
             a = i * sq
@@ -204,16 +207,16 @@ def angle_between(p, q, out):
     qf = q.reshape(-1)
     sp = 4 if p.shape[0] > 1 else 0
     sq = 4 if q.shape[0] > 1 else 0
-    zp = 0
-    zq = 0
+    zp = False
+    zq = False
     if sp == 4 and sq == 4:
         for i in prange(n):
             a = 4 * i
             out[i], c0, c1 = _angle_row(
                 pf[a], pf[a + 1], pf[a + 2], pf[a + 3], qf[a], qf[a + 1], qf[a + 2], qf[a + 3]
             )
-            zp += c0
-            zq += c1
+            zp |= c0
+            zq |= c1
     else:
         for i in prange(n):
             a = i * sp
@@ -221,8 +224,8 @@ def angle_between(p, q, out):
             out[i], c0, c1 = _angle_row(
                 pf[a], pf[a + 1], pf[a + 2], pf[a + 3], qf[b], qf[b + 1], qf[b + 2], qf[b + 3]
             )
-            zp += c0
-            zq += c1
+            zp |= c0
+            zq |= c1
     return zp, zq
 
 
