@@ -321,6 +321,48 @@ def test_parallel_twins_agree_with_serial(quats, rng, parallel_path):
         qb.normalize(bad)
 
 
+@pytest.mark.parametrize("threshold", [0, 10**12], ids=["prange", "serial"])
+def test_batches_spanning_row_blocks(rng, dtype, threshold, monkeypatch):
+    """The kernels loop over row blocks (kernels/algebra.py): a batch of several blocks and a
+    partial last one, broadcast operands, in-place output and a zero norm in a late block."""
+    import quatbatch._jit as jit
+    from quatbatch.kernels.algebra import BLOCK
+
+    monkeypatch.setattr(jit, "PARALLEL_THRESHOLD", threshold)
+    n = 2 * BLOCK + 5
+    p = (rng.normal(size=(n, 4)) * rng.uniform(0.5, 2, (n, 1))).astype(dtype)
+    q = rng.normal(size=(n, 4)).astype(dtype)
+    v = rng.normal(size=(n, 3)).astype(dtype)
+    p64, q64 = p.astype(float), q.astype(float)
+    e = tol(dtype, 8)
+    np.testing.assert_allclose(qb.multiply(p, q), hamilton(p64, q64), atol=4 * e)
+    np.testing.assert_allclose(qb.multiply(p[:1], q), hamilton(p64[:1], q64), atol=4 * e)
+    np.testing.assert_allclose(qb.multiply(p, q[-1]), hamilton(p64, q64[-1]), atol=4 * e)
+    for qq, vv in ((p, v), (p[7], v), (p, v[-1])):
+        ref = Rotation.from_quat(qq.astype(float), scalar_first=True).apply(vv.astype(float))
+        length = np.linalg.norm(vv.astype(float), axis=-1, keepdims=True)
+        assert np.max(np.abs(qb.rotate(qq, vv) - ref) / length) <= e
+    unit = p64 / np.linalg.norm(p64, axis=1, keepdims=True)
+    np.testing.assert_allclose(qb.normalize(p), unit, atol=e)
+    np.testing.assert_allclose(qb.norm(p), np.linalg.norm(p64, axis=1), rtol=e)
+    np.testing.assert_allclose(qb.inverse(p), conj(p64) / np.sum(p64 * p64, 1)[:, None], rtol=e)
+    np.testing.assert_array_equal(qb.conjugate(p), conj(p64))
+    canon = Rotation.from_quat(p64, scalar_first=True).as_quat(canonical=True, scalar_first=True)
+    np.testing.assert_allclose(qb.normalize(qb.canonicalize(p)), canon, atol=e)
+    ref = Rotation.from_quat(p64, scalar_first=True).as_matrix()
+    np.testing.assert_allclose(qb.to_matrix(p), ref, atol=e)
+    inplace = p.copy()
+    qb.normalize(inplace, out=inplace)
+    np.testing.assert_allclose(inplace, unit, atol=e)
+    bad = p.copy()
+    bad[n - 2] = 0
+    for func in (qb.normalize, qb.inverse, qb.to_matrix):
+        with pytest.raises(ValueError, match=rf"zero-norm quaternion at index \({n - 2},\)"):
+            func(bad)
+    with pytest.raises(ValueError, match=rf"zero-norm quaternion at index \({n - 2},\)"):
+        qb.rotate(bad, v)
+
+
 # --- out= -----------------------------------------------------------------------------------
 
 
