@@ -43,7 +43,11 @@ def _to_matrix_rows(q, out):
 
 @twins
 def to_matrix(q, out):
-    """Row blocks around a vectorized row loop, as in kernels/algebra.py."""
+    """Row blocks around a vectorized row loop, as in kernels/algebra.py.
+
+    The arithmetic is packed; the nine stores per row are not (an interleaved
+    store group of 9 is beyond LLVM's largest, 8): element-wise extracts.
+    """
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
     zeros = 0
