@@ -36,6 +36,9 @@ SQUAD = 3
 #: Rows per task of the parallel loop; within a task the previous segment is the
 #: search hint, so sorted queries (playback) cost O(1) each instead of O(log K).
 CHUNK = 2048
+#: Rows per block of :func:`sample_linear`'s evaluation pass: the gathered
+#: set-up of ``BLOCK`` rows (10 x BLOCK float64) and their results stay in L1.
+BLOCK = 256
 
 
 @jit
@@ -91,6 +94,9 @@ def bucket_index(times, offsets, buckets):
     ``[times[lo], times[last]]``, so for evenly spread keys a query's segment is
     found in its bucket's one or two keys instead of by a binary search over all
     of them (random queries over many keys: most of the sampling time).
+    ``buckets[last]``, which no bucket uses, holds the number of halvings that
+    cover the largest bucket's candidate segments (0 for one segment each), the
+    fixed length of :func:`locate_run`'s branch-free search.
     """
     for g in prange(offsets.shape[0] - 1):
         lo = offsets[g]
@@ -102,6 +108,16 @@ def bucket_index(times, offsets, buckets):
             while k + 1 < last and times[k + 1] <= edge:
                 k += 1
             buckets[lo + b] = k
+        # buckets[last] (no bucket of its own): the halvings that cover the largest
+        # bucket's candidate segments, buckets[lo + b] .. buckets[lo + b + 1]
+        span = 1
+        for b in range(n):
+            stop = buckets[lo + b + 1] if b + 1 < n else last - 1
+            span = max(span, stop - buckets[lo + b] + 1)
+        steps = 0
+        while (1 << steps) < span:
+            steps += 1
+        buckets[last] = steps
 
 
 @jit
@@ -174,6 +190,88 @@ def nan_row(out, i, g):
             out[i, g, j, c] = np.nan
 
 
+@jit
+def locate_run(times, lo, hi, buckets, t, i0, cnt, ks, us):
+    """:func:`locate` of ``t[i0:i0 + cnt]`` into ``ks[:cnt]``, ``us[:cnt]``, without branches.
+
+    Through the bucket index (``buckets`` not empty, ``hi - lo >= 2``): each
+    query's bucket, then ``buckets[hi - 1]`` halvings (the group's largest bucket,
+    see :func:`bucket_index`) from the bucket's first key, all selects, so the
+    loop has no data-dependent branch. A query whose result fails the check
+    ``times[k] <= t < times[k + 1]`` (a bucket edge moved by rounding) is
+    marked and redone by :func:`locate`. Same ``(k, u)`` as :func:`locate`.
+    """
+    last = hi - 1
+    t0 = times[lo]
+    tl = times[last]
+    n = last - lo
+    scale = n / (tl - t0)
+    top = n - 1.0
+    steps = buckets[last]
+    miss = 0
+    for m in range(cnt):
+        tv = t[i0 + m]
+        x = (tv - t0) * scale
+        x = x if x >= 0.0 else 0.0  # also NaN
+        x = x if x <= top else top
+        a = buckets[lo + int(x)]
+        h = (1 << steps) >> 1
+        for _ in range(steps):
+            b = min(a + h, last)  # times[last] > tv for every query the search is for
+            a = b if times[b] <= tv else a
+            h >>= 1
+        u = (tv - times[a]) / (times[a + 1] - times[a])
+        ok = (times[a] <= tv) & (tv < times[a + 1])
+        inner = (tv > t0) & (tv < tl)
+        k = a if ok else -2
+        k = lo if tv <= t0 else k
+        k = last if tv >= tl else k
+        k = -1 if tv != tv else k
+        u = u if inner else 0.0
+        miss += k == -2
+        ks[m] = k
+        us[m] = u
+    if miss:
+        for m in range(cnt):
+            if ks[m] == -2:
+                ks[m], us[m] = locate(times, lo, hi, t[i0 + m], -1, buckets)
+
+
+@jit
+def eval_run(segments, ks, us, i0, cnt, g, blk, uu, res, out):
+    """``out[i0:i0 + cnt, g]`` from the located ``ks``, ``us``: slerp over SoA blocks.
+
+    A block is ``blk.shape[1] // J`` rows times the ``J`` tracks (row-major
+    pairs): a gather of each pair's segment set-up into ``blk`` (10 x pairs;
+    one row's tracks are contiguous in ``segments``), :func:`scalar.slerp_eval`
+    over the pairs into ``res`` (contiguous loads: LLVM vectorizes it), then
+    the stores (one row's tracks contiguous in ``out``); NaN queries (``k <
+    0``) get NaN rows.
+    """
+    tracks = segments.shape[1]
+    per = blk.shape[1] // tracks
+    for b0 in range(0, cnt, per):
+        bn = min(per, cnt - b0)
+        for m in range(bn):
+            k = max(ks[b0 + m], 0)
+            for j in range(tracks):
+                p = m * tracks + j
+                uu[p] = us[b0 + m]
+                for c in range(10):
+                    blk[c, p] = segments[k, j, c]
+        for p in range(bn * tracks):
+            res[0, p], res[1, p], res[2, p], res[3, p] = scalar.slerp_eval(
+                blk[0, p], blk[1, p], blk[2, p], blk[3, p], blk[4, p],
+                blk[5, p], blk[6, p], blk[7, p], blk[8, p], blk[9, p], uu[p],
+            )  # fmt: skip
+        for m in range(bn):
+            nan = ks[b0 + m] < 0
+            for j in range(tracks):
+                p = m * tracks + j
+                for c in range(4):
+                    out[i0 + b0 + m, g, j, c] = np.nan if nan else res[c, p]
+
+
 @twins
 def sample_linear(times, offsets, buckets, t, segments, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
@@ -181,32 +279,43 @@ def sample_linear(times, offsets, buckets, t, segments, out):
     ``segments`` is the per-segment slerp set-up of :func:`linear_segments`.
     Rows run group by group (all queries of one group's keys, then the next), in
     tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
-    the ``J`` tracks of the group. NaN queries give NaN rows. A kernel of its
-    own (not a branch of :func:`sample`), so that linear sampling, the common
-    case, compiles none of the other modes' code.
+    the ``J`` tracks of the group. Each task works in two passes over each of
+    its runs of one group's rows, so that neither has a data-dependent branch
+    per row: the search (:func:`locate_run`; without a bucket index, or for
+    groups of under two keys, :func:`locate` with the previous segment as its
+    hint), then the evaluation over SoA blocks (:func:`eval_run`, vectorized).
+    NaN queries give NaN rows. A kernel of its own (not a branch of
+    :func:`sample`), so that linear sampling, the common case, compiles none of
+    the other modes' code.
     """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
     tracks = segments.shape[1]
     rows = n * groups
     for c in prange((rows + CHUNK - 1) // CHUNK):
+        r = c * CHUNK
+        stop = min(rows, r + CHUNK)
+        ks = np.empty(stop - r, np.int64)
+        us = np.empty(stop - r)
+        pairs = max(BLOCK, tracks)  # (row, track) pairs per evaluation block
+        blk = np.empty((10, pairs))
+        uu = np.empty(pairs)
+        res = np.empty((4, pairs))
         hint = -1
-        for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
+        while r < stop:
             g = r // n
-            i = r - g * n
-            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
-            if k < 0:
-                nan_row(out, i, g)
-                continue
-            hint = k
-            for j in range(tracks):
-                s = segments
-                out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
-                    scalar.slerp_eval(
-                        s[k, j, 0], s[k, j, 1], s[k, j, 2], s[k, j, 3], s[k, j, 4],
-                        s[k, j, 5], s[k, j, 6], s[k, j, 7], s[k, j, 8], s[k, j, 9], u,
-                    )
-                )  # fmt: skip
+            i0 = r - g * n
+            cnt = min(stop - r, n - i0)
+            lo = offsets[g]
+            hi = offsets[g + 1]
+            if buckets.shape[0] > 0 and hi - lo >= 2:
+                locate_run(times, lo, hi, buckets, t, i0, cnt, ks, us)
+            else:
+                for m in range(cnt):
+                    ks[m], us[m] = locate(times, lo, hi, t[i0 + m], hint, buckets)
+                    hint = ks[m] if ks[m] >= 0 else hint
+            eval_run(segments, ks, us, i0, cnt, g, blk, uu, res, out)
+            r += cnt
 
 
 @twins
