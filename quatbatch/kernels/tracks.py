@@ -36,8 +36,8 @@ SQUAD = 3
 #: Rows per task of the parallel loop; within a task the previous segment is the
 #: search hint, so sorted queries (playback) cost O(1) each instead of O(log K).
 CHUNK = 2048
-#: Rows per block of :func:`sample_linear`'s evaluation pass: the gathered
-#: set-up of ``BLOCK`` rows (10 x BLOCK float64) and their results stay in L1.
+#: (row, track) pairs per block of :func:`linear_run`: the gathered set-up of
+#: ``BLOCK`` pairs (10 x BLOCK float64) and their results stay in L1.
 BLOCK = 256
 
 
@@ -71,8 +71,7 @@ def locate(times, lo, hi, tv, hint, buckets):
     size = last - lo
     if buckets.shape[0] > 0:
         n = last - lo  # buckets of the group: as many as segments
-        b = int((tv - times[lo]) / (times[last] - times[lo]) * n)
-        b = min(max(b, 0), n - 1)
+        b = bucket_of(tv, times[lo], bucket_scale(times, lo, last), n)
         start = buckets[lo + b]
         stop = buckets[lo + b + 1] + 1 if b + 1 < n else last
         # rounding may put tv just outside its bucket's keys: then search the whole group
@@ -86,26 +85,50 @@ def locate(times, lo, hi, tv, hint, buckets):
     return a, segment_u(times, a, a + 1, tv)
 
 
+@jit
+def bucket_scale(times, lo, last):
+    """Buckets per unit of time in a group of keys ``lo .. last``: ``last - lo`` over its span."""
+    return (last - lo) / (times[last] - times[lo])
+
+
+@jit
+def bucket_of(tv, t0, scale, n):
+    """The bucket of ``tv`` among ``n`` (``t0`` the group's first key time), in ``[0, n - 1]``.
+
+    Monotone in ``tv`` (NaN gives 0); :func:`bucket_index` files the keys by
+    this same expression, so a query's segment is always among its bucket's
+    candidates.
+    """
+    x = (tv - t0) * scale
+    x = x if x >= 0.0 else 0.0
+    x = x if x <= n - 1.0 else n - 1.0
+    return int(x)
+
+
 @twins
 def bucket_index(times, offsets, buckets):
-    """``buckets[lo + b]``: the last key at or before the start of bucket ``b`` of its group.
+    """``buckets[lo + b]``: the first candidate segment of bucket ``b`` of its group.
 
     A group with keys ``lo .. last`` gets ``last - lo`` equal buckets over
-    ``[times[lo], times[last]]``, so for evenly spread keys a query's segment is
-    found in its bucket's one or two keys instead of by a binary search over all
-    of them (random queries over many keys: most of the sampling time).
+    ``[times[lo], times[last]]`` (:func:`bucket_of`), so for evenly spread keys
+    a query's segment is found among its bucket's one or two candidates instead
+    of by a binary search over all of them (random queries over many keys: most
+    of the sampling time). The first candidate is the last key filed in an
+    earlier bucket (``lo`` for bucket 0) and the last one is the next bucket's
+    first (``last - 1`` for the last bucket): since :func:`bucket_of` is
+    monotone, every query filed in bucket ``b`` has its segment in that range.
     ``buckets[last]``, which no bucket uses, holds the number of halvings that
-    cover the largest bucket's candidate segments (0 for one segment each), the
-    fixed length of :func:`locate_run`'s branch-free search.
+    cover the largest bucket's candidates (0 for one candidate each): the fixed
+    length of :func:`bucket_find`'s branch-free search.
     """
     for g in prange(offsets.shape[0] - 1):
         lo = offsets[g]
         last = offsets[g + 1] - 1
         n = last - lo
+        scale = bucket_scale(times, lo, last)
         k = lo
         for b in range(n):
-            edge = times[lo] + (times[last] - times[lo]) * (b / n)
-            while k + 1 < last and times[k + 1] <= edge:
+            while k + 1 < last and bucket_of(times[k + 1], times[lo], scale, n) < b:
                 k += 1
             buckets[lo + b] = k
         # buckets[last] (no bucket of its own): the halvings that cover the largest
@@ -191,72 +214,70 @@ def nan_row(out, i, g):
 
 
 @jit
-def locate_run(times, lo, hi, buckets, t, i0, cnt, ks, us):
-    """:func:`locate` of ``t[i0:i0 + cnt]`` into ``ks[:cnt]``, ``us[:cnt]``, without branches.
+def bucket_find(times, lo, last, buckets, steps, scale, tv):
+    """:func:`locate` through the bucket index without a branch; ``k = -2`` if that misses.
 
-    Through the bucket index (``buckets`` not empty, ``hi - lo >= 2``): each
-    query's bucket, then ``buckets[hi - 1]`` halvings (the group's largest bucket,
-    see :func:`bucket_index`) from the bucket's first key, all selects, so the
-    loop has no data-dependent branch. A query whose result fails the check
-    ``times[k] <= t < times[k + 1]`` (a bucket edge moved by rounding) is
-    marked and redone by :func:`locate`. Same ``(k, u)`` as :func:`locate`.
+    ``steps`` is ``buckets[last]`` and ``scale`` the group's :func:`bucket_of`
+    factor. From the first candidate of ``tv``'s bucket, ``steps`` halvings
+    (selects); then the check ``times[k] <= tv < times[k + 1]`` (always true
+    for an interior query when the index is right; kept so that a wrong index
+    costs time, never a wrong segment) and the clamps at the ends and NaN, as
+    selects too.
     """
-    last = hi - 1
     t0 = times[lo]
     tl = times[last]
-    n = last - lo
-    scale = n / (tl - t0)
-    top = n - 1.0
-    steps = buckets[last]
-    miss = 0
-    for m in range(cnt):
-        tv = t[i0 + m]
-        x = (tv - t0) * scale
-        x = x if x >= 0.0 else 0.0  # also NaN
-        x = x if x <= top else top
-        a = buckets[lo + int(x)]
-        h = (1 << steps) >> 1
-        for _ in range(steps):
-            b = min(a + h, last)  # times[last] > tv for every query the search is for
-            a = b if times[b] <= tv else a
-            h >>= 1
-        u = (tv - times[a]) / (times[a + 1] - times[a])
-        ok = (times[a] <= tv) & (tv < times[a + 1])
-        inner = (tv > t0) & (tv < tl)
-        k = a if ok else -2
-        k = lo if tv <= t0 else k
-        k = last if tv >= tl else k
-        k = -1 if tv != tv else k
-        u = u if inner else 0.0
-        miss += k == -2
-        ks[m] = k
-        us[m] = u
-    if miss:
-        for m in range(cnt):
-            if ks[m] == -2:
-                ks[m], us[m] = locate(times, lo, hi, t[i0 + m], -1, buckets)
+    a = buckets[lo + bucket_of(tv, t0, scale, last - lo)]
+    h = (1 << steps) >> 1
+    for _ in range(steps):
+        b = min(a + h, last)  # times[last] > tv for every query the search is for
+        a = b if times[b] <= tv else a
+        h >>= 1
+    ta = times[a]
+    tb = times[a + 1]
+    u = (tv - ta) / (tb - ta)  # segment_u
+    k = a if (ta <= tv) & (tv < tb) else -2
+    k = lo if tv <= t0 else k
+    k = last if tv >= tl else k
+    k = -1 if tv != tv else k
+    u = u if (tv > t0) & (tv < tl) else 0.0
+    return k, u
 
 
 @jit
-def eval_run(segments, ks, us, i0, cnt, g, blk, uu, res, out):
-    """``out[i0:i0 + cnt, g]`` from the located ``ks``, ``us``: slerp over SoA blocks.
+def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, uu, res, out):
+    """``out[i0:i0 + cnt, g]``: the rows of one group, in SoA blocks of (row, track) pairs.
 
-    A block is ``blk.shape[1] // J`` rows times the ``J`` tracks (row-major
-    pairs): a gather of each pair's segment set-up into ``blk`` (10 x pairs;
-    one row's tracks are contiguous in ``segments``), :func:`scalar.slerp_eval`
-    over the pairs into ``res`` (contiguous loads: LLVM vectorizes it), then
-    the stores (one row's tracks contiguous in ``out``); NaN queries (``k <
-    0``) get NaN rows.
+    A block is ``blk.shape[1] // J`` rows times the ``J`` tracks. Per row: the
+    segment (:func:`bucket_find`; without a bucket index, or for a group of
+    one key, :func:`locate` with the previous segment as its ``hint``), then a
+    gather of its tracks' set-up into ``blk`` (10 x pairs; one row's tracks are
+    contiguous in ``segments``). Then :func:`scalar.slerp_eval` over the
+    block's pairs into ``res`` (contiguous loads, no branch: LLVM vectorizes
+    it), then the stores (NaN rows for NaN queries). Returns the last segment
+    found, the next run's hint.
     """
     tracks = segments.shape[1]
     per = blk.shape[1] // tracks
+    last = hi - 1
+    fast = buckets.shape[0] > 0 and last > lo
+    steps = buckets[last] if fast else 0
+    scale = bucket_scale(times, lo, last)
     for b0 in range(0, cnt, per):
         bn = min(per, cnt - b0)
         for m in range(bn):
-            k = max(ks[b0 + m], 0)
+            tv = t[i0 + b0 + m]
+            if fast:
+                k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
+                if k == -2:
+                    k, u = locate(times, lo, hi, tv, -1, buckets)
+            else:
+                k, u = locate(times, lo, hi, tv, hint, buckets)
+                hint = k if k >= 0 else hint
+            ks[m] = k
+            k = max(k, 0)  # NaN rows: any segment, overwritten below
             for j in range(tracks):
                 p = m * tracks + j
-                uu[p] = us[b0 + m]
+                uu[p] = u
                 for c in range(10):
                     blk[c, p] = segments[k, j, c]
         for p in range(bn * tracks):
@@ -265,11 +286,12 @@ def eval_run(segments, ks, us, i0, cnt, g, blk, uu, res, out):
                 blk[5, p], blk[6, p], blk[7, p], blk[8, p], blk[9, p], uu[p],
             )  # fmt: skip
         for m in range(bn):
-            nan = ks[b0 + m] < 0
+            nan = ks[m] < 0
             for j in range(tracks):
                 p = m * tracks + j
                 for c in range(4):
                     out[i0 + b0 + m, g, j, c] = np.nan if nan else res[c, p]
+    return hint
 
 
 @twins
@@ -279,25 +301,21 @@ def sample_linear(times, offsets, buckets, t, segments, out):
     ``segments`` is the per-segment slerp set-up of :func:`linear_segments`.
     Rows run group by group (all queries of one group's keys, then the next), in
     tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
-    the ``J`` tracks of the group. Each task works in two passes over each of
-    its runs of one group's rows, so that neither has a data-dependent branch
-    per row: the search (:func:`locate_run`; without a bucket index, or for
-    groups of under two keys, :func:`locate` with the previous segment as its
-    hint), then the evaluation over SoA blocks (:func:`eval_run`, vectorized).
-    NaN queries give NaN rows. A kernel of its own (not a branch of
-    :func:`sample`), so that linear sampling, the common case, compiles none of
-    the other modes' code.
+    the ``J`` tracks of the group; each task's runs of one group's rows go to
+    :func:`linear_run` (search and gather per row, slerp vectorized over
+    blocks), with its scratch allocated once per task. NaN queries give NaN
+    rows. A kernel of its own (not a branch of :func:`sample`), so that linear
+    sampling, the common case, compiles none of the other modes' code.
     """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
     tracks = segments.shape[1]
     rows = n * groups
+    pairs = max(BLOCK, tracks)  # (row, track) pairs per evaluation block
     for c in prange((rows + CHUNK - 1) // CHUNK):
         r = c * CHUNK
         stop = min(rows, r + CHUNK)
-        ks = np.empty(stop - r, np.int64)
-        us = np.empty(stop - r)
-        pairs = max(BLOCK, tracks)  # (row, track) pairs per evaluation block
+        ks = np.empty(pairs, np.int64)
         blk = np.empty((10, pairs))
         uu = np.empty(pairs)
         res = np.empty((4, pairs))
@@ -306,15 +324,10 @@ def sample_linear(times, offsets, buckets, t, segments, out):
             g = r // n
             i0 = r - g * n
             cnt = min(stop - r, n - i0)
-            lo = offsets[g]
-            hi = offsets[g + 1]
-            if buckets.shape[0] > 0 and hi - lo >= 2:
-                locate_run(times, lo, hi, buckets, t, i0, cnt, ks, us)
-            else:
-                for m in range(cnt):
-                    ks[m], us[m] = locate(times, lo, hi, t[i0 + m], hint, buckets)
-                    hint = ks[m] if ks[m] >= 0 else hint
-            eval_run(segments, ks, us, i0, cnt, g, blk, uu, res, out)
+            hint = linear_run(
+                times, offsets[g], offsets[g + 1], buckets, hint, t, i0, cnt, g,
+                segments, ks, blk, uu, res, out,
+            )  # fmt: skip
             r += cnt
 
 
