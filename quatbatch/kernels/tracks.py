@@ -24,7 +24,7 @@ from math import atan2, sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import inline, jit, twins
 from . import scalar
 
 STEP = 0
@@ -85,13 +85,13 @@ def locate(times, lo, hi, tv, hint, buckets):
     return a, segment_u(times, a, a + 1, tv)
 
 
-@jit
+@inline
 def bucket_scale(times, lo, last):
     """Buckets per unit of time in a group of keys ``lo .. last``: ``last - lo`` over its span."""
     return (last - lo) / (times[last] - times[lo])
 
 
-@jit
+@inline
 def bucket_of(tv, t0, scale, n):
     """The bucket of ``tv`` among ``n`` (``t0`` the group's first key time), in ``[0, n - 1]``.
 
@@ -213,7 +213,7 @@ def nan_row(out, i, g):
             out[i, g, j, c] = np.nan
 
 
-@jit
+@inline
 def bucket_find(times, lo, last, buckets, steps, scale, tv):
     """:func:`locate` through the bucket index without a branch; ``k = -2`` if that misses.
 
@@ -229,7 +229,7 @@ def bucket_find(times, lo, last, buckets, steps, scale, tv):
     a = buckets[lo + bucket_of(tv, t0, scale, last - lo)]
     h = (1 << steps) >> 1
     for _ in range(steps):
-        b = min(a + h, last)  # times[last] > tv for every query the search is for
+        b = min(a + h, last)
         a = b if times[b] <= tv else a
         h >>= 1
     ta = times[a]
@@ -267,9 +267,16 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
         for m in range(bn):
             tv = t[i0 + b0 + m]
             if fast:
-                k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
-                if k == -2:
-                    k, u = locate(times, lo, hi, tv, -1, buckets)
+                # the previous segment first, one branch (bitwise &) that both sorted
+                # queries (mostly taken) and random ones (mostly not) predict
+                h = min(max(hint, lo), last - 1)
+                if (times[h] <= tv) & (tv < times[h + 1]):
+                    k, u = h, segment_u(times, h, h + 1, tv)
+                else:
+                    k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
+                    if k == -2:
+                        k, u = locate(times, lo, hi, tv, -1, buckets)
+                hint = k
             else:
                 k, u = locate(times, lo, hi, tv, hint, buckets)
                 hint = k if k >= 0 else hint
