@@ -22,7 +22,10 @@ from __future__ import annotations
 from math import atan2, sqrt
 
 import numpy as np
-from numba import prange
+from llvmlite import ir
+from numba import prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from .._jit import inline, jit, twins
 from . import scalar
@@ -39,6 +42,31 @@ CHUNK = 2048
 #: (row, track) pairs per block of :func:`linear_run`: the gathered set-up of
 #: ``BLOCK`` pairs (10 x BLOCK float64) and their results stay in L1.
 BLOCK = 256
+PREFETCH = True
+AHEAD = 12
+
+
+@intrinsic
+def prefetch(typingctx, a, i):
+    """Hint the cache to load ``a[i]`` (1-D array; ``llvm.prefetch``, never faults)."""
+    if isinstance(a, types.Array) and a.ndim == 1 and isinstance(i, types.Integer):
+
+        def codegen(context, builder, signature, args):
+            ary = context.make_array(signature.args[0])(context, builder, args[0])
+            ptr = cgutils.get_item_pointer(
+                context, builder, signature.args[0], ary, [args[1]], wraparound=False
+            )
+            i8p = ir.IntType(8).as_pointer()
+            i32 = ir.IntType(32)
+            fn = builder.module.declare_intrinsic(
+                "llvm.prefetch", [i8p], ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+            )
+            read, keep, data = ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)
+            builder.call(fn, [builder.bitcast(ptr, i8p), read, keep, data])
+            return context.get_dummy_value()
+
+        return types.none(a, i), codegen
+    return None
 
 
 @jit
@@ -262,15 +290,28 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
     fast = buckets.shape[0] > 0 and last > lo
     steps = buckets[last] if fast else 0
     scale = bucket_scale(times, lo, last)
+    flat = segments.reshape(segments.size)
+    width = 10 * tracks
+    seq = False  # whether the last query was in the previous one's segment
     for b0 in range(0, cnt, per):
         bn = min(per, cnt - b0)
         for m in range(bn):
             tv = t[i0 + b0 + m]
+            if fast and PREFETCH and not seq:
+                # the bucket, its keys' times and set-up of a query AHEAD rows on
+                # (with keys spread evenly its segment is about lo + its bucket)
+                ahead = min(i0 + b0 + m + AHEAD, t.shape[0] - 1)
+                e = lo + bucket_of(t[ahead], times[lo], scale, last - lo)
+                prefetch(buckets, e)
+                prefetch(times, e)
+                prefetch(flat, e * width)
+                prefetch(flat, e * width + width - 1)
             if fast:
                 # the previous segment first, one branch (bitwise &) that both sorted
                 # queries (mostly taken) and random ones (mostly not) predict
                 h = min(max(hint, lo), last - 1)
-                if (times[h] <= tv) & (tv < times[h + 1]):
+                seq = (times[h] <= tv) & (tv < times[h + 1])
+                if seq:
                     k, u = h, segment_u(times, h, h + 1, tv)
                 else:
                     k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
