@@ -1029,3 +1029,86 @@ def test_bucket_search_agrees_with_binary_search_on_uneven_keys():
         # independent check: numpy's searchsorted and the glTF clamp
         ref = min(max(np.searchsorted(times, tv, side="right") - 1, 0), len(times) - 1)
         assert k == ref and 0.0 <= u < 1.0
+
+
+def _adversarial_times(kind):
+    rng = np.random.default_rng(11)
+    if kind == "even":
+        return np.arange(500) / 30.0
+    if kind == "random":
+        return np.unique(rng.uniform(0, 100, 2000))
+    if kind == "clustered":  # most keys in one bucket of the span
+        return np.unique(np.concatenate([rng.uniform(0, 1e-3, 400), rng.uniform(1, 50, 100)]))
+    if kind == "geometric":  # bucket occupancy from thousands down to zero
+        return np.geomspace(1e-6, 1e6, 700)
+    if kind == "offset":  # spacing near the resolution of the times
+        return 1e9 + np.arange(300) * 1e-3
+    if kind == "tiny":  # subnormal spacing
+        return np.arange(200) * 1e-310
+    return np.array([-1.0, 2.5])  # two keys: one bucket
+
+
+@pytest.mark.parametrize(
+    "kind", ["even", "random", "clustered", "geometric", "offset", "tiny", "two"]
+)
+def test_bucket_search_is_searchsorted_and_never_misses(kind):
+    """The branch-free bucket search (random queries through the bucket index) finds every
+    query's segment from its own bucket, against numpy's searchsorted and the glTF clamp."""
+    from quatbatch.kernels import tracks as kt
+
+    times = _adversarial_times(kind)
+    n = len(times)
+    buckets = np.empty(n, np.int64)
+    kt.bucket_index.serial(times, np.array([0, n]), buckets)
+    scale = kt.bucket_scale(times, 0, n - 1)
+    rng = np.random.default_rng(12)
+    t = np.concatenate([
+        rng.uniform(times[0], times[-1], 3000), times, np.nextafter(times, np.inf),
+        np.nextafter(times, -np.inf), [times[0] - 1.0, times[-1] + 1.0, np.inf, -np.inf, np.nan],
+    ])  # fmt: skip
+    for tv in t:
+        k, u = kt.bucket_find(times, 0, n - 1, buckets, buckets[n - 1], scale, tv)
+        if np.isnan(tv):
+            assert k == -1
+            continue
+        ref = min(max(np.searchsorted(times, tv, side="right") - 1, 0), n - 1)
+        assert k == ref, (tv, k, ref)  # (-2 would be a miss, redone by the binary search)
+        inner = times[0] < tv < times[-1]
+        want = (tv - times[ref]) / (times[ref + 1] - times[ref]) if inner else 0.0
+        assert u == want and 0.0 <= u < 1.0
+
+
+@pytest.mark.parametrize("tracks", [7, 300])  # a block holds 36 rows of 7 tracks; 1 row of 300
+@pytest.mark.parametrize("parallel", [False, True])
+def test_linear_on_many_tracks_in_any_query_order_matches_scipy(tracks, parallel, request):
+    """Track blocks (more tracks than a block's pairs too), sorted runs, reversed and
+    shuffled queries, exact key times, NaN and infinite times, with the bucket index."""
+    if parallel:
+        request.getfixturevalue("parallel_path")
+    times, q = random_track(40, seed=50, tracks=(tracks,))
+    rng = np.random.default_rng(51)
+    base = queries(times, 300, seed=52)
+    t = np.concatenate([np.sort(base), np.sort(base)[::-1], rng.permutation(base),
+                        [np.nan, np.inf, -np.inf, np.nan]])  # fmt: skip
+    got = qb.sample(times, q, t)
+    assert got.shape == (len(t), tracks, 4)
+    nan = np.isnan(t)
+    assert np.isnan(got[nan]).all() and np.isfinite(got[~nan]).all()
+    tc = np.clip(t[~nan], times[0], times[-1])
+    for j in range(tracks):
+        ref = Slerp(times, Rotation.from_quat(q[:, j], scalar_first=True))
+        assert_same_rotation(got[~nan, j], ref(tc).as_quat(scalar_first=True), atol=16 * EPS64)
+
+
+def test_sample_tracks_across_task_boundaries_matches_scipy(parallel_path):
+    """Tasks of 2048 (query, track) rows that start and end inside a track's queries."""
+    tracks = ragged_tracks(60, counts=(2, 30, 9, 17, 5, 40, 3))
+    t = np.random.default_rng(61).uniform(-2, 45, 1000)
+    t[::97] = np.nan
+    got = qb.sample_tracks(tracks, t)
+    nan = np.isnan(t)
+    assert np.isnan(got[nan]).all()
+    for i, (ti, qi) in enumerate(tracks):
+        ref = Slerp(ti, Rotation.from_quat(qi, scalar_first=True))
+        want = ref(np.clip(t[~nan], ti[0], ti[-1])).as_quat(scalar_first=True)
+        assert_same_rotation(got[~nan, i], want, atol=16 * EPS64)

@@ -1,4 +1,4 @@
-"""Batch loops for keyframe tracks: interval search, glTF sampling, squad, key reduction.
+"""Batch loops for keyframe tracks: glTF sampling, squad, key reduction (search: :mod:`.search`).
 
 Layout shared by every kernel: key times ``times`` (float64, all tracks
 concatenated), ``offsets`` (int64, ``offsets[g]:offsets[g + 1]`` are the keys
@@ -10,7 +10,8 @@ is ``quatbatch.sample_tracks``.
 STEP, CUBIC and SQUAD queries go through :func:`evaluate` in :func:`sample`;
 LINEAR, the hot path, has its own kernel, :func:`sample_linear`: the per-segment part of slerp (unit
 keys, the glTF sign rule, the angle and its sine) is computed once per
-segment by :func:`linear_segments`, in float64; key reduction checks its
+segment by :func:`linear_segments`, in float64, and the evaluation runs
+vectorized over blocks of gathered segments (:func:`linear_run`); key reduction checks its
 candidate segments with the same two halves
 (``scalar.slerp_setup`` then ``scalar.slerp_eval``), so a reduced track sampled
 by ``quatbatch.sample`` reproduces bit for bit the error that
@@ -22,13 +23,12 @@ from __future__ import annotations
 from math import atan2, sqrt
 
 import numpy as np
-from llvmlite import ir
-from numba import prange, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import prange
 
-from .._jit import inline, jit, twins
+from .._jit import jit, twins
 from . import scalar
+from .search import bucket_find, bucket_of, bucket_scale, locate, prefetch, segment_u
+from .search import bucket_index as bucket_index  # re-exported: the callers' k.bucket_index
 
 STEP = 0
 LINEAR = 1
@@ -42,139 +42,9 @@ CHUNK = 2048
 #: (row, track) pairs per block of :func:`linear_run`: the gathered set-up of
 #: ``BLOCK`` pairs (10 x BLOCK float64) and their results stay in L1.
 BLOCK = 256
-PREFETCH = True
+#: Rows ahead whose bucket, key times and set-up :func:`linear_run` prefetches
+#: while queries are not sorted (measured: 12 beat 6 and 24).
 AHEAD = 12
-
-
-@intrinsic
-def prefetch(typingctx, a, i):
-    """Hint the cache to load ``a[i]`` (1-D array; ``llvm.prefetch``, never faults)."""
-    if isinstance(a, types.Array) and a.ndim == 1 and isinstance(i, types.Integer):
-
-        def codegen(context, builder, signature, args):
-            ary = context.make_array(signature.args[0])(context, builder, args[0])
-            ptr = cgutils.get_item_pointer(
-                context, builder, signature.args[0], ary, [args[1]], wraparound=False
-            )
-            i8p = ir.IntType(8).as_pointer()
-            i32 = ir.IntType(32)
-            fn = builder.module.declare_intrinsic(
-                "llvm.prefetch", [i8p], ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
-            )
-            read, keep, data = ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)
-            builder.call(fn, [builder.bitcast(ptr, i8p), read, keep, data])
-            return context.get_dummy_value()
-
-        return types.none(a, i), codegen
-    return None
-
-
-@jit
-def locate(times, lo, hi, tv, hint, buckets):
-    """Segment ``(k, u)`` of ``tv`` among ``times[lo:hi]`` (strictly increasing, ``hi > lo``).
-
-    ``times[k] <= tv < times[k + 1]`` and ``u = (tv - times[k]) / (times[k + 1] - times[k])``.
-    Before the first key and from the last key on, ``u = 0`` at the end key (the
-    glTF clamp); a query equal to a key time gives that key with ``u = 0``. NaN
-    gives ``k = -1``. The segment ``hint`` and the one after it are tried first
-    (a merged scan when queries are sorted); then, when ``buckets`` (see
-    :func:`bucket_index`) is not empty, the search starts from the bucket of
-    ``tv`` (one or two keys for evenly spread keys); then a branch-free binary
-    search. The answer does not depend on the hint or the buckets.
-    """
-    if tv != tv:
-        return -1, 0.0
-    if tv <= times[lo]:
-        return lo, 0.0
-    last = hi - 1
-    if tv >= times[last]:
-        return last, 0.0
-    # Here times[lo] < tv < times[last]: k is in [lo, last - 1].
-    if hint >= lo and hint < last and times[hint] <= tv:
-        if tv < times[hint + 1]:
-            return hint, segment_u(times, hint, hint + 1, tv)
-        if hint + 2 <= last and tv < times[hint + 2]:
-            return hint + 1, segment_u(times, hint + 1, hint + 2, tv)
-    a = lo  # invariant: times[a] <= tv < times[a + size]
-    size = last - lo
-    if buckets.shape[0] > 0:
-        n = last - lo  # buckets of the group: as many as segments
-        b = bucket_of(tv, times[lo], bucket_scale(times, lo, last), n)
-        start = buckets[lo + b]
-        stop = buckets[lo + b + 1] + 1 if b + 1 < n else last
-        # rounding may put tv just outside its bucket's keys: then search the whole group
-        if times[start] <= tv and (stop == last or tv < times[stop]):
-            a = start
-            size = stop - start
-    while size > 1:
-        half = size >> 1
-        a = a + half if times[a + half] <= tv else a
-        size -= half
-    return a, segment_u(times, a, a + 1, tv)
-
-
-@inline
-def bucket_scale(times, lo, last):
-    """Buckets per unit of time in a group of keys ``lo .. last``: ``last - lo`` over its span."""
-    return (last - lo) / (times[last] - times[lo])
-
-
-@inline
-def bucket_of(tv, t0, scale, n):
-    """The bucket of ``tv`` among ``n`` (``t0`` the group's first key time), in ``[0, n - 1]``.
-
-    Monotone in ``tv`` (NaN gives 0); :func:`bucket_index` files the keys by
-    this same expression, so a query's segment is always among its bucket's
-    candidates.
-    """
-    x = (tv - t0) * scale
-    x = x if x >= 0.0 else 0.0
-    x = x if x <= n - 1.0 else n - 1.0
-    return int(x)
-
-
-@twins
-def bucket_index(times, offsets, buckets):
-    """``buckets[lo + b]``: the first candidate segment of bucket ``b`` of its group.
-
-    A group with keys ``lo .. last`` gets ``last - lo`` equal buckets over
-    ``[times[lo], times[last]]`` (:func:`bucket_of`), so for evenly spread keys
-    a query's segment is found among its bucket's one or two candidates instead
-    of by a binary search over all of them (random queries over many keys: most
-    of the sampling time). The first candidate is the last key filed in an
-    earlier bucket (``lo`` for bucket 0) and the last one is the next bucket's
-    first (``last - 1`` for the last bucket): since :func:`bucket_of` is
-    monotone, every query filed in bucket ``b`` has its segment in that range.
-    ``buckets[last]``, which no bucket uses, holds the number of halvings that
-    cover the largest bucket's candidates (0 for one candidate each): the fixed
-    length of :func:`bucket_find`'s branch-free search.
-    """
-    for g in prange(offsets.shape[0] - 1):
-        lo = offsets[g]
-        last = offsets[g + 1] - 1
-        n = last - lo
-        scale = bucket_scale(times, lo, last)
-        k = lo
-        for b in range(n):
-            while k + 1 < last and bucket_of(times[k + 1], times[lo], scale, n) < b:
-                k += 1
-            buckets[lo + b] = k
-        # buckets[last] (no bucket of its own): the halvings that cover the largest
-        # bucket's candidate segments, buckets[lo + b] .. buckets[lo + b + 1]
-        span = 1
-        for b in range(n):
-            stop = buckets[lo + b + 1] if b + 1 < n else last - 1
-            span = max(span, stop - buckets[lo + b] + 1)
-        steps = 0
-        while (1 << steps) < span:
-            steps += 1
-        buckets[last] = steps
-
-
-@jit
-def segment_u(times, a, b, tv):
-    """The normalized time of ``tv`` on the segment from key ``a`` to key ``b``."""
-    return (tv - times[a]) / (times[b] - times[a])
 
 
 @jit
@@ -241,48 +111,19 @@ def nan_row(out, i, g):
             out[i, g, j, c] = np.nan
 
 
-@inline
-def bucket_find(times, lo, last, buckets, steps, scale, tv):
-    """:func:`locate` through the bucket index without a branch; ``k = -2`` if that misses.
-
-    ``steps`` is ``buckets[last]`` and ``scale`` the group's :func:`bucket_of`
-    factor. From the first candidate of ``tv``'s bucket, ``steps`` halvings
-    (selects); then the check ``times[k] <= tv < times[k + 1]`` (always true
-    for an interior query when the index is right; kept so that a wrong index
-    costs time, never a wrong segment) and the clamps at the ends and NaN, as
-    selects too.
-    """
-    t0 = times[lo]
-    tl = times[last]
-    a = buckets[lo + bucket_of(tv, t0, scale, last - lo)]
-    h = (1 << steps) >> 1
-    for _ in range(steps):
-        b = min(a + h, last)
-        a = b if times[b] <= tv else a
-        h >>= 1
-    ta = times[a]
-    tb = times[a + 1]
-    u = (tv - ta) / (tb - ta)  # segment_u
-    k = a if (ta <= tv) & (tv < tb) else -2
-    k = lo if tv <= t0 else k
-    k = last if tv >= tl else k
-    k = -1 if tv != tv else k
-    u = u if (tv > t0) & (tv < tl) else 0.0
-    return k, u
-
-
 @jit
 def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, uu, res, out):
     """``out[i0:i0 + cnt, g]``: the rows of one group, in SoA blocks of (row, track) pairs.
 
     A block is ``blk.shape[1] // J`` rows times the ``J`` tracks. Per row: the
-    segment (:func:`bucket_find`; without a bucket index, or for a group of
-    one key, :func:`locate` with the previous segment as its ``hint``), then a
-    gather of its tracks' set-up into ``blk`` (10 x pairs; one row's tracks are
-    contiguous in ``segments``). Then :func:`scalar.slerp_eval` over the
-    block's pairs into ``res`` (contiguous loads, no branch: LLVM vectorizes
-    it), then the stores (NaN rows for NaN queries). Returns the last segment
-    found, the next run's hint.
+    segment (the previous one if it holds the query, else :func:`bucket_find`;
+    without a bucket index, or for a group of one key, :func:`locate` with the
+    previous segment as its ``hint``), then a gather of its tracks' set-up
+    into ``blk`` (10 x pairs; one row's tracks are contiguous in
+    ``segments``). Then :func:`scalar.slerp_eval` over the block's pairs into
+    ``res`` (contiguous loads, no branch: LLVM vectorizes it, 4 pairs per
+    instruction), then the stores (NaN rows for NaN queries). Returns the last
+    segment found, the next run's hint.
     """
     tracks = segments.shape[1]
     per = blk.shape[1] // tracks
@@ -297,9 +138,9 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
         bn = min(per, cnt - b0)
         for m in range(bn):
             tv = t[i0 + b0 + m]
-            if fast and PREFETCH and not seq:
-                # the bucket, its keys' times and set-up of a query AHEAD rows on
-                # (with keys spread evenly its segment is about lo + its bucket)
+            if fast and not seq:
+                # the bucket, key times and set-up (first and last line) of the query
+                # AHEAD rows on: with keys spread evenly its segment is near lo + bucket
                 ahead = min(i0 + b0 + m + AHEAD, t.shape[0] - 1)
                 e = lo + bucket_of(t[ahead], times[lo], scale, last - lo)
                 prefetch(buckets, e)
