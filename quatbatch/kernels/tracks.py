@@ -147,6 +147,8 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
                 prefetch(times, e)
                 prefetch(flat, e * width)
                 prefetch(flat, e * width + width - 1)
+            k = -2
+            u = 0.0
             if fast:
                 # the previous segment first, one branch (bitwise &) that both sorted
                 # queries (mostly taken) and random ones (mostly not) predict
@@ -156,12 +158,9 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
                     k, u = h, segment_u(times, h, h + 1, tv)
                 else:
                     k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
-                    if k == -2:
-                        k, u = locate(times, lo, hi, tv, -1, buckets)
-                hint = k
-            else:
+            if k == -2:  # no bucket index (or a miss, which the index rules out)
                 k, u = locate(times, lo, hi, tv, hint, buckets)
-                hint = k if k >= 0 else hint
+            hint = k if k >= 0 else hint
             ks[m] = k
             k = max(k, 0)  # NaN rows: any segment, overwritten below
             for j in range(tracks):
