@@ -1,4 +1,4 @@
-"""Batch loops for keyframe tracks: interval search, glTF sampling, squad, key reduction.
+"""Batch loops for keyframe tracks: glTF sampling, squad, key reduction (search: :mod:`.search`).
 
 Layout shared by every kernel: key times ``times`` (float64, all tracks
 concatenated), ``offsets`` (int64, ``offsets[g]:offsets[g + 1]`` are the keys
@@ -10,7 +10,8 @@ is ``quatbatch.sample_tracks``.
 STEP, CUBIC and SQUAD queries go through :func:`evaluate` in :func:`sample`;
 LINEAR, the hot path, has its own kernel, :func:`sample_linear`: the per-segment part of slerp (unit
 keys, the glTF sign rule, the angle and its sine) is computed once per
-segment by :func:`linear_segments`, in float64; key reduction checks its
+segment by :func:`linear_segments`, in float64, and the evaluation runs
+vectorized over blocks of gathered segments (:func:`linear_run`); key reduction checks its
 candidate segments with the same two halves
 (``scalar.slerp_setup`` then ``scalar.slerp_eval``), so a reduced track sampled
 by ``quatbatch.sample`` reproduces bit for bit the error that
@@ -26,6 +27,8 @@ from numba import prange
 
 from .._jit import jit, twins
 from . import scalar
+from .search import bucket_find, bucket_of, bucket_scale, locate, prefetch, segment_u
+from .search import bucket_index as bucket_index  # re-exported: the callers' k.bucket_index
 
 STEP = 0
 LINEAR = 1
@@ -36,78 +39,12 @@ SQUAD = 3
 #: Rows per task of the parallel loop; within a task the previous segment is the
 #: search hint, so sorted queries (playback) cost O(1) each instead of O(log K).
 CHUNK = 2048
-
-
-@jit
-def locate(times, lo, hi, tv, hint, buckets):
-    """Segment ``(k, u)`` of ``tv`` among ``times[lo:hi]`` (strictly increasing, ``hi > lo``).
-
-    ``times[k] <= tv < times[k + 1]`` and ``u = (tv - times[k]) / (times[k + 1] - times[k])``.
-    Before the first key and from the last key on, ``u = 0`` at the end key (the
-    glTF clamp); a query equal to a key time gives that key with ``u = 0``. NaN
-    gives ``k = -1``. The segment ``hint`` and the one after it are tried first
-    (a merged scan when queries are sorted); then, when ``buckets`` (see
-    :func:`bucket_index`) is not empty, the search starts from the bucket of
-    ``tv`` (one or two keys for evenly spread keys); then a branch-free binary
-    search. The answer does not depend on the hint or the buckets.
-    """
-    if tv != tv:
-        return -1, 0.0
-    if tv <= times[lo]:
-        return lo, 0.0
-    last = hi - 1
-    if tv >= times[last]:
-        return last, 0.0
-    # Here times[lo] < tv < times[last]: k is in [lo, last - 1].
-    if hint >= lo and hint < last and times[hint] <= tv:
-        if tv < times[hint + 1]:
-            return hint, segment_u(times, hint, hint + 1, tv)
-        if hint + 2 <= last and tv < times[hint + 2]:
-            return hint + 1, segment_u(times, hint + 1, hint + 2, tv)
-    a = lo  # invariant: times[a] <= tv < times[a + size]
-    size = last - lo
-    if buckets.shape[0] > 0:
-        n = last - lo  # buckets of the group: as many as segments
-        b = int((tv - times[lo]) / (times[last] - times[lo]) * n)
-        b = min(max(b, 0), n - 1)
-        start = buckets[lo + b]
-        stop = buckets[lo + b + 1] + 1 if b + 1 < n else last
-        # rounding may put tv just outside its bucket's keys: then search the whole group
-        if times[start] <= tv and (stop == last or tv < times[stop]):
-            a = start
-            size = stop - start
-    while size > 1:
-        half = size >> 1
-        a = a + half if times[a + half] <= tv else a
-        size -= half
-    return a, segment_u(times, a, a + 1, tv)
-
-
-@twins
-def bucket_index(times, offsets, buckets):
-    """``buckets[lo + b]``: the last key at or before the start of bucket ``b`` of its group.
-
-    A group with keys ``lo .. last`` gets ``last - lo`` equal buckets over
-    ``[times[lo], times[last]]``, so for evenly spread keys a query's segment is
-    found in its bucket's one or two keys instead of by a binary search over all
-    of them (random queries over many keys: most of the sampling time).
-    """
-    for g in prange(offsets.shape[0] - 1):
-        lo = offsets[g]
-        last = offsets[g + 1] - 1
-        n = last - lo
-        k = lo
-        for b in range(n):
-            edge = times[lo] + (times[last] - times[lo]) * (b / n)
-            while k + 1 < last and times[k + 1] <= edge:
-                k += 1
-            buckets[lo + b] = k
-
-
-@jit
-def segment_u(times, a, b, tv):
-    """The normalized time of ``tv`` on the segment from key ``a`` to key ``b``."""
-    return (tv - times[a]) / (times[b] - times[a])
+#: (row, track) pairs per block of :func:`linear_run`: the gathered set-up of
+#: ``BLOCK`` pairs (10 x BLOCK float64) and their results stay in L1.
+BLOCK = 256
+#: Rows ahead whose bucket, key times and set-up :func:`linear_run` prefetches
+#: while queries are not sorted (measured: 12 beat 6 and 24).
+AHEAD = 12
 
 
 @jit
@@ -174,6 +111,77 @@ def nan_row(out, i, g):
             out[i, g, j, c] = np.nan
 
 
+@jit
+def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, uu, res, out):
+    """``out[i0:i0 + cnt, g]``: the rows of one group, in SoA blocks of (row, track) pairs.
+
+    A block is ``blk.shape[1] // J`` rows times the ``J`` tracks. Per row: the
+    segment (the previous one if it holds the query, else :func:`bucket_find`;
+    without a bucket index, or for a group of one key, :func:`locate` with the
+    previous segment as its ``hint``), then a gather of its tracks' set-up
+    into ``blk`` (10 x pairs; one row's tracks are contiguous in
+    ``segments``). Then :func:`scalar.slerp_eval` over the block's pairs into
+    ``res`` (contiguous loads, no branch: LLVM vectorizes it, 4 pairs per
+    instruction), then the stores (NaN rows for NaN queries). Returns the last
+    segment found, the next run's hint.
+    """
+    tracks = segments.shape[1]
+    per = blk.shape[1] // tracks
+    last = hi - 1
+    fast = buckets.shape[0] > 0 and last > lo
+    steps = buckets[last] if fast else 0
+    scale = bucket_scale(times, lo, last)
+    flat = segments.reshape(segments.size)
+    width = 10 * tracks
+    seq = False  # whether the last query was in the previous one's segment
+    for b0 in range(0, cnt, per):
+        bn = min(per, cnt - b0)
+        for m in range(bn):
+            tv = t[i0 + b0 + m]
+            if fast and not seq:
+                # the bucket, key times and set-up (first and last line) of the query
+                # AHEAD rows on: with keys spread evenly its segment is near lo + bucket
+                ahead = min(i0 + b0 + m + AHEAD, t.shape[0] - 1)
+                e = lo + bucket_of(t[ahead], times[lo], scale, last - lo)
+                prefetch(buckets, e)
+                prefetch(times, e)
+                prefetch(flat, e * width)
+                prefetch(flat, e * width + width - 1)
+            k = -2
+            u = 0.0
+            if fast:
+                # the previous segment first, one branch (bitwise &) that both sorted
+                # queries (mostly taken) and random ones (mostly not) predict
+                h = min(max(hint, lo), last - 1)
+                seq = (times[h] <= tv) & (tv < times[h + 1])
+                if seq:
+                    k, u = h, segment_u(times, h, h + 1, tv)
+                else:
+                    k, u = bucket_find(times, lo, last, buckets, steps, scale, tv)
+            if k == -2:  # no bucket index (or a miss, which the index rules out)
+                k, u = locate(times, lo, hi, tv, hint, buckets)
+            hint = k if k >= 0 else hint
+            ks[m] = k
+            k = max(k, 0)  # NaN rows: any segment, overwritten below
+            for j in range(tracks):
+                p = m * tracks + j
+                uu[p] = u
+                for c in range(10):
+                    blk[c, p] = segments[k, j, c]
+        for p in range(bn * tracks):
+            res[0, p], res[1, p], res[2, p], res[3, p] = scalar.slerp_eval(
+                blk[0, p], blk[1, p], blk[2, p], blk[3, p], blk[4, p],
+                blk[5, p], blk[6, p], blk[7, p], blk[8, p], blk[9, p], uu[p],
+            )  # fmt: skip
+        for m in range(bn):
+            nan = ks[m] < 0
+            for j in range(tracks):
+                p = m * tracks + j
+                for c in range(4):
+                    out[i0 + b0 + m, g, j, c] = np.nan if nan else res[c, p]
+    return hint
+
+
 @twins
 def sample_linear(times, offsets, buckets, t, segments, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
@@ -181,32 +189,34 @@ def sample_linear(times, offsets, buckets, t, segments, out):
     ``segments`` is the per-segment slerp set-up of :func:`linear_segments`.
     Rows run group by group (all queries of one group's keys, then the next), in
     tasks of ``CHUNK`` rows; one interval search per (query, group), shared by
-    the ``J`` tracks of the group. NaN queries give NaN rows. A kernel of its
-    own (not a branch of :func:`sample`), so that linear sampling, the common
-    case, compiles none of the other modes' code.
+    the ``J`` tracks of the group; each task's runs of one group's rows go to
+    :func:`linear_run` (search and gather per row, slerp vectorized over
+    blocks), with its scratch allocated once per task. NaN queries give NaN
+    rows. A kernel of its own (not a branch of :func:`sample`), so that linear
+    sampling, the common case, compiles none of the other modes' code.
     """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
     tracks = segments.shape[1]
     rows = n * groups
+    pairs = max(BLOCK, tracks)  # (row, track) pairs per evaluation block
     for c in prange((rows + CHUNK - 1) // CHUNK):
+        r = c * CHUNK
+        stop = min(rows, r + CHUNK)
+        ks = np.empty(pairs, np.int64)
+        blk = np.empty((10, pairs))
+        uu = np.empty(pairs)
+        res = np.empty((4, pairs))
         hint = -1
-        for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
+        while r < stop:
             g = r // n
-            i = r - g * n
-            k, u = locate(times, offsets[g], offsets[g + 1], t[i], hint, buckets)
-            if k < 0:
-                nan_row(out, i, g)
-                continue
-            hint = k
-            for j in range(tracks):
-                s = segments
-                out[i, g, j, 0], out[i, g, j, 1], out[i, g, j, 2], out[i, g, j, 3] = (
-                    scalar.slerp_eval(
-                        s[k, j, 0], s[k, j, 1], s[k, j, 2], s[k, j, 3], s[k, j, 4],
-                        s[k, j, 5], s[k, j, 6], s[k, j, 7], s[k, j, 8], s[k, j, 9], u,
-                    )
-                )  # fmt: skip
+            i0 = r - g * n
+            cnt = min(stop - r, n - i0)
+            hint = linear_run(
+                times, offsets[g], offsets[g + 1], buckets, hint, t, i0, cnt, g,
+                segments, ks, blk, uu, res, out,
+            )  # fmt: skip
+            r += cnt
 
 
 @twins
