@@ -182,7 +182,7 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
     return hint
 
 
-@twins
+@twins  # (prange: its dynamic chunks ran 1.25x faster than two row blocks, 1e6 queries)
 def sample_linear(times, offsets, buckets, t, segments, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
 
@@ -207,7 +207,7 @@ def sample_linear(times, offsets, buckets, t, segments, out):
         blk = np.empty((10, pairs))
         uu = np.empty(pairs)
         res = np.empty((4, pairs))
-        hint = -1
+        hint = np.int64(-1)  # not the literal -1: that would compile linear_run twice
         while r < stop:
             g = r // n
             i0 = r - g * n
@@ -232,7 +232,7 @@ def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
     rows = n * groups
     zeros = 0
     for c in prange((rows + CHUNK - 1) // CHUNK):
-        hint = -1
+        hint = np.int64(-1)  # (not a literal: one compiled locate for both call sites)
         found = 0
         for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
             g = r // n
@@ -265,9 +265,10 @@ def sample_components(times, t, mode, values, into, out_of, out):
     n = t.shape[0]
     width = values.shape[1]
     no_buckets = np.empty(0, np.int64)
+    no_hint = np.int64(-1)
     f = np.float64
     for i in prange(n):
-        k, u = locate(times, 0, times.shape[0], t[i], -1, no_buckets)
+        k, u = locate(times, 0, times.shape[0], t[i], no_hint, no_buckets)
         if k < 0:
             for c in range(width):
                 out[i, c] = np.nan
