@@ -35,6 +35,10 @@ from .kernels import interp as k
 __all__ = ["angle_between", "cumprod", "mean", "nlerp", "power", "slerp", "unflip"]
 
 
+#: The empty ``t`` array of a slerp whose every row takes the scalar ``t0`` (never written).
+_NO_T = {np.dtype(np.float64): np.empty(0), np.dtype(np.float32): np.empty(0, np.float32)}
+
+
 def _interp_operands(q0, q1, t):
     if ready_rows(q0, q1) < 0:  # else: nothing to coerce
         q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
@@ -131,21 +135,21 @@ def slerp(
     if n < 0 and type(t) is float:
         q0, q1, n = ready_lists(q0, q1)
     if n >= 0:  # one Python float t, nothing to coerce or broadcast: straight to the kernel
+        # (t goes in as it is, with an empty t array: the kernel rounds it to the dtype)
         dt = q0.dtype
         run = k.slerp.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.slerp(n, dt)
-        ft = np.array((t,), dt)
         if q0.ndim == 2:
             out = np.empty((n, 4), dt)
-            z0, z1 = run(q0, q1, ft, bool(shortest), out)
+            z0, z1 = run(q0, q1, _NO_T[dt], t, bool(shortest), out)
         else:
             out = np.empty(4, dt)
-            z0, z1 = run(q0[None], q1[None], ft, bool(shortest), out[None])
+            z0, z1 = run(q0[None], q1[None], _NO_T[dt], t, bool(shortest), out[None])
     else:
         q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
         out = np.empty((*shape, 4), dtype=q0.dtype)
         flat = out.reshape(-1, 4)
-        z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, bool(shortest), flat)
+        z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, 0.0, bool(shortest), flat)
     if z0:
         raise_zero_norm(q0, "q0", "slerp needs non-zero endpoints")
     if z1:

@@ -24,7 +24,7 @@ from math import sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import inline, row_twins, twins
+from .._jit import inline, jit, row_twins, twins
 from . import scalar
 from . import vmath as vm
 
@@ -47,25 +47,38 @@ def _slerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest, libm=False):
     return w, x, y, z, z0, z1, scalar.slerp_needs_libm(th, ti)
 
 
+#: The rare libm pass's row function: one compiled call, not a third inlined copy
+#: of the row in the kernel (which cost seconds of cold compilation).
+_slerp_row_libm = jit(_slerp_row.py_func)
+
+
 @row_twins
-def slerp(q0, q1, t, shortest, out):
-    """Rows with ``|t th|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+def slerp(q0, q1, t, t0, shortest, out):
+    """Slerp rows into ``out``; returns whether ``q0``, ``q1`` had a zero row.
+
+    ``t`` has a value per row, or one for every row, or none: then every row
+    takes the scalar ``t0`` (a Python float from the small-call path, rounded
+    here to the dtype as the general path rounds it), so a scalar ``t`` needs
+    neither an array nor a compiled signature of its own. Rows with ``|t th|``
+    beyond ``vmath.FAST_MAX`` are redone with libm in a second pass.
+    """
     n = out.shape[0]
     f0 = q0.reshape(-1)
     f1 = q1.reshape(-1)
     of = out.reshape(-1)
     s0 = 4 if q0.shape[0] > 1 else 0
     s1 = 4 if q1.shape[0] > 1 else 0
-    st = 1 if t.shape[0] > 1 else 0
+    full_t = t.shape[0] > 1
+    tc = t[0] if t.shape[0] == 1 else vm.elem(out, t0)  # every row's t, when not full_t
     z0 = False
     z1 = False
     big = False
-    if s0 == 4 and s1 == 4 and st == 1:
+    if s0 == 4 and s1 == 4:
         for i in prange(n):
             a = 4 * i
             w, x, y, z, c0, c1, c2 = _slerp_row(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i], shortest,
+                f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i] if full_t else tc, shortest,
             )  # fmt: skip
             of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
             z0 |= c0
@@ -77,7 +90,7 @@ def slerp(q0, q1, t, shortest, out):
             b = i * s1
             w, x, y, z, c0, c1, c2 = _slerp_row(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest,
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest,
             )  # fmt: skip
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
             z0 |= c0
@@ -87,9 +100,9 @@ def slerp(q0, q1, t, shortest, out):
         for i in range(n):
             a = i * s0
             b = i * s1
-            w, x, y, z, c0, c1, c2 = _slerp_row(
+            w, x, y, z, c0, c1, c2 = _slerp_row_libm(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i * st], shortest, True,
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest, True,
             )  # fmt: skip
             if c2:
                 of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
