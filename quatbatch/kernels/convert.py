@@ -158,6 +158,10 @@ def to_rotvec(q, scale, out):
     return zeros
 
 
+#: The rare libm pass's row function: a call, not a second inlined copy in the kernel.
+_from_rotvec_libm = jit(scalar.from_rotvec.py_func)
+
+
 @row_twins
 def from_rotvec(r, scale, out):
     """Rows whose half angle is beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
@@ -174,6 +178,6 @@ def from_rotvec(r, scale, out):
         for i in range(n):
             rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
             if scalar.rotvec_needs_libm(rx, ry, rz):
-                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(
+                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = _from_rotvec_libm(
                     rx, ry, rz, True
                 )

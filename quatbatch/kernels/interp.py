@@ -170,6 +170,9 @@ def _power_row(w, x, y, z, ti, libm=False):
     return pw, px, py, pz, zero, big
 
 
+_power_row_libm = jit(_power_row.py_func)  # the rare pass: a call, not a third inlined copy
+
+
 @row_twins
 def power(q, t, out):
     """Rows with ``|t half|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
@@ -197,7 +200,7 @@ def power(q, t, out):
     if big:
         for i in range(n):
             a = i * sq
-            w, x, y, z, c0, c1 = _power_row(
+            w, x, y, z, c0, c1 = _power_row_libm(
                 qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], True
             )
             if c1:
