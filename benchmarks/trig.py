@@ -34,8 +34,10 @@ def _vectorized(kernel: str, packed: int, libm: list[str]) -> bool:
 
 #: Why a kernel's loop is left scalar (shown where the diagnostic says "no").
 WHY_NOT = {
-    "sample (linear)": "not restructured yet: the per-query segment search (a data-dependent "
-                       "binary search) and the gather of each segment's set-up stay scalar",
+    "sample (linear)": "the slerp evaluation vectorizes over structure-of-arrays blocks "
+                       "(tracks.linear_run); the per-query segment search and the gather of "
+                       "each segment's set-up stay scalar (data-dependent loads, about 60 % of "
+                       "its time); linear_segments and bucket_index are per-call set-up, scalar",
 }
 
 
