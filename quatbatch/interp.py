@@ -39,6 +39,18 @@ __all__ = ["angle_between", "cumprod", "mean", "nlerp", "power", "slerp", "unfli
 _NO_T = {np.dtype(np.float64): np.empty(0), np.dtype(np.float32): np.empty(0, np.float32)}
 
 
+def _ready_t(t: np.ndarray, q0: np.ndarray, n: int) -> bool:
+    """A ``t`` array the small-call path takes as it is: 1-D, the dtype of ready ``(n, 4)``
+    endpoints, C-contiguous, aligned, writeable, with a value per row or one for all."""
+    return (
+        q0.ndim == 2
+        and t.dtype is q0.dtype
+        and t.ndim == 1
+        and (t.shape[0] == n or t.shape[0] == 1)
+        and t.flags.carray
+    )
+
+
 def _interp_operands(q0, q1, t):
     if ready_rows(q0, q1) < 0:  # else: nothing to coerce
         q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
@@ -131,20 +143,24 @@ def slerp(
     >>> float(np.degrees(qb.angle_between([1, 0, 0, 0], long)).round(6))
     135.0
     """
-    n = ready_rows(q0, q1) if type(t) is float else -1
-    if n < 0 and type(t) is float:
+    scalar_t = type(t) is float
+    n = ready_rows(q0, q1) if scalar_t or type(t) is np.ndarray else -1
+    if n < 0 and scalar_t:
         q0, q1, n = ready_lists(q0, q1)
-    if n >= 0:  # one Python float t, nothing to coerce or broadcast: straight to the kernel
-        # (t goes in as it is, with an empty t array: the kernel rounds it to the dtype)
+    if n >= 0 and not scalar_t and not _ready_t(t, q0, n):
+        n = -1
+    if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        # (a Python float t goes in as it is, with an empty t array: the kernel rounds it)
         dt = q0.dtype
         run = k.slerp.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.slerp(n, dt)
+        ft, t0 = (_NO_T[dt], t) if scalar_t else (t, 0.0)
         if q0.ndim == 2:
             out = np.empty((n, 4), dt)
-            z0, z1 = run(q0, q1, _NO_T[dt], t, bool(shortest), out)
+            z0, z1 = run(q0, q1, ft, t0, bool(shortest), out)
         else:
             out = np.empty(4, dt)
-            z0, z1 = run(q0[None], q1[None], _NO_T[dt], t, bool(shortest), out[None])
+            z0, z1 = run(q0[None], q1[None], ft, t0, bool(shortest), out[None])
     else:
         q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
         out = np.empty((*shape, 4), dtype=q0.dtype)

@@ -231,3 +231,40 @@ def test_large_ready_batches_still_use_the_parallel_twin(monkeypatch):
     p, q = random_quaternions(n, 1), random_quaternions(n, 2)
     np.testing.assert_allclose(qb.multiply(p, q), hamilton(p, q), atol=4 * EPS64)
     assert seen == [n]
+
+
+def _scipy_slerp_rows(p, q, t):
+    rows = []
+    for a, b, tt in zip(*np.broadcast_arrays(p, q, np.asarray(t, float)[..., None])):
+        key = Rotation.from_quat(np.stack([a, b]).astype(float), scalar_first=True)
+        rows.append(Slerp([0.0, 1.0], key)(tt[0]).as_quat(scalar_first=True))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_slerp_array_t_fast_path_against_scipy(dtype):
+    p, q = P[:5].astype(dtype), Q[:5].astype(dtype)
+    tol = 16 * eps(dtype)
+    for t in (
+        np.array([0.1, 0.9, 0.5, 0.0, 1.0]),
+        np.array([0.25]),
+        np.linspace(0, 1, 5).astype(np.float32),
+    ):
+        got = qb.slerp(p, q, t.astype(dtype) if t.dtype != np.float32 else t)
+        ref = _scipy_slerp_rows(p, q, np.broadcast_to(t, (5,)))
+        assert got.shape == (5, 4) and got.dtype == dtype
+        np.testing.assert_allclose(sign_align(got.astype(float), ref), ref, atol=tol)
+    # a float32 t with float64 endpoints: the general path, t in float64 as before
+    got = qb.slerp(P[:5], Q[:5], np.full(5, 0.3, np.float32))
+    ref = _scipy_slerp_rows(P[:5], Q[:5], np.full(5, np.float64(np.float32(0.3))))
+    np.testing.assert_allclose(sign_align(got, ref), ref, atol=16 * EPS64)
+    # t of shape (T, 1): T values per pair, broadcast by the general path
+    grid = qb.slerp(p, q, np.array([[0.0], [1.0]], dtype))
+    assert grid.shape == (2, 5, 4)
+    np.testing.assert_allclose(np.abs(np.sum(grid[1] * q, axis=-1)), 1.0, atol=tol)
+
+
+def test_slerp_array_t_of_the_wrong_length_is_refused_like_the_general_path():
+    fast = _message(lambda: qb.slerp(P[:3], Q[:3], np.array([0.1, 0.2])))
+    general = _message(lambda: qb.slerp(P[:3].tolist(), Q[:3].tolist(), [0.1, 0.2]))
+    assert fast == general and "`t`" in fast[1]
