@@ -47,9 +47,10 @@ def _slerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest, libm=False):
     return w, x, y, z, z0, z1, scalar.slerp_needs_libm(th, ti)
 
 
-#: The rare libm pass's row function: one compiled call, not a third inlined copy
-#: of the row in the kernel (which cost seconds of cold compilation).
-_slerp_row_libm = jit(_slerp_row.py_func)
+#: The row function as one compiled call, for the broadcast loop (scalar code anyway)
+#: and the rare libm pass (``libm`` a run-time flag): one inlined copy in the kernel
+#: instead of three, which cost seconds of cold compilation.
+_slerp_row_call = jit(_slerp_row.py_func)
 
 
 @row_twins
@@ -73,6 +74,7 @@ def slerp(q0, q1, t, t0, shortest, out):
     z0 = False
     z1 = False
     big = False
+    libm = n < 0  # False, but not a literal: one compiled _slerp_row_call for both loops
     if s0 == 4 and s1 == 4:
         for i in prange(n):
             a = 4 * i
@@ -84,13 +86,13 @@ def slerp(q0, q1, t, t0, shortest, out):
             z0 |= c0
             z1 |= c1
             big |= c2
-    else:
+    else:  # a broadcast endpoint: strides known only at run time
         for i in prange(n):
             a = i * s0
             b = i * s1
-            w, x, y, z, c0, c1, c2 = _slerp_row(
+            w, x, y, z, c0, c1, c2 = _slerp_row_call(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest,
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest, libm,
             )  # fmt: skip
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
             z0 |= c0
@@ -100,9 +102,10 @@ def slerp(q0, q1, t, t0, shortest, out):
         for i in range(n):
             a = i * s0
             b = i * s1
-            w, x, y, z, c0, c1, c2 = _slerp_row_libm(
+            w, x, y, z, c0, c1, c2 = _slerp_row_call(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest, True,
+                f1[b], f1[b + 1], f1[b + 2], f1[b + 3], t[i] if full_t else tc, shortest,
+                not libm,
             )  # fmt: skip
             if c2:
                 of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
