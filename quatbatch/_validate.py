@@ -313,21 +313,13 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
     if shape != (core_a,):
         return -1
     if b is not None and not (
-        type(b) is _ndarray
-        and b.dtype is dt
-        and b.shape == (core_b,)
-        and b.flags.carray
+        type(b) is _ndarray and b.dtype is dt and b.shape == (core_b,) and b.flags.carray
     ):
         return -1
     return 1
 
 
 _ndarray = np.ndarray
-
-
-def rows_view(x: np.ndarray) -> np.ndarray:
-    """A ready operand (:func:`ready_rows`) as the kernel's 2-D rows."""
-    return x if x.ndim == 2 else x[None]  # (indexing: cheaper than reshape)
 
 
 def ready_lists(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> tuple[Any, Any, int]:
