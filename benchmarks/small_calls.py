@@ -39,18 +39,21 @@ SETUP = """
 import numpy as np, quatbatch as qb
 q = np.array([[0.5, 0.5, 0.5, 0.5]]); p = np.array([[0.9, 0.1, -0.3, 0.2]]) / 0.9747
 v = np.array([[1.0, 2.0, 3.0]]); e = np.array([[0.1, 0.2, 0.3]])
+p1, q1, v1, e1 = p[0].copy(), q[0].copy(), v[0].copy(), e[0].copy()  # (4,) and (3,) arrays
 """
 
-#: quatbatch's calls: (1, 4) arrays, (4,) arrays, Python lists.
+#: quatbatch's calls: (1, 4) arrays, (4,) arrays, Python lists. The (4,) arrays are built
+#: in the set-up, like the (1, 4) ones: indexing ``p[0]`` in the statement would time
+#: NumPy making two views (0.1 µs each) along with the call.
 CALLS = {
-    "multiply": ("qb.multiply(p, q)", "qb.multiply(p[0], q[0])",
+    "multiply": ("qb.multiply(p, q)", "qb.multiply(p1, q1)",
                  "qb.multiply([0.5, 0.5, 0.5, 0.5], [1.0, 0.0, 0.0, 0.0])"),
-    "rotate": ("qb.rotate(q, v)", "qb.rotate(q[0], v[0])", "qb.rotate([0.5, 0.5, 0.5, 0.5], "
+    "rotate": ("qb.rotate(q, v)", "qb.rotate(q1, v1)", "qb.rotate([0.5, 0.5, 0.5, 0.5], "
                "[1.0, 2.0, 3.0])"),
-    "to_matrix": ("qb.to_matrix(q)", "qb.to_matrix(q[0])", "qb.to_matrix([0.5, 0.5, 0.5, 0.5])"),
-    "from_euler": ("qb.from_euler(e, 'xyz')", "qb.from_euler(e[0], 'xyz')",
+    "to_matrix": ("qb.to_matrix(q)", "qb.to_matrix(q1)", "qb.to_matrix([0.5, 0.5, 0.5, 0.5])"),
+    "from_euler": ("qb.from_euler(e, 'xyz')", "qb.from_euler(e1, 'xyz')",
                    "qb.from_euler([0.1, 0.2, 0.3], 'xyz')"),
-    "slerp": ("qb.slerp(p, q, 0.3)", "qb.slerp(p[0], q[0], 0.3)",
+    "slerp": ("qb.slerp(p, q, 0.3)", "qb.slerp(p1, q1, 0.3)",
               "qb.slerp([0.5, 0.5, 0.5, 0.5], [1.0, 0.0, 0.0, 0.0], 0.3)"),
 }  # fmt: skip
 
@@ -186,14 +189,19 @@ def first_calls(runs: int) -> dict[str, Any]:
             _child(prefix + call, warm)  # fill the warm cache
         _child(TRIVIAL, warm)
         cold_t, trivial_cold, warm_t, trivial_warm = {}, [], {}, []
+        # cold and warm processes in separate rounds: a warm start timed right after a
+        # cold one (seconds of compiling on both cores) ran slower than after another
+        # warm one (to_euler, 4 pairs: median 1.66 against 1.57 s)
         for _ in range(runs):
             for name, call in FIRST.items():
                 with tempfile.TemporaryDirectory() as d:
                     cold_t.setdefault(name, []).append(
                         _child(prefix + call, {**base, "NUMBA_CACHE_DIR": d}))
-                warm_t.setdefault(name, []).append(_child(prefix + call, warm))
             with tempfile.TemporaryDirectory() as d:
                 trivial_cold.append(_child(TRIVIAL, {**base, "NUMBA_CACHE_DIR": d}))
+        for _ in range(runs):
+            for name, call in FIRST.items():
+                warm_t.setdefault(name, []).append(_child(prefix + call, warm))
             trivial_warm.append(_child(TRIVIAL, warm))
     res["trivial_cold_s"] = statistics.median(trivial_cold)
     res["trivial_warm_s"] = statistics.median(trivial_warm)

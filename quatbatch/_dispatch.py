@@ -5,7 +5,9 @@ input (or lists, scalars) the function runs as written: the wrapper's check
 is one dictionary look-up while ``dask.array`` is not imported (this module
 never imports it), plus a type test per argument once it is. When an
 argument is a ``dask.array.Array`` the call goes to the implementation
-registered for the function, which returns a lazy Dask array.
+registered for the function, which returns a lazy Dask array. The functions
+with a small-call path (one rotation at a time) carry the decorator on their
+general path instead (``public=``), so that path pays no wrapper at all.
 
 The implementations live in the Dask wing, :mod:`quatbatch.dask`, above the
 core: it imports the core and registers itself here. The core never imports
@@ -33,16 +35,17 @@ WING = "quatbatch.dask"
 
 _modules = sys.modules
 _implementations: dict[Callable[..., Any], Callable[..., Any]] = {}
+_routed: set[Callable[..., Any]] = set()  # the public functions whose Dask calls are routed
 
 
 def register(public: Callable[..., Any], implementation: Callable[..., Any]) -> None:
     """Make ``implementation(*args, **kwargs)`` answer calls of ``public`` with a Dask argument."""
-    if getattr(public, "__wrapped__", None) is None:
+    if public not in _routed:
         raise TypeError(f"`{public.__name__}` is not decorated with dask_dispatch.")
     _implementations[public] = implementation
 
 
-def dask_dispatch(func: F) -> F:
+def dask_dispatch(func: F | None = None, *, public: Callable[..., Any] | None = None) -> Any:
     """Decorate a public array function: Dask arguments go to its registered implementation.
 
     The wrapper has ``func``'s own parameter list (written out and compiled
@@ -50,13 +53,25 @@ def dask_dispatch(func: F) -> F:
     **kwargs``: packing and unpacking those cost a tenth of a one-rotation
     call. It keeps ``func``'s name, docstring, defaults and signature
     (``__wrapped__``) and pickles by reference like ``func`` would.
+
+    ``@dask_dispatch(public=f)`` decorates instead the general path of a public
+    function ``f`` that starts with a small-call path of its own (plain NumPy
+    arrays, which are never Dask arrays) and calls the decorated function, with
+    its own parameters, for every other input: the small call then runs without
+    the wrapper's frame (a twentieth of it), and a Dask argument still reaches
+    the implementation registered for ``f``. ``f.__wrapped__`` is set to the
+    undecorated general path, the NumPy function the Dask wing runs on blocks.
     """
+    if func is None:
+        return functools.partial(dask_dispatch, public=public)
     params = inspect.signature(func).parameters.values()
     for p in params:
         if p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
             raise TypeError(f"`{func.__name__}`: dask_dispatch takes named parameters only.")
     positional = [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD]
     keyword = [p.name for p in params if p.kind is p.KEYWORD_ONLY]
+    if public is not None and inspect.signature(public) != inspect.signature(func):
+        raise TypeError(f"`{func.__name__}` must have the parameters of `{public.__name__}`.")
     # defaults are set from func's own after the definition (None is a placeholder)
     head = [n if func.__defaults__ is None or i < len(positional) - len(func.__defaults__)
             else f"{n}=None" for i, n in enumerate(positional)]  # fmt: skip
@@ -71,15 +86,22 @@ def dask_dispatch(func: F) -> F:
         f"        array = _modules['dask.array'].Array\n"
         f"        for a in ({', '.join(names)},):\n"
         f"            if type(a) is not ndarray and isinstance(a, array):\n"
-        f"                return _route(wrapper, ({', '.join(positional)},), {kwargs})\n"
+        f"                return _route(public or wrapper, ({', '.join(positional)},), {kwargs})\n"
         f"    return func({call})\n"
     )
-    namespace = {"_modules": _modules, "ndarray": ndarray, "_route": _route, "func": func}
+    namespace = {"_modules": _modules, "ndarray": ndarray, "_route": _route, "func": func,
+                 "public": public}  # fmt: skip
     exec(source, namespace)  # (our own text, built from the parameter names)
     wrapper = namespace["wrapper"]
     wrapper.__defaults__ = func.__defaults__
     wrapper.__kwdefaults__ = func.__kwdefaults__
-    return functools.wraps(func)(wrapper)  # type: ignore[return-value]
+    functools.update_wrapper(wrapper, func)
+    if public is None:
+        _routed.add(wrapper)
+    else:
+        public.__wrapped__ = func  # type: ignore[attr-defined]
+        _routed.add(public)
+    return wrapper
 
 
 def _route(public: Callable[..., Any], args: tuple, kwargs: dict) -> Any:

@@ -231,7 +231,6 @@ def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray
     return _quaternion_map(k.inverse, q, out, "the inverse needs a non-zero quaternion")
 
 
-@dask_dispatch
 def multiply(
     p: ArrayLike, q: ArrayLike, *, out: NDArray[np.floating] | None = None
 ) -> NDArray[np.floating]:
@@ -275,6 +274,14 @@ def multiply(
         else:
             run(p[None], q[None], out[None])  # (4,): (1, 4) views
         return out
+    return _multiply(p, q, out=out)
+
+
+@dask_dispatch(public=multiply)
+def _multiply(
+    p: ArrayLike, q: ArrayLike, *, out: NDArray[np.floating] | None = None
+) -> NDArray[np.floating]:
+    """:func:`multiply` for every input its small-call path does not take."""
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
     out = output(out, (*shape, 4), p.dtype)
@@ -283,7 +290,6 @@ def multiply(
     return out
 
 
-@dask_dispatch
 def rotate(
     q: ArrayLike, v: ArrayLike, *, out: NDArray[np.floating] | None = None
 ) -> NDArray[np.floating]:
@@ -321,14 +327,22 @@ def rotate(
         out = np.empty(v.shape, dt)
         run = k.rotate.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.rotate(n, dt)
-        zeros = run(q, v, out) if out.ndim == 2 else run(q[None], v[None], out[None])
-    else:
-        q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
-        shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-        out = output(out, (*shape, 3), q.dtype)
-        flat = out.reshape(-1, 3)
-        zeros = k.rotate(flat.shape[0])(qf, vf, flat)
-    if zeros:
+        if run(q, v, out) if out.ndim == 2 else run(q[None], v[None], out[None]):
+            raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
+        return out
+    return _rotate(q, v, out=out)
+
+
+@dask_dispatch(public=rotate)
+def _rotate(
+    q: ArrayLike, v: ArrayLike, *, out: NDArray[np.floating] | None = None
+) -> NDArray[np.floating]:
+    """:func:`rotate` for every input its small-call path does not take."""
+    q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
+    shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
+    out = output(out, (*shape, 3), q.dtype)
+    flat = out.reshape(-1, 3)
+    if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
     return out
 

@@ -46,7 +46,6 @@ __all__ = [
 ]
 
 
-@dask_dispatch
 def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Rotation matrices of quaternions.
 
@@ -94,12 +93,19 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
         else:
             out = np.empty((3, 3), dt)
             zeros = run(q[None], out[None])
-    else:
-        q = float_array(q, "q")
-        flat = q.reshape(-1, 4)
-        out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
-        zeros = k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3))
-    if zeros:
+        if zeros:
+            raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
+        return out
+    return _to_matrix(q, out=out)
+
+
+@dask_dispatch(public=to_matrix)
+def _to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
+    """:func:`to_matrix` for every input its small-call path does not take."""
+    q = float_array(q, "q")
+    flat = q.reshape(-1, 4)
+    out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
+    if k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3)):
         raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
     return out
 

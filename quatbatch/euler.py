@@ -76,7 +76,6 @@ def _decode(seq: str) -> tuple[int, int, int, bool]:
     return _AXIS[low[0]], _AXIS[low[1]], _AXIS[low[2]], extrinsic
 
 
-@dask_dispatch
 def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
     """Unit quaternions of Euler angles, for any of the 24 sequences.
 
@@ -170,6 +169,14 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
             out = np.empty(4, dt)
             run(angles[None], i0, i1, i2, extrinsic, scale, out[None])
         return out
+    return _from_euler(angles, seq, degrees=degrees)
+
+
+@dask_dispatch(public=from_euler)
+def _from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray[np.floating]:
+    """:func:`from_euler` for every input its small-call path does not take."""
+    i0, i1, i2, extrinsic = _check_seq(seq, angles)
+    scale = _DEG2RAD if degrees else 1.0
     a = float_array(angles, "angles", (3,))
     out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
     flat = out.reshape(-1, 4)

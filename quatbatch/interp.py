@@ -62,7 +62,6 @@ def _interp_operands(q0, q1, t):
     return q0, q1, t, shape, flat
 
 
-@dask_dispatch
 def slerp(
     q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
 ) -> NDArray[np.floating]:
@@ -161,16 +160,31 @@ def slerp(
         else:
             out = np.empty(4, dt)
             z0, z1 = run(q0[None], q1[None], ft, t0, bool(shortest), out[None])
-    else:
-        q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
-        out = np.empty((*shape, 4), dtype=q0.dtype)
-        flat = out.reshape(-1, 4)
-        z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, 0.0, bool(shortest), flat)
+        if z0 or z1:
+            _slerp_zero(q0, q1, z0)
+        return out
+    return _slerp(q0, q1, t, shortest=shortest)
+
+
+@dask_dispatch(public=slerp)
+def _slerp(
+    q0: ArrayLike, q1: ArrayLike, t: ArrayLike, *, shortest: bool = True
+) -> NDArray[np.floating]:
+    """:func:`slerp` for every input its small-call path does not take."""
+    q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
+    out = np.empty((*shape, 4), dtype=q0.dtype)
+    flat = out.reshape(-1, 4)
+    z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, 0.0, bool(shortest), flat)
+    if z0 or z1:
+        _slerp_zero(q0, q1, z0)
+    return out
+
+
+def _slerp_zero(q0: np.ndarray, q1: np.ndarray, z0: bool) -> None:
+    """The error for a zero endpoint: ``q0``'s when it has one (``z0``), else ``q1``'s."""
     if z0:
         raise_zero_norm(q0, "q0", "slerp needs non-zero endpoints")
-    if z1:
-        raise_zero_norm(q1, "q1", "slerp needs non-zero endpoints")
-    return out
+    raise_zero_norm(q1, "q1", "slerp needs non-zero endpoints")
 
 
 @dask_dispatch

@@ -395,7 +395,13 @@ def test_wrappers_keep_the_numpy_path_and_the_function_identity():
     sig = inspect.signature(qb.slerp)
     assert list(sig.parameters) == ["q0", "q1", "t", "shortest"]
     assert sig.parameters["shortest"].kind is inspect.Parameter.KEYWORD_ONLY
-    assert qb.slerp.__wrapped__.__name__ == "slerp" and qb.slerp.__module__ == "quatbatch.interp"
+    assert qb.slerp.__name__ == "slerp" and qb.slerp.__module__ == "quatbatch.interp"
+    assert qb.nlerp.__wrapped__.__name__ == "nlerp"  # a wrapper around the NumPy function
+    # slerp has a small-call path of its own: the wing's NumPy function is its general path
+    assert qb.slerp.__wrapped__.__module__ == "quatbatch.interp"
+    a, b = np.array([1.0, 0, 0, 0]), np.array([0.0, 0, 0, 1])
+    half = [np.sqrt(0.5), 0, 0, np.sqrt(0.5)]
+    np.testing.assert_allclose(qb.slerp.__wrapped__(a, b, 0.5), half, rtol=0, atol=1e-15)
     assert pickle.loads(pickle.dumps(qb.from_euler)) is qb.from_euler
     assert type(qb.normalize([1.0, 0, 0, 0])) is np.ndarray
     np.testing.assert_array_equal(qb.from_euler(angles=[0, 0, 0], seq="xyz"), [1.0, 0, 0, 0])

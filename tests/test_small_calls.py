@@ -268,3 +268,21 @@ def test_slerp_array_t_of_the_wrong_length_is_refused_like_the_general_path():
     fast = _message(lambda: qb.slerp(P[:3], Q[:3], np.array([0.1, 0.2])))
     general = _message(lambda: qb.slerp(P[:3].tolist(), Q[:3].tolist(), [0.1, 0.2]))
     assert fast == general and "`t`" in fast[1]
+
+
+def test_small_call_functions_pay_no_wrapper_and_still_route_dask():
+    # the five functions with a small-call path are themselves the public object
+    # (no dask_dispatch frame); their general path carries the routing
+    for f in (qb.multiply, qb.rotate, qb.to_matrix, qb.from_euler, qb.slerp):
+        assert f.__code__.co_name == f.__name__
+        assert inspect.signature(f) == inspect.signature(f.__wrapped__)
+    from quatbatch._dispatch import dask_dispatch
+
+    def public(a, *, out=None):
+        return a
+
+    with pytest.raises(TypeError, match="must have the parameters of `public`"):
+
+        @dask_dispatch(public=public)
+        def general(a, b):
+            return a
