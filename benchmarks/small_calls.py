@@ -293,9 +293,9 @@ def markdown(res: dict[str, Any], command: str) -> str:
         SECTION, "",
         f"From `{command}` (`benchmarks/small_calls.json` holds the raw figures). The Numba call "
         "floor is a trivial jitted Hamilton product through its dispatcher plus one `np.empty` of "
-        f"the result: {floor:.2f} µs in this run. One rotation, `(1, 4)` arrays; every statement "
-        "timed in interleaved rounds, best of 40 rounds each "
-        "(`benchmarks.small_calls._interleaved`).",
+        f"the result: {floor:.2f} µs in this run. One rotation, `(1, 4)` arrays (and `(4,)` "
+        "arrays, built beforehand like them); every statement timed in interleaved rounds, best "
+        "of 40 rounds each (`benchmarks.small_calls._interleaved`).",
         "",
         "| operation | µs per call | × the Numba floor (target ≤ 2) | scipy end to end / ours "
         "(target ≥ 25) | numpy-quaternion, µs | `(4,)` / `(1, 4)` (target ≤ 1.25) | Python lists / "
@@ -317,7 +317,8 @@ def markdown(res: dict[str, Any], command: str) -> str:
     tc, tw = fc["trivial_cold_s"], fc["trivial_warm_s"]
     lines += [
         "",
-        "First call in a new process, import included, median of the fresh processes: cold (empty "
+        "First call in a new process, import included, median of the fresh processes (every cold "
+        "one first, then the warm ones): cold (empty "
         f"`NUMBA_CACHE_DIR`) against a new process that compiles one trivial `@njit` function "
         f"({tc:.2f} s), warm (cache filled) against a new process that loads one trivial cached "
         f"function ({tw:.2f} s):",
