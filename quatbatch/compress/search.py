@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from .._jit import jit
 from ..io.gltf import Channel
+from ..kernels.search import greedy_segments
 from ..reduction import _stored_error, reduce_keys
 from ..storage import as_stored
 from .error import ShellEvaluator
@@ -81,13 +82,15 @@ class Plan:
 
 
 @jit
-def _vec_fits(times, seg_times, ref, keys, a, b, tol, inf_norm):
+def _vec_fits(a, b, data):
     """Whether the line from key ``a`` to ``b`` stays within ``tol`` of every key between.
 
-    The interpolant is computed as ``sample_components`` does it (float64 from
-    the stored keys, rounded to their dtype); the error is the Euclidean norm
-    of the difference, or its largest component with ``inf_norm``.
+    ``data`` is ``(times, seg_times, ref, keys, tol, inf_norm)``. The
+    interpolant is computed as ``sample_components`` does it (float64 from the
+    stored keys, rounded to their dtype); the error is the Euclidean norm of the
+    difference, or its largest component with ``inf_norm``.
     """
+    times, seg_times, ref, keys, tol, inf_norm = data
     width = ref.shape[1]
     ta = seg_times[a]
     tb = seg_times[b]
@@ -111,32 +114,8 @@ def _vec_fits(times, seg_times, ref, keys, a, b, tol, inf_norm):
 @jit
 def _reduce_vectors(times, seg_times, ref, keys, tol, inf_norm, keep):
     """Greedy maximal segments for componentwise tracks, as ``reduce_keys`` does for rotations."""
-    n = times.shape[0]
-    keep[0] = 0
-    m = 1
-    a = 0
-    while a < n - 1:
-        good = a + 1
-        bad = n
-        step = 1
-        while good < n - 1:
-            b = min(a + 2 * step, n - 1)
-            if _vec_fits(times, seg_times, ref, keys, a, b, tol, inf_norm):
-                good = b
-                step *= 2
-            else:
-                bad = b
-                break
-        while bad - good > 1:
-            mid = (good + bad) >> 1
-            if _vec_fits(times, seg_times, ref, keys, a, mid, tol, inf_norm):
-                good = mid
-            else:
-                bad = mid
-        keep[m] = good
-        m += 1
-        a = good
-    return m
+    data = (times, seg_times, ref, keys, tol, inf_norm)
+    return greedy_segments(_vec_fits, times.shape[0], keep, data)
 
 
 def _distance(path: str, values: np.ndarray, stored: np.ndarray) -> np.ndarray:

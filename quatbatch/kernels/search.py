@@ -1,10 +1,12 @@
-"""Interval search over keyframe times: the binary search, the bucket index and its fast path.
+"""Searches over keyframes: the interval search, the bucket index, the greedy key search.
 
 The kernels of :mod:`.tracks` find each query's segment here. :func:`locate`
 is the general search (hint, then bucket, then a binary search);
 :func:`bucket_find` is the fixed-length search through the bucket index that
 :func:`.tracks.linear_run` uses for linear sampling. Both give the same
-``(k, u)`` whatever the hint or the index.
+``(k, u)`` whatever the hint or the index. :func:`greedy_segments` is the key
+reduction's search, for rotations (:func:`.tracks.reduce_keys`) and for
+componentwise channels (``quatbatch.compress.search``) alike.
 """
 
 from __future__ import annotations
@@ -179,3 +181,46 @@ def bucket_find(times, lo, last, buckets, steps, scale, tv):
     k = -1 if tv != tv else k
     u = u if (tv > t0) & (tv < tl) else 0.0
     return k, u
+
+
+@inline
+def greedy_segments(fits, n, keep, data):
+    """Greedy maximal segments over ``n`` keys: from each kept key, the farthest key that fits.
+
+    ``fits(a, b, data)`` says whether one segment from key ``a`` to key ``b``
+    may replace the keys between them (a jitted function; this search is
+    inlined into each caller, so each gets its own copy for its ``fits``). The
+    reach from key ``a`` is found by galloping (``a + 2, a + 4, a + 8, ...``)
+    until a segment fails, then bisecting between the last fit and the first
+    failure, so a segment of length ``L`` costs ``O(log L)`` checks. Every kept
+    segment was checked to fit, so the bound holds even where the error is not
+    monotone in the segment length (the search may then stop short of the true
+    farthest key, never beyond a failing one). Key 0 and key ``n - 1`` are
+    always kept. Writes the kept indices to ``keep`` and returns how many there
+    are.
+    """
+    keep[0] = 0
+    m = 1
+    a = 0
+    while a < n - 1:
+        good = a + 1
+        bad = n
+        step = 1
+        while good < n - 1:
+            b = min(a + 2 * step, n - 1)
+            if fits(a, b, data):
+                good = b
+                step *= 2
+            else:
+                bad = b
+                break
+        while bad - good > 1:
+            mid = (good + bad) >> 1
+            if fits(a, mid, data):
+                good = mid
+            else:
+                bad = mid
+        keep[m] = good
+        m += 1
+        a = good
+    return m

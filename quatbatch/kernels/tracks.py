@@ -27,7 +27,15 @@ from numba import prange
 
 from .._jit import jit, twins
 from . import scalar
-from .search import bucket_find, bucket_of, bucket_scale, locate, prefetch, segment_u
+from .search import (
+    bucket_find,
+    bucket_of,
+    bucket_scale,
+    greedy_segments,
+    locate,
+    prefetch,
+    segment_u,
+)
 from .search import bucket_index as bucket_index  # re-exported: the callers' k.bucket_index
 
 STEP = 0
@@ -410,8 +418,10 @@ def _angle(pw, px, py, pz, qw, qx, qy, qz):
 
 
 @jit
-def _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
+def _fits(a, b, data):
     """Whether slerp from key ``a`` to key ``b`` stays within ``tol`` rad of every key between.
+
+    ``data`` is ``(times, seg_times, ref, keys, tol, limit, scratch)``.
 
     ``keys`` are the key values as a reader decodes them from the file and
     ``seg_times`` the key times as stored; ``ref`` and ``times`` are the
@@ -423,6 +433,7 @@ def _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
     rounding, and a reader computing in float32 may spin the other way.
     NaN never fits.
     """
+    times, seg_times, ref, keys, tol, limit, scratch = data
     tracks = keys.shape[1]
     f = np.float64
     if b > a + 1:
@@ -458,39 +469,10 @@ def _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
 
 @jit
 def reduce_keys(times, seg_times, ref, keys, tol, limit, scratch, keep):
-    """Greedy maximal segments: from each kept key, the farthest key that still fits.
-
-    The reach from key ``a`` is found by galloping (``a + 2, a + 4, a + 8, ...``)
-    until a segment fails, then bisecting between the last fit and the first
-    failure, so a segment of length ``L`` costs ``O(L log L)`` interpolations.
-    Every kept segment was checked to fit (:func:`_fits`), so the bound holds
-    even where the error is not monotone in the segment length (the search may
-    then stop short of the true farthest key, never beyond a failing one).
-    Writes the kept indices to ``keep`` and returns how many there are.
+    """Greedy maximal segments of rotation keys (:func:`.search.greedy_segments`), each
+    checked by :func:`_fits`: slerp within ``tol`` of every key it skips, no new
+    segment of ``limit`` or more. Writes the kept indices to ``keep`` and returns
+    how many there are.
     """
-    n = times.shape[0]
-    keep[0] = 0
-    m = 1
-    a = 0
-    while a < n - 1:
-        good = a + 1
-        bad = n
-        step = 1
-        while good < n - 1:
-            b = min(a + 2 * step, n - 1)
-            if _fits(times, seg_times, ref, keys, a, b, tol, limit, scratch):
-                good = b
-                step *= 2
-            else:
-                bad = b
-                break
-        while bad - good > 1:
-            mid = (good + bad) >> 1
-            if _fits(times, seg_times, ref, keys, a, mid, tol, limit, scratch):
-                good = mid
-            else:
-                bad = mid
-        keep[m] = good
-        m += 1
-        a = good
-    return m
+    data = (times, seg_times, ref, keys, tol, limit, scratch)
+    return greedy_segments(_fits, times.shape[0], keep, data)
