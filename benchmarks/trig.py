@@ -23,8 +23,9 @@ TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ
 #: vectorized (scalar kernels have a few dozen from set-up code; vectorized ones 150-600).
 VECTORIZED_MIN = 100
 #: Kernels whose rows beyond vmath.FAST_MAX are redone with libm's sin/cos in a
-#: second, rare loop: those calls are not in the hot loop.
-RARE_PASS = ("euler.from_euler", "convert.from_rotvec", "interp.slerp", "interp.power")
+#: second, rare loop: those calls are not in the hot loop. (slerp's rare pass is a
+#: kernel of its own, interp.slerp_rows, called only when a row needs it.)
+RARE_PASS = ("euler.from_euler", "convert.from_rotvec", "interp.power")
 
 
 def _vectorized(kernel: str, packed: int, libm: list[str]) -> bool:

@@ -73,6 +73,7 @@ def _euler(rows: int, dtype: np.dtype) -> None:
     for seq in SEQUENCES:
         qb.from_euler(qb.to_euler(q, seq), seq)
         qb.from_euler(qb.to_euler(q, seq, degrees=True), seq, degrees=True)
+    qb.from_euler(np.full((rows, 3), 1e9, dtype), "xyz")  # the libm pass's kernel
 
 
 def _interp(rows: int, dtype: np.dtype) -> None:
@@ -83,6 +84,7 @@ def _interp(rows: int, dtype: np.dtype) -> None:
     for shortest in (True, False):
         qb.slerp(p, q, t, shortest=shortest)
         qb.slerp(p, q, 0.5, shortest=shortest)
+        qb.slerp(p[:1], q, t, shortest=shortest)  # a broadcast endpoint: slerp_rows
         qb.nlerp(p, q, t, shortest=shortest)
     qb.power(q, t)
     qb.angle_between(p, q)

@@ -164,10 +164,13 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
         run = run or k.from_euler(n, dt)
         if angles.ndim == 2:
             out = np.empty((n, 4), dt)
-            run(angles, i0, i1, i2, extrinsic, scale, out)
+            big = run(angles, i0, i1, i2, extrinsic, scale, out)
         else:
             out = np.empty(4, dt)
-            run(angles[None], i0, i1, i2, extrinsic, scale, out[None])
+            big = run(angles[None], i0, i1, i2, extrinsic, scale, out[None])
+        if big:  # half angles beyond the fast range: redone with libm (rare)
+            two_d = angles.reshape(-1, 3), i0, i1, i2, extrinsic, scale
+            k.from_euler_libm(n)(*two_d, out.reshape(-1, 4))
         return out
     return _from_euler(angles, seq, degrees=degrees)
 
@@ -180,7 +183,9 @@ def _from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArra
     a = float_array(angles, "angles", (3,))
     out = np.empty((*a.shape[:-1], 4), dtype=a.dtype)
     flat = out.reshape(-1, 4)
-    k.from_euler(flat.shape[0])(a.reshape(-1, 3), i0, i1, i2, extrinsic, scale, flat)
+    args = a.reshape(-1, 3), i0, i1, i2, extrinsic, scale, flat
+    if k.from_euler(flat.shape[0])(*args):  # half angles beyond the fast range (rare)
+        k.from_euler_libm(flat.shape[0])(*args)
     return out
 
 

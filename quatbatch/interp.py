@@ -156,10 +156,13 @@ def slerp(
         ft, t0 = (_NO_T[dt], t) if scalar_t else (t, 0.0)
         if q0.ndim == 2:
             out = np.empty((n, 4), dt)
-            z0, z1 = run(q0, q1, ft, t0, bool(shortest), out)
+            z0, z1, big = run(q0, q1, ft, t0, bool(shortest), out)
         else:
             out = np.empty(4, dt)
-            z0, z1 = run(q0[None], q1[None], ft, t0, bool(shortest), out[None])
+            z0, z1, big = run(q0[None], q1[None], ft, t0, bool(shortest), out[None])
+        if big:  # rows beyond the fast range: redone with libm (rare)
+            two_d = q0.reshape(-1, 4), q1.reshape(-1, 4), ft, t0, bool(shortest)
+            k.slerp_rows(n)(*two_d, out.reshape(-1, 4), True)
         if z0 or z1:
             _slerp_zero(q0, q1, z0)
         return out
@@ -174,7 +177,14 @@ def _slerp(
     q0, q1, _, shape, (f0, f1, ft) = _interp_operands(q0, q1, t)
     out = np.empty((*shape, 4), dtype=q0.dtype)
     flat = out.reshape(-1, 4)
-    z0, z1 = k.slerp(flat.shape[0])(f0, f1, ft, 0.0, bool(shortest), flat)
+    n = flat.shape[0]
+    args = f0, f1, ft, 0.0, bool(shortest), flat
+    if f0.shape[0] == n and f1.shape[0] == n:
+        z0, z1, big = k.slerp(n)(*args)
+        if big:  # rows beyond the fast range: redone with libm (rare)
+            k.slerp_rows(n)(*args, True)
+    else:  # an endpoint reused for every row: the kernel with run-time strides
+        z0, z1 = k.slerp_rows(n)(*args, False)
     if z0 or z1:
         _slerp_zero(q0, q1, z0)
     return out

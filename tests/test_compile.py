@@ -46,7 +46,8 @@ CALLS = textwrap.dedent(
                 "forward_kinematics": lambda: qb.forward_kinematics(
                     unit(2 * n, dtype).reshape(n, 2, 4), [-1, 0], offsets=np.ones((2, 3), dtype)),
                 "from_axis_angle": lambda: qb.from_axis_angle(v, t),
-                "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")],
+                "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")]
+                + [qb.from_euler(v * 1e9, "xyz")],  # half angles beyond the fast range
                 "from_matrix": lambda: qb.from_matrix(np.tile(np.eye(3, dtype=dtype), (n, 1, 1))),
                 "from_rotvec": lambda: qb.from_rotvec(v),
                 "from_scipy": None,
@@ -67,7 +68,8 @@ CALLS = textwrap.dedent(
                 "sample": lambda: [qb.sample(times, keys, t, interpolation=m)
                                    for m in ("step", "linear", "squad")],
                 "sample_tracks": lambda: qb.sample_tracks([(times, keys)], t),
-                "slerp": lambda: (qb.slerp(p, q, t), qb.slerp(p, q, 0.25)),
+                "slerp": lambda: (qb.slerp(p, q, t), qb.slerp(p, q, 0.25),
+                                  qb.slerp(q[0], p, 0.25), qb.slerp(p, q, t * 1e9)),
                 "to_axis_angle": lambda: qb.to_axis_angle(q),
                 "to_euler": lambda: [qb.to_euler(q, s) for s in ("xyz", "ZYX", "zxz")],
                 "to_matrix": lambda: qb.to_matrix(q),

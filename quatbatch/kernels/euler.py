@@ -168,8 +168,8 @@ def to_angles(w, x, y, z, i, j, k, sign, symmetric, extrinsic):
     return _wrap(first), _wrap(middle), _wrap(last)
 
 
-#: The rare libm pass's row function: compiled once as a call, not inlined into the
-#: kernel a second time (a second inlined copy doubled the kernel's compile time).
+#: The rare libm pass's row function, in :func:`from_euler_libm`: compiled once as a
+#: call, only by a call with a half angle beyond the fast range.
 _from_angles_libm = jit(from_angles.py_func)
 
 
@@ -181,36 +181,59 @@ def _scaled(a, f_hi, f_lo):
     return vm.fma(a, f_hi, a * f_lo) if f32 else a * f_hi
 
 
+@inline
+def _factor(angles, scale):
+    """The angle factor in the dtype of ``angles``: float32 splits it in two float32 parts,
+    so that degrees convert as accurately as float64 would round them; float64 keeps the
+    plain product, as scipy."""
+    f_hi = vm.elem(angles, scale)
+    return f_hi, vm.elem(angles, scale - np.float64(f_hi))
+
+
+@inline
+def _radians(x0, x1, x2, f_hi, f_lo):
+    """A row's three angles in radians, and whether a half angle needs libm.
+
+    (Scalars in: an array argument would bring reference counting into the
+    loop, which then stops vectorizing.)
+    """
+    a0 = _scaled(x0, f_hi, f_lo)
+    a1 = _scaled(x1, f_hi, f_lo)
+    a2 = _scaled(x2, f_hi, f_lo)
+    h = vm.like(a0, 0.5)
+    return a0, a1, a2, vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
+
+
 @row_twins
 def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
-    """Quaternions into ``out``; half angles beyond ``vmath.FAST_MAX`` are redone with libm."""
+    """Quaternions into ``out``. Returns whether a half angle is beyond ``vmath.FAST_MAX``:
+    those rows must then be redone by :func:`from_euler_libm` (rare)."""
     n = out.shape[0]
     af = angles.reshape(-1)
     of = out.reshape(-1)
-    # float32: the factor split in two float32 parts, so that degrees convert as
-    # accurately as float64 would round them; float64: the plain product, as scipy
-    f_hi = vm.elem(angles, scale)
-    f_lo = vm.elem(angles, scale - np.float64(f_hi))
+    f_hi, f_lo = _factor(angles, scale)
     big = False  # a boolean OR: an integer count keeps float32 loops at 4 lanes
     for r in prange(n):
-        a0 = _scaled(af[3 * r], f_hi, f_lo)
-        a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
-        a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
+        a0, a1, a2, libm = _radians(af[3 * r], af[3 * r + 1], af[3 * r + 2], f_hi, f_lo)
         of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
             a0, a1, a2, i0, i1, i2, extrinsic
         )
-        h = vm.like(a0, 0.5)
-        big = big | vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2)
-    if big:
-        for r in range(n):
-            a0 = _scaled(af[3 * r], f_hi, f_lo)
-            a1 = _scaled(af[3 * r + 1], f_hi, f_lo)
-            a2 = _scaled(af[3 * r + 2], f_hi, f_lo)
-            h = vm.like(a0, 0.5)
-            if vm.needs_libm(h * a0) | vm.needs_libm(h * a1) | vm.needs_libm(h * a2):
-                of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = _from_angles_libm(
-                    a0, a1, a2, i0, i1, i2, extrinsic, True
-                )
+        big |= libm
+    return big
+
+
+@row_twins
+def from_euler_libm(angles, i0, i1, i2, extrinsic, scale, out):
+    """The rows of :func:`from_euler` with a half angle beyond the fast range, with libm."""
+    af = angles.reshape(-1)
+    of = out.reshape(-1)
+    f_hi, f_lo = _factor(angles, scale)
+    for r in range(out.shape[0]):
+        a0, a1, a2, libm = _radians(af[3 * r], af[3 * r + 1], af[3 * r + 2], f_hi, f_lo)
+        if libm:
+            of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = _from_angles_libm(
+                a0, a1, a2, i0, i1, i2, extrinsic, True
+            )
 
 
 @row_twins

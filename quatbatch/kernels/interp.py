@@ -47,21 +47,53 @@ def _slerp_row(aw, ax, ay, az, bw, bx, by, bz, ti, shortest, libm=False):
     return w, x, y, z, z0, z1, scalar.slerp_needs_libm(th, ti)
 
 
-#: The row function as one compiled call, for the broadcast loop (scalar code anyway)
-#: and the rare libm pass (``libm`` a run-time flag): one inlined copy in the kernel
-#: instead of three, which cost seconds of cold compilation.
+#: The row function as one compiled call, for :func:`slerp_rows` (scalar code anyway;
+#: ``libm`` a run-time flag): the rows with a broadcast endpoint and the rare libm pass,
+#: compiled only by a call that needs them (seconds of cold compilation otherwise).
 _slerp_row_call = jit(_slerp_row.py_func)
 
 
 @row_twins
 def slerp(q0, q1, t, t0, shortest, out):
-    """Slerp rows into ``out``; returns whether ``q0``, ``q1`` had a zero row.
+    """Slerp rows into ``out`` when ``q0`` and ``q1`` have a row per output row.
 
-    ``t`` has a value per row, or one for every row, or none: then every row
-    takes the scalar ``t0`` (a Python float from the small-call path, rounded
-    here to the dtype as the general path rounds it), so a scalar ``t`` needs
-    neither an array nor a compiled signature of its own. Rows with ``|t th|``
-    beyond ``vmath.FAST_MAX`` are redone with libm in a second pass.
+    Returns ``(z0, z1, big)``: whether ``q0``, ``q1`` had a zero row, and whether
+    a row has ``|t th|`` beyond ``vmath.FAST_MAX``: those rows must then be
+    redone by :func:`slerp_rows` (``redo=True``) with libm. ``t`` has a value
+    per row, or one for every row, or none: then every row takes the scalar
+    ``t0`` (a Python float from the small-call path, rounded here to the dtype
+    as the general path rounds it), so a scalar ``t`` needs neither an array
+    nor a compiled signature of its own.
+    """
+    n = out.shape[0]
+    f0 = q0.reshape(-1)
+    f1 = q1.reshape(-1)
+    of = out.reshape(-1)
+    full_t = t.shape[0] > 1
+    tc = t[0] if t.shape[0] == 1 else vm.elem(out, t0)  # every row's t, when not full_t
+    z0 = False
+    z1 = False
+    big = False
+    for i in prange(n):
+        a = 4 * i
+        w, x, y, z, c0, c1, c2 = _slerp_row(
+            f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
+            f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i] if full_t else tc, shortest,
+        )  # fmt: skip
+        of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
+        z0 |= c0
+        z1 |= c1
+        big |= c2
+    return z0, z1, big
+
+
+@row_twins(count=5)  # the rows of `out`
+def slerp_rows(q0, q1, t, t0, shortest, out, redo):
+    """:func:`slerp` for endpoints of one row reused for every row (strides known at run time).
+
+    With ``redo`` only the rows beyond the fast range are computed, with libm
+    (after :func:`slerp` reported some); without it every row is, and then
+    those rows again. Returns ``(z0, z1)`` as :func:`slerp` does.
     """
     n = out.shape[0]
     f0 = q0.reshape(-1)
@@ -70,23 +102,12 @@ def slerp(q0, q1, t, t0, shortest, out):
     s0 = 4 if q0.shape[0] > 1 else 0
     s1 = 4 if q1.shape[0] > 1 else 0
     full_t = t.shape[0] > 1
-    tc = t[0] if t.shape[0] == 1 else vm.elem(out, t0)  # every row's t, when not full_t
+    tc = t[0] if t.shape[0] == 1 else vm.elem(out, t0)
     z0 = False
     z1 = False
-    big = False
+    big = redo
     libm = n < 0  # False, but not a literal: one compiled _slerp_row_call for both loops
-    if s0 == 4 and s1 == 4:
-        for i in prange(n):
-            a = 4 * i
-            w, x, y, z, c0, c1, c2 = _slerp_row(
-                f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
-                f1[a], f1[a + 1], f1[a + 2], f1[a + 3], t[i] if full_t else tc, shortest,
-            )  # fmt: skip
-            of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
-            z0 |= c0
-            z1 |= c1
-            big |= c2
-    else:  # a broadcast endpoint: strides known only at run time
+    if not redo:
         for i in prange(n):
             a = i * s0
             b = i * s1
