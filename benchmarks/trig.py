@@ -22,15 +22,10 @@ TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ
 #: Below this many packed instructions in a kernel's assembly its loop is not
 #: vectorized (scalar kernels have a few dozen from set-up code; vectorized ones 150-600).
 VECTORIZED_MIN = 100
-#: Kernels whose rows beyond vmath.FAST_MAX are redone with libm's sin/cos in a
-#: second, rare loop: those calls are not in the hot loop. (slerp's rare pass is a
-#: kernel of its own, interp.slerp_rows, called only when a row needs it.)
-RARE_PASS = ("euler.from_euler", "convert.from_rotvec", "interp.power")
-
-
-def _vectorized(kernel: str, packed: int, libm: list[str]) -> bool:
-    hot = set(libm) - ({"sin", "cos"} if kernel in RARE_PASS else set())
-    return packed >= VECTORIZED_MIN and not hot
+def _vectorized(packed: int, libm: list[str]) -> bool:
+    """Packed instructions and no libm call in the kernel (the rare libm passes of from_euler,
+    from_rotvec, power and slerp are kernels of their own, called only when a row needs one)."""
+    return packed >= VECTORIZED_MIN and not libm
 
 
 #: Why a kernel's loop is left scalar (shown where the diagnostic says "no").
@@ -49,7 +44,7 @@ def vectorization_rows(ops: dict[str, peers.Operation], n: int = 100_000) -> lis
             continue
         for dtype in ("float64", "float32"):
             for r in harness.vectorization(ops[name], dtype, n):
-                ok = _vectorized(r["kernel"], r["packed"], r["libm"])
+                ok = _vectorized(r["packed"], r["libm"])
                 why = "" if ok else WHY_NOT.get(name.split("[")[0], "")
                 rows.append({"op": name, **r, "vectorized": ok, "why": why})
     rows += _sample_rows(n)
@@ -79,7 +74,7 @@ def _sample_rows(n: int) -> list[dict[str, Any]]:
             sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
             dt = harness.time_call(lambda a=args, f=serial: f(*a), repeats=3, budget=0.5)
             packed, libm = harness.packed_count(serial, sig)
-            ok = _vectorized(label, packed, sorted(libm))
+            ok = _vectorized(packed, sorted(libm))
             out.append({"op": "sample (linear)", "kernel": label, "dtype": dtype,
                         "packed": packed, "libm": sorted(libm),
                         "ns_per_row": dt / max(rows, 1) * 1e9, "vectorized": ok,

@@ -61,6 +61,7 @@ def _algebra(rows: int, dtype: np.dtype) -> None:
     qb.rotate(q, v)
     qb.from_matrix(qb.to_matrix(q))
     qb.from_rotvec(v)
+    qb.from_rotvec(np.full((rows, 3), 1e9, dtype))  # the libm pass's kernel
     qb.from_axis_angle(v, v[:, 0])
     qb.random(rows, dtype=dtype)
     qb.identity((rows,), dtype=dtype)
@@ -87,6 +88,7 @@ def _interp(rows: int, dtype: np.dtype) -> None:
         qb.slerp(p[:1], q, t, shortest=shortest)  # a broadcast endpoint: slerp_rows
         qb.nlerp(p, q, t, shortest=shortest)
     qb.power(q, t)
+    qb.power(q[:1], t)  # one quaternion for every row: power_rows
     qb.angle_between(p, q)
     qb.cumprod(q)
     qb.unflip(q)

@@ -343,7 +343,9 @@ def from_rotvec(r: ArrayLike, *, degrees: bool = False) -> NDArray[np.floating]:
     flat = r.reshape(-1, 3)
     out = np.empty((*r.shape[:-1], 4), dtype=r.dtype)
     scale = pi / 180.0 if degrees else 1.0
-    k.from_rotvec(flat.shape[0])(flat, scale, out.reshape(-1, 4))
+    args = flat, scale, out.reshape(-1, 4)
+    if k.from_rotvec(flat.shape[0])(*args):  # half angles beyond the fast range (rare)
+        k.from_rotvec_libm(flat.shape[0])(*args)
     return out
 
 

@@ -305,7 +305,14 @@ def power(q: ArrayLike, t: ArrayLike) -> NDArray[np.floating]:
     shape, (fq, ft) = broadcast_rows(((q, 1), (t, 0)), ("q", "t"))
     out = np.empty((*shape, 4), dtype=q.dtype)
     flat = out.reshape(-1, 4)
-    if k.power(flat.shape[0])(fq, ft, flat):
+    n = flat.shape[0]
+    if fq.shape[0] == n:
+        zeros, big = k.power(n)(fq, ft, flat)
+        if big:  # rows beyond the fast range: redone with libm (rare)
+            k.power_rows(n)(fq, ft, flat, True)
+    else:  # one quaternion for every row: the kernel with run-time strides
+        zeros = k.power_rows(n)(fq, ft, flat, False)
+    if zeros:
         raise_zero_norm(q, "q", "a power needs a non-zero quaternion")
     return out
 

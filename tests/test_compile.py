@@ -49,7 +49,7 @@ CALLS = textwrap.dedent(
                 "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")]
                 + [qb.from_euler(v * 1e9, "xyz")],  # half angles beyond the fast range
                 "from_matrix": lambda: qb.from_matrix(np.tile(np.eye(3, dtype=dtype), (n, 1, 1))),
-                "from_rotvec": lambda: qb.from_rotvec(v),
+                "from_rotvec": lambda: (qb.from_rotvec(v), qb.from_rotvec(v * 1e9)),
                 "from_scipy": None,
                 "from_xyzw": lambda: qb.from_xyzw(q),
                 "identity": lambda: qb.identity((n,), dtype=dtype),
@@ -60,7 +60,7 @@ CALLS = textwrap.dedent(
                 "nlerp": lambda: qb.nlerp(p, q, t),
                 "norm": lambda: qb.norm(q),
                 "normalize": lambda: qb.normalize(q),
-                "power": lambda: qb.power(q, t),
+                "power": lambda: (qb.power(q, t), qb.power(q[0], t), qb.power(q, t * 1e9)),
                 "random": lambda: qb.random(n, dtype=dtype),
                 "reduce_keys": lambda: qb.reduce_keys(times, keys, 0.01),
                 "resample": lambda: qb.resample(times, keys, fps=3.0),

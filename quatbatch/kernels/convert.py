@@ -158,13 +158,15 @@ def to_rotvec(q, scale, out):
     return zeros
 
 
-#: The rare libm pass's row function: a call, not a second inlined copy in the kernel.
+#: The rare libm pass's row function, in :func:`from_rotvec_libm`: compiled once as a
+#: call, only by a call with a half angle beyond the fast range.
 _from_rotvec_libm = jit(scalar.from_rotvec.py_func)
 
 
 @row_twins
 def from_rotvec(r, scale, out):
-    """Rows whose half angle is beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+    """Quaternions of rotation vectors into ``out``. Returns whether a half angle is beyond
+    ``vmath.FAST_MAX``: those rows must then be redone by :func:`from_rotvec_libm` (rare)."""
     n = r.shape[0]
     rf = r.reshape(-1)
     of = out.reshape(-1)
@@ -174,10 +176,18 @@ def from_rotvec(r, scale, out):
         rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
         of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(rx, ry, rz)
         big |= scalar.rotvec_needs_libm(rx, ry, rz)
-    if big:
-        for i in range(n):
-            rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
-            if scalar.rotvec_needs_libm(rx, ry, rz):
-                of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = _from_rotvec_libm(
-                    rx, ry, rz, True
-                )
+    return big
+
+
+@row_twins
+def from_rotvec_libm(r, scale, out):
+    """The rows of :func:`from_rotvec` with a half angle beyond the fast range, with libm."""
+    rf = r.reshape(-1)
+    of = out.reshape(-1)
+    f = vm.elem(r, scale)
+    for i in range(r.shape[0]):
+        rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
+        if scalar.rotvec_needs_libm(rx, ry, rz):
+            of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = _from_rotvec_libm(
+                rx, ry, rz, True
+            )

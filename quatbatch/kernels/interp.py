@@ -194,38 +194,68 @@ def _power_row(w, x, y, z, ti, libm=False):
     return pw, px, py, pz, zero, big
 
 
-_power_row_libm = jit(_power_row.py_func)  # the rare pass: a call, not a third inlined copy
+#: The row function as one compiled call, for :func:`power_rows` (a quaternion reused
+#: for every row, and the rare libm pass), compiled only by a call that needs it.
+_power_row_call = jit(_power_row.py_func)
 
 
 @row_twins
 def power(q, t, out):
-    """Rows with ``|t half|`` beyond ``vmath.FAST_MAX`` are redone with libm in a second pass."""
+    """``q**t`` rows into ``out`` when ``q`` has a row per output row.
+
+    ``t`` has a value per row or one for every row. Returns ``(zeros, big)``:
+    whether ``q`` had a zero row, and whether a row has ``|t half|`` beyond
+    ``vmath.FAST_MAX``: those rows must then be redone by :func:`power_rows`
+    (``redo=True``) with libm.
+    """
+    n = out.shape[0]
+    qf = q.reshape(-1)
+    of = out.reshape(-1)
+    full_t = t.shape[0] > 1
+    tc = t[0] if t.shape[0] == 1 else vm.elem(out, 0.0)  # every row's t, when not full_t
+    zeros = False
+    big = False
+    for i in prange(n):
+        a = 4 * i
+        w, x, y, z, c0, c1 = _power_row(
+            qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i] if full_t else tc
+        )
+        of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
+        zeros |= c0
+        big |= c1
+    return zeros, big
+
+
+@row_twins(count=2)  # the rows of `out`
+def power_rows(q, t, out, redo):
+    """:func:`power` for a quaternion of one row reused for every row (strides at run time).
+
+    With ``redo`` only the rows beyond the fast range are computed, with libm
+    (after :func:`power` reported some); without it every row is, and then
+    those rows again. Returns whether ``q`` had a zero row.
+    """
     n = out.shape[0]
     qf = q.reshape(-1)
     of = out.reshape(-1)
     sq = 4 if q.shape[0] > 1 else 0
     st = 1 if t.shape[0] > 1 else 0
     zeros = False
-    big = False
-    if sq == 4 and st == 1:
-        for i in prange(n):
-            a = 4 * i
-            w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i])
-            of[a], of[a + 1], of[a + 2], of[a + 3] = w, x, y, z
-            zeros |= c0
-            big |= c1
-    else:
+    big = redo
+    libm = n < 0  # False, but not a literal: one compiled _power_row_call for both loops
+    if not redo:
         for i in prange(n):
             a = i * sq
-            w, x, y, z, c0, c1 = _power_row(qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st])
+            w, x, y, z, c0, c1 = _power_row_call(
+                qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], libm
+            )
             of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
             zeros |= c0
             big |= c1
     if big:
         for i in range(n):
             a = i * sq
-            w, x, y, z, c0, c1 = _power_row_libm(
-                qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], True
+            w, x, y, z, c0, c1 = _power_row_call(
+                qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], not libm
             )
             if c1:
                 of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = w, x, y, z
