@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time see __getat
         to_xyzw,
     )
     from .euler import from_euler, to_euler
-    from .interp import angle_between, cumprod, mean, nlerp, power, slerp, unflip
+    from .interp import angle_between, nlerp, power, slerp
     from .kinematics import (
         angular_velocity,
         forward_kinematics,
@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time see __getat
         unwrap_euler,
     )
     from .reduction import reduce_keys
+    from .sequences import cumprod, mean, unflip
     from .tracks import resample, sample, sample_tracks
 
 #: The module of each public name. ``import quatbatch`` loads none of them: the
@@ -58,8 +59,8 @@ _HOME = {
                      "from_xyzw", "to_axis_angle", "to_matrix", "to_rotvec", "to_scipy",
                      "to_xyzw"], "convert"),
     **dict.fromkeys(["from_euler", "to_euler"], "euler"),
-    **dict.fromkeys(["angle_between", "cumprod", "mean", "nlerp", "power", "slerp",
-                     "unflip"], "interp"),
+    **dict.fromkeys(["angle_between", "nlerp", "power", "slerp"], "interp"),
+    **dict.fromkeys(["cumprod", "mean", "unflip"], "sequences"),
     **dict.fromkeys(["angular_velocity", "forward_kinematics", "integrate_angular_velocity",
                      "unwrap_euler"], "kinematics"),
     "reduce_keys": "reduction",

@@ -1,4 +1,5 @@
-"""Tests for quatbatch.interp: slerp, nlerp, power, angle_between, cumprod, unflip, mean.
+"""Tests for quatbatch.interp (slerp, nlerp, power, angle_between) and quatbatch.sequences
+(cumprod, unflip, mean): one file, as the shape, layout, twin and error tests cover both.
 
 References: scipy's ``Rotation`` / ``Slerp`` (external oracle) and closed forms
 evaluated in long double (x86 80-bit: ~1e-19), so the reference error is far

@@ -1,9 +1,9 @@
 """``mean`` on Dask arrays: a reduction over chunks with the NumPy path's own steps.
 
 Each chunk runs the steps of :func:`quatbatch.mean` up to the sums
-(``interp.mean_view``, ``mean_weights``, ``mean_sums``: the same kernel, the
+(``sequences.mean_view``, ``mean_weights``, ``mean_sums``: the same kernel, the
 same terms), the 4x4 sums and the total weights of the chunks are added by
-Dask's ``sum`` (a tree), and ``interp.mean_of_sums`` takes the eigenvector
+Dask's ``sum`` (a tree), and ``sequences.mean_of_sums`` takes the eigenvector
 and the canonical sign at the end. Within a few eps of the NumPy result (the
 sums are regrouped). Weights are divided by their overall maximum, as on the
 NumPy path.
@@ -22,7 +22,7 @@ from typing import Any
 import dask.array as da
 import numpy as np
 
-from .. import interp
+from .. import sequences
 from .._dispatch import register
 from .._validate import check_axis, float_array
 from .blocks import as_dask, bind, check_meta, in_block, known_sizes, one_chunk, operand, probe
@@ -35,7 +35,7 @@ _SUMS = 17
 
 def mean(*args: Any, **kwargs: Any) -> Any:
     """``quatbatch.mean`` with Dask arguments: a lazy Dask array."""
-    public = interp.mean
+    public = sequences.mean
     values = bind(public, args, kwargs)
     q, weights, axis = values["q"], values["weights"], values["axis"]
     if not isinstance(q, da.Array) and not isinstance(weights, da.Array):
@@ -51,7 +51,7 @@ def mean(*args: Any, **kwargs: Any) -> Any:
         w = operand(weights, "weights")
         check_meta(w, "weights", ())
         known_sizes(w, "weights")
-        interp.check_weights_shape(w.shape, lead)
+        sequences.check_weights_shape(w.shape, lead)
     if prod(q.shape) == 0:  # no values: the NumPy function decides (an error, or an empty result)
         w_np = w if w is None or isinstance(w, np.ndarray) else np.ones(w.shape, w.dtype)
         return da.from_array(public.__wrapped__(np.zeros(q.shape, q.dtype), w_np, axis=axis))
@@ -95,10 +95,10 @@ def _sums(reduced, dtype, qb, wb=None, top=None, block_info=None):
     with in_block(_start(block_info, len(lead)), ("q",)):
         q = float_array(qb, "q")
         axis = None if len(reduced) == len(lead) else reduced[0]
-        view, _ = interp.mean_view(q, axis)
+        view, _ = sequences.mean_view(q, axis)
         w = None if wb is None else wb[..., 0]
-        w = interp.mean_weights(w, lead, dtype, view.shape[:3], top=top)
-        mats, wsum = interp.mean_sums(q, view, w)
+        w = sequences.mean_weights(w, lead, dtype, view.shape[:3], top=top)
+        mats, wsum = sequences.mean_sums(q, view, w)
     out = np.concatenate([mats.reshape(-1, 16), wsum[:, None]], axis=-1)
     return out.reshape((*(1 if i in reduced else s for i, s in enumerate(lead)), _SUMS))
 
@@ -106,9 +106,9 @@ def _sums(reduced, dtype, qb, wb=None, top=None, block_info=None):
 def _finish(dtype, total, block_info=None):
     """The means of the summed sets of one block of the result."""
     with in_block(_start(block_info, total.ndim - 1)):
-        return interp.mean_of_sums(
+        return sequences.mean_of_sums(
             total[..., :16].reshape(-1, 4, 4), total[..., 16].reshape(-1), total.shape[:-1], dtype
         )
 
 
-register(interp.mean, mean)
+register(sequences.mean, mean)

@@ -27,7 +27,7 @@ from typing import Any
 import dask.array as da
 import numpy as np
 
-from .. import _jit, algebra, interp
+from .. import _jit, algebra, sequences
 from .._dispatch import register
 from .._validate import check_axis, float_array
 from .blocks import bind, check_meta, known_sizes, one_chunk
@@ -184,8 +184,8 @@ def _unflip_resume(public, ax, dtype, block, ref):
 #: Per function: summary, carry, resume, the summary's rows per chunk and its dtype
 #: (None: the result's).
 PHASES = {
-    interp.cumprod: (_cumprod_total, _cumprod_carry, _cumprod_resume, 1, np.float64),
-    interp.unflip: (_unflip_summary, _unflip_carry, _unflip_resume, 3, None),
+    sequences.cumprod: (_cumprod_total, _cumprod_carry, _cumprod_resume, 1, np.float64),
+    sequences.unflip: (_unflip_summary, _unflip_carry, _unflip_resume, 3, None),
 }
 
 for _public, _phases in PHASES.items():
