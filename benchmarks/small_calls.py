@@ -207,6 +207,12 @@ def first_calls(runs: int) -> dict[str, Any]:
     res["trivial_warm_s"] = statistics.median(trivial_warm)
     res["cold"] = {k: statistics.median(v) for k, v in cold_t.items()}
     res["warm"] = {k: statistics.median(v) for k, v in warm_t.items()}
+    # the ratios pair each process with the trivial one of its own round (as a paired
+    # benchmark does): the trivial baseline alone moved by a third between runs
+    res["cold_ratio"] = {k: statistics.median(c / t for c, t in zip(v, trivial_cold))
+                         for k, v in cold_t.items()}  # fmt: skip
+    res["warm_ratio"] = {k: statistics.median(w / t for w, t in zip(v, trivial_warm))
+                         for k, v in warm_t.items()}  # fmt: skip
     return res
 
 
@@ -318,7 +324,8 @@ def markdown(res: dict[str, Any], command: str) -> str:
     lines += [
         "",
         "First call in a new process, import included, median of the fresh processes (every cold "
-        "one first, then the warm ones): cold (empty "
+        "one first, then the warm ones; each ratio the median over rounds of a process against "
+        "the trivial one of its round): cold (empty "
         f"`NUMBA_CACHE_DIR`) against a new process that compiles one trivial `@njit` function "
         f"({tc:.2f} s), warm (cache filled) against a new process that loads one trivial cached "
         f"function ({tw:.2f} s):",
@@ -329,8 +336,9 @@ def markdown(res: dict[str, Any], command: str) -> str:
     ]
     for name, cold in fc["cold"].items():
         warm = fc["warm"][name]
-        lines.append(f"| {name} | {cold:.2f} | {cold / tc:.2f} ({_met(cold / tc, 2)}) | {warm:.2f} "
-                     f"| {warm / tw:.2f} ({_met(warm / tw, 1.2)}) |")  # fmt: skip
+        rc, rw = fc["cold_ratio"][name], fc["warm_ratio"][name]
+        lines.append(f"| {name} | {cold:.2f} | {rc:.2f} ({_met(rc, 2)}) | {warm:.2f} "
+                     f"| {rw:.2f} ({_met(rw, 1.2)}) |")  # fmt: skip
     if "demo" in res:
         d = res["demo"]
         ratio = d["cold_s"] / d["warm_s"]
