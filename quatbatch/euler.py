@@ -168,9 +168,8 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
         else:
             out = np.empty(4, dt)
             big = run(angles[None], i0, i1, i2, extrinsic, scale, out[None])
-        if big:  # half angles beyond the fast range: redone with libm (rare)
-            two_d = angles.reshape(-1, 3), i0, i1, i2, extrinsic, scale
-            k.from_euler_libm(n)(*two_d, out.reshape(-1, 4))
+        if big:  # half angles beyond the fast range (rare): the general path redoes them
+            return _from_euler(angles, seq, degrees=degrees)
         return out
     return _from_euler(angles, seq, degrees=degrees)
 

@@ -157,9 +157,8 @@ def slerp(
         else:
             out = np.empty(4, dt)
             z0, z1, big = run(q0[None], q1[None], ft, t0, bool(shortest), out[None])
-        if big:  # rows beyond the fast range: redone with libm (rare)
-            two_d = q0.reshape(-1, 4), q1.reshape(-1, 4), ft, t0, bool(shortest)
-            k.slerp_rows(n)(*two_d, out.reshape(-1, 4), True)
+        if big:  # rows beyond the fast range (rare): the general path redoes them with libm
+            return _slerp(q0, q1, t, shortest=shortest)
         if z0 or z1:
             _slerp_zero(q0, q1, z0)
         return out
