@@ -65,18 +65,27 @@ def serial_only():
 
 
 class Twins:
-    """A kernel compiled twice: a serial loop and a ``prange`` one.
+    """A kernel compiled twice: a serial loop and a parallel one.
 
     ``entries`` holds, per key, the serial twin's compiled entry point for one
-    fixed set of argument types (see :meth:`__call__`). (A plain class with
-    slots, not a NamedTuple: its attributes are read on every call.)
+    fixed set of argument types (see :meth:`__call__`). ``shared_layer`` says
+    that the parallel twin launches on Numba's threading layer (a ``prange``
+    copy, not :class:`RowBlocks`), which may not take concurrent launches.
+    (A plain class with slots, not a NamedTuple: its attributes are read on
+    every call.)
     """
 
-    __slots__ = ("entries", "parallel", "serial")
+    __slots__ = ("entries", "parallel", "serial", "shared_layer")
 
-    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any]):
+    def __init__(
+        self,
+        serial: Callable[..., Any],
+        parallel: Callable[..., Any],
+        shared_layer: bool = False,
+    ):
         self.serial = serial
         self.parallel = parallel
+        self.shared_layer = shared_layer
         self.entries: dict[Any, Callable[..., Any]] = {}
 
     def __call__(self, n: int, key: Any = None) -> Callable[..., Any]:
@@ -96,6 +105,8 @@ class Twins:
                 return self.serial
             entry = self.entries.get(key)
             return entry if entry is not None else partial(_first_call, self, key)
+        if self.shared_layer and not _layer_is_threadsafe():
+            return partial(_one_launch_at_a_time, self)
         return self.parallel
 
 
@@ -111,6 +122,44 @@ def _first_call(kernel: Twins, key: Any, *args: Any) -> Any:
     return result
 
 
+_layer_threadsafe: bool | None = None
+_launch_lock = threading.Lock()
+
+
+def _layer_is_threadsafe() -> bool:
+    """Whether Numba's threading layer takes parallel launches from several threads at once.
+
+    TBB and OpenMP do; ``workqueue``, which Numba falls back to when neither
+    loads (a slim container), aborts the process on a concurrent launch
+    ("Concurrent access has been detected"). The layer is only known once
+    Numba has started its threads, so this starts them (once per process).
+    """
+    global _layer_threadsafe
+    if _layer_threadsafe is None:
+        try:
+            from numba.np.ufunc import parallel
+
+            parallel._launch_threads()
+            _layer_threadsafe = numba.threading_layer() != "workqueue"
+        except Exception:  # an unknown layer or an internal change: assume the worst
+            _layer_threadsafe = False
+    return _layer_threadsafe
+
+
+def _one_launch_at_a_time(kernel: Twins, *args: Any) -> Any:
+    """Call the parallel twin if no other thread is launching one, else the serial twin.
+
+    Under a layer that is not thread-safe, a second concurrent caller runs in
+    its own thread instead of waiting: the first launch already has the cores.
+    """
+    if not _launch_lock.acquire(blocking=False):
+        return kernel.serial(*args)
+    try:
+        return kernel.parallel(*args)
+    finally:
+        _launch_lock.release()
+
+
 def twins(func: Callable[..., Any]) -> Twins:
     """Compile ``func`` (written with ``numba.prange``) serially and in parallel.
 
@@ -124,7 +173,7 @@ def twins(func: Callable[..., Any]) -> Twins:
     clone.__qualname__ = func.__qualname__ + "_parallel"
     clone.__module__ = func.__module__
     clone.__doc__ = func.__doc__
-    return Twins(jit(func), jit(parallel=True)(clone))
+    return Twins(jit(func), jit(parallel=True)(clone), shared_layer=True)
 
 
 class RowBlocks:

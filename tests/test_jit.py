@@ -84,3 +84,58 @@ def test_cache_can_be_disabled(tmp_path):
         [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "False"
+
+
+CONCURRENT = r"""
+import sys, threading
+import numpy as np
+from scipy.spatial.transform import Rotation
+import numba
+import quatbatch as qb
+
+n = 20_000                               # above PARALLEL_THRESHOLD: the parallel twins
+p, q = qb.random(n, rng=1), qb.random(n, rng=2)
+times = np.linspace(0.0, 1.0, n)
+queries = np.random.default_rng(3).uniform(0.0, 1.0, n)
+calls = {
+    "multiply": lambda: qb.multiply(p, q),                 # a prange twin
+    "normalize": lambda: qb.normalize(p * 3.0),            # a prange twin with a reduction
+    "slerp": lambda: qb.slerp(p, q, 0.25),                 # row blocks on quatbatch's threads
+    "sample": lambda: qb.sample(times, p, queries),        # a prange twin over queries
+    "cumprod": lambda: qb.cumprod(p.reshape(-1, 8, 4)),
+}
+expected = {name: f() for name, f in calls.items()}      # one thread first
+layer = numba.threading_layer()
+mismatches = []
+
+def work(name):
+    for _ in range(10):
+        if not np.array_equal(calls[name](), expected[name]):
+            mismatches.append(name)
+
+threads = [threading.Thread(target=work, args=(name,)) for name in calls for _ in range(2)]
+for t in threads:
+    t.start()
+for t in threads:
+    t.join()
+# an independent check of what the threads compared against
+ref = (Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True))
+err = np.abs(np.abs(np.sum(ref.as_quat(scalar_first=True) * expected["multiply"], axis=1)) - 1)
+print(layer, sorted(set(mismatches)), float(err.max()))
+"""
+
+
+def test_concurrent_calls_are_safe_under_the_workqueue_threading_layer():
+    # workqueue is what Numba falls back to when neither TBB nor OpenMP loads; it aborts the
+    # process ("Concurrent access has been detected") on two parallel launches at once.
+    env = dict(os.environ, NUMBA_THREADING_LAYER="workqueue", NUMBA_NUM_THREADS="2")
+    out = subprocess.run(
+        [sys.executable, "-c", CONCURRENT], cwd=ROOT, env=env, capture_output=True, text=True,
+        timeout=900,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    layer, rest = out.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert layer == "workqueue"
+    mismatched, err = rest.rsplit(" ", 1)
+    assert mismatched == "[]", "threads got other results than one thread: " + mismatched
+    assert float(err) < 1e-14
