@@ -7,7 +7,9 @@ cache switch, the GIL release and the absence of blanket fastmath are set once.
 Nothing is compiled here or at import time: Numba compiles lazily on the first
 call for each dtype and then reuses the on-disk cache (``cache=True``) in later
 processes. ``QUATBATCH_DISABLE_CACHE=1`` turns the cache off (useful when
-profiling the compiler or on read-only installs without ``NUMBA_CACHE_DIR``).
+profiling the compiler). Where no cache folder is writable (a read-only install
+run without a writable home or ``NUMBA_CACHE_DIR``), the cache is off too, with
+one warning per process: the kernels still run.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import itertools
 import os
 import threading
 import types
+import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
 from functools import partial
@@ -23,7 +26,48 @@ from typing import Any
 
 import numba
 
-CACHE = os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() in ("", "0", "false", "no")
+
+def cache_folder() -> str | None:
+    """The folder Numba caches the kernels in, or None where no candidate is writable.
+
+    Numba tries ``NUMBA_CACHE_DIR``, the ``__pycache__`` beside the kernels'
+    source, then a user cache folder, and raises on the first kernel when none
+    is writable (a read-only install run by a user without a writable home).
+    This asks its locators the same question once, for the kernels' folder.
+    """
+    source = os.path.join(os.path.dirname(__file__), "kernels", "scalar.py")
+    try:
+        from numba.core import caching
+
+        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # (0.68 / older)
+        for locator_class in impl._locator_classes:
+            try:
+                locator = locator_class.from_function(cache_folder, source)
+            except OSError:
+                continue
+            if locator is not None:
+                return locator.get_cache_path()
+    except (ImportError, AttributeError, TypeError):  # another Numba: let it decide
+        return os.path.join(os.path.dirname(source), "__pycache__")
+    return None
+
+
+def _cache_enabled() -> bool:
+    if os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() not in ("", "0", "false", "no"):
+        return False
+    if cache_folder() is None:
+        warnings.warn(
+            "quatbatch: no writable folder for Numba's cache (NUMBA_CACHE_DIR unset, the "
+            "package's __pycache__ and the user cache folder read-only): every new process "
+            "compiles the kernels it calls. Set NUMBA_CACHE_DIR to a writable folder to keep them.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return False
+    return True
+
+
+CACHE = _cache_enabled()
 
 #: Options shared by every compiled function. ``error_model="numpy"`` makes a
 #: division by zero give inf/NaN like NumPy instead of raising inside a kernel.

@@ -225,7 +225,10 @@ def compile_all(
     from ._jit import CACHE
 
     if not CACHE:
-        raise ValueError("QUATBATCH_DISABLE_CACHE is set: there is no cache to compile into.")
+        raise ValueError(
+            "There is no cache to compile into: QUATBATCH_DISABLE_CACHE is set, or no cache "
+            "folder is writable (set NUMBA_CACHE_DIR to a writable folder)."
+        )
     steps = warm_ups()
     workers = jobs or os.cpu_count() or 1
     start = time.perf_counter()

@@ -8,6 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = r"""
@@ -139,3 +142,52 @@ def test_concurrent_calls_are_safe_under_the_workqueue_threading_layer():
     mismatched, err = rest.rsplit(" ", 1)
     assert mismatched == "[]", "threads got other results than one thread: " + mismatched
     assert float(err) < 1e-14
+
+
+def _read_only_copy(tmp_path: Path) -> Path:
+    """A copy of the package where no ``__pycache__`` can be made (a file stands in each place).
+
+    As root (CI) permission bits do not stop a write, but a file where a folder must go
+    does: Numba's in-tree cache locator then fails as it does on a read-only install.
+    """
+    import shutil
+
+    site = tmp_path / "site"
+    shutil.copytree(ROOT / "quatbatch", site / "quatbatch",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))  # fmt: skip
+    for folder in [site / "quatbatch", *(site / "quatbatch").rglob("*")]:
+        if folder.is_dir():
+            (folder / "__pycache__").touch()
+    return site
+
+
+def test_a_read_only_install_without_a_writable_cache_still_runs_and_says_so_once(tmp_path):
+    site = _read_only_copy(tmp_path)
+    unset = ("NUMBA_CACHE_DIR", "QUATBATCH_DISABLE_CACHE")
+    env = {k: v for k, v in os.environ.items() if k not in unset}
+    env.update(PYTHONPATH=str(site), PYTHONDONTWRITEBYTECODE="1",
+               XDG_CACHE_HOME=os.devnull + "/cache", HOME=os.devnull)  # fmt: skip
+    code = (
+        "import quatbatch as qb, quatbatch._jit as j\n"
+        "print(qb.__file__, j.CACHE, j.cache_folder())\n"
+        "print(*qb.multiply([1.0, 0, 0, 0], [0, 1.0, 0, 0]))\n"
+        "print(*qb.slerp([1.0, 0, 0, 0], [0, 0, 0, 1.0], 1 / 3).round(12))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    where, product, mid = out.stdout.splitlines()
+    assert where == f"{site / 'quatbatch' / '__init__.py'} False None"
+    assert product == "0.0 1.0 0.0 0.0"
+    # one third of the way along a 180° turn about z: cos 30°, sin 30° (closed form)
+    assert [float(x) for x in mid.split()] == pytest.approx([np.sqrt(3) / 2, 0, 0, 0.5], abs=1e-12)
+    assert out.stderr.count("no writable folder for Numba's cache") == 1, out.stderr
+    assert "NUMBA_CACHE_DIR" in out.stderr
+    # with a writable NUMBA_CACHE_DIR the same copy caches there, silently
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0 and "Numba's cache" not in out.stderr, out.stderr[-2000:]
+    _, cached, folder = out.stdout.splitlines()[0].split()
+    assert cached == "True" and folder.startswith(str(tmp_path / "cache"))
+    assert list((tmp_path / "cache").rglob("*.nbi"))
