@@ -1,0 +1,158 @@
+"""What a fresh process compiles: every kernel, its specializations and its compile seconds.
+
+Each scenario runs in a new process with an empty Numba cache (``NUMBA_CACHE_DIR``
+pointed at a new temporary folder) and Numba's compile-event recorder
+(``numba.core.event``, kind ``"numba:compile"``) installed before the first
+kernel. A compile event nests the compiles of the helpers it calls that are not
+inlined, so each dispatcher is charged its *exclusive* seconds (its own minus
+those nested in it); the totals add up to the process's compile time.
+
+Scenarios: the README quick start, ``quatbatch convert`` and ``quatbatch
+compress`` (ACL's defaults) of ``cmu_01_01.bvh`` from ``../shared/data``, and
+``quatbatch demo`` (``--minutes 0.5``; ``--demo`` adds it, it is the slowest).
+
+``python -m benchmarks.compile_cost [--demo] [--top N] [--json FILE]`` prints a
+Markdown table per scenario (the top kernels, then the total) and, with
+``--json``, every event.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+BVH = REPO.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
+
+QUICK_START = """
+import numpy as np
+import quatbatch as qb
+q = qb.from_euler([[0, 90, 0], [90, 0, 90]], "xyz", degrees=True)
+qb.rotate(q, [1.0, 0.0, 0.0])
+qb.to_matrix(q)
+mid = qb.slerp(q[0], q[1], np.linspace(0, 1, 5))
+qb.angle_between(mid[:-1], mid[1:])
+qb.to_euler(mid, "xyz", degrees=True)
+"""
+
+
+def _cli(*args: str) -> str:
+    return f"from quatbatch.cli import main\nmain({list(args)!r})\n"
+
+
+def scenarios(out: Path, demo: bool = False) -> dict[str, str]:
+    """Scenario name -> the code its child process runs (``out``: a folder for outputs)."""
+    cases = {"quick start": QUICK_START}
+    if BVH.is_file():
+        cases["convert"] = _cli("convert", str(BVH), "-o", str(out / "convert.glb"))
+        cases["compress"] = _cli("compress", str(BVH), "-o", str(out / "compress"),
+                                 "--precision", "0.01", "--shell", "1.0")  # fmt: skip
+    if demo:
+        cases["demo"] = _cli("demo", "--no-scipy", "--minutes", "0.5", "--out", str(out / "demo"))
+    return cases
+
+
+#: Run in the child before the scenario: record every compile event, dump them at exit.
+_RECORDER = """
+import atexit, json, sys, time
+from numba.core import event
+
+_events = []
+
+class _Recorder(event.Listener):
+    def on_start(self, ev):
+        _events.append(("start", time.perf_counter(), _name(ev)))
+    def on_end(self, ev):
+        _events.append(("end", time.perf_counter(), _name(ev)))
+
+def _name(ev):
+    d = ev.data["dispatcher"]
+    f = d.py_func
+    return f"{f.__module__}.{f.__qualname__}", str(tuple(ev.data["args"]))
+
+event.register("numba:compile", _Recorder())
+atexit.register(lambda: print("COMPILE-EVENTS " + json.dumps(_events), file=sys.__stderr__))
+"""
+
+
+def exclusive_seconds(events: list[list[Any]]) -> dict[tuple[str, str], float]:
+    """(function, signature) -> seconds spent compiling it, nested compiles excluded."""
+    stack: list[list[Any]] = []  # [key, start, seconds of nested compiles]
+    own: dict[tuple[str, str], float] = defaultdict(float)
+    for kind, t, name in events:
+        key = (name[0], name[1])
+        if kind == "start":
+            stack.append([key, t, 0.0])
+            continue
+        k, start, nested = stack.pop()
+        total = t - start
+        own[k] += total - nested
+        if stack:
+            stack[-1][2] += total
+    return dict(own)
+
+
+def measure(code: str, cache: Path, cwd: Path) -> dict[tuple[str, str], float]:
+    """Run ``code`` in a fresh process with the empty cache ``cache``; its compile seconds."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(REPO))
+    env.pop("QUATBATCH_DISABLE_CACHE", None)
+    done = subprocess.run([sys.executable, "-c", _RECORDER + code], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=1800)  # fmt: skip
+    line = next((s for s in done.stderr.splitlines() if s.startswith("COMPILE-EVENTS ")), None)
+    if done.returncode != 0 or line is None:
+        raise RuntimeError(f"the scenario failed:\n{done.stderr[-3000:]}")
+    return exclusive_seconds(json.loads(line.removeprefix("COMPILE-EVENTS ")))
+
+
+def per_function(seconds: dict[tuple[str, str], float]) -> list[tuple[str, int, float]]:
+    """(function, specializations, seconds), the most expensive first."""
+    rows: dict[str, list[float]] = defaultdict(list)
+    for (name, _sig), s in seconds.items():
+        rows[name].append(s)
+    table = [(name, len(s), sum(s)) for name, s in rows.items()]
+    return sorted(table, key=lambda r: -r[2])
+
+
+def markdown(name: str, seconds: dict[tuple[str, str], float], top: int) -> str:
+    rows = per_function(seconds)
+    total = sum(r[2] for r in rows)
+    lines = [f"**{name}**: {len(rows)} functions, {len(seconds)} specializations, "
+             f"{total:.1f} s compiling", "",
+             "| kernel | specializations | compile s | share |", "|---|---|---|---|"]  # fmt: skip
+    for fn, n, s in rows[:top]:
+        short = fn.removeprefix("quatbatch.")
+        lines.append(f"| `{short}` | {n} | {s:.2f} | {s / total:.0%} |")
+    if len(rows) > top:
+        rest = sum(r[2] for r in rows[top:])
+        lines.append(f"| {len(rows) - top} others | {sum(r[1] for r in rows[top:])} | "
+                     f"{rest:.2f} | {rest / total:.0%} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_cost",
+                                     description=__doc__.splitlines()[0])  # fmt: skip
+    parser.add_argument("--demo", action="store_true", help="also the demo (slow)")
+    parser.add_argument("--top", type=int, default=8, help="kernels listed per scenario")
+    parser.add_argument("--json", type=Path, help="write every scenario's events here")
+    args = parser.parse_args(argv)
+    found: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="quatbatch-compile-cost-") as tmp:
+        for i, (name, code) in enumerate(scenarios(Path(tmp), args.demo).items()):
+            seconds = measure(code, Path(tmp) / f"cache{i}", Path(tmp))
+            found[name] = [[k[0], k[1], s] for k, s in seconds.items()]
+            print(markdown(name, seconds, args.top), end="\n\n", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(found, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
