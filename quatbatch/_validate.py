@@ -246,6 +246,28 @@ def time_order_problem(times: np.ndarray) -> tuple[str, int] | None:
     return None
 
 
+def key_value_problem(values: np.ndarray, rotation: bool = False) -> tuple[str, int] | None:
+    """Where stored key values break the rule "finite, rotations of non-zero norm", first.
+
+    ``values`` has one key per index of its first axis. ``("finite", k)`` for a
+    NaN or infinite component of key ``k``, ``("zero norm", k)`` (with
+    ``rotation``) for a key quaternion whose components are all zero (the
+    keys :func:`key_quaternions` refuses), None when the rule holds. The one
+    test of the rule for keys read from or written to a file: each caller
+    words its own message.
+    """
+    if values.size == 0:
+        return None
+    per_key = values.size // values.shape[0]
+    if not np.isfinite(values).all():  # where, only on the error path
+        return "finite", int(np.flatnonzero(~np.isfinite(values))[0]) // per_key
+    if rotation:
+        zero = ~np.any(values != 0.0, axis=-1)
+        if zero.any():
+            return "zero norm", int(np.flatnonzero(zero)[0]) // (per_key // values.shape[-1])
+    return None
+
+
 def key_times(times: Any, name: str) -> np.ndarray:
     """Float64 key times: 1-D, at least one, finite, strictly increasing."""
     arr = float_array(times, name, core=(), dtype=np.float64)

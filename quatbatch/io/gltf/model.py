@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ... import tracks as _tracks
-from ..._validate import time_order_problem
+from ..._validate import key_value_problem, time_order_problem
 
 #: Target paths and the number of components of one key's value (weights: per morph target).
 PATHS = {"rotation": 4, "translation": 3, "scale": 3, "weights": 1}
@@ -88,7 +88,7 @@ class Channel:
             ``C`` = 4 for rotations ``(w, x, y, z)``, 3 for translation and
             scale, ``M`` for weights; the dtype of `values`.
         """
-        times, values, a, b = checked_channel(self, "channel")
+        times, values, a, b = checked_channel(self, "channel", stored=False)
         tt = np.asarray(t, dtype=values.dtype)
         sampler = _tracks.sample if self.path == "rotation" else _tracks.sample_components
         return sampler(
@@ -150,8 +150,15 @@ class Node:
     skin: list[int] | None = None
 
 
-def checked_channel(ch: Channel, where: str):
-    """Validate a channel's fields; return (times, values, in_tangents, out_tangents)."""
+def checked_channel(ch: Channel, where: str, *, stored: bool = True):
+    """Validate a channel's fields; return (times, values, in_tangents, out_tangents).
+
+    With `stored` (for writing) also the rule of a file's keys, on the float32
+    values a file holds: times, values and tangents finite (a float64 value
+    beyond float32's range is refused too), rotation keys of non-zero norm
+    (see :func:`check_keys`). Sampling (``stored=False``) leaves NaN keys to
+    give NaN rows, as :func:`quatbatch.tracks.sample` does.
+    """
     if ch.path not in PATHS:
         raise ValueError(f"{where}: `path` must be one of {sorted(PATHS)}, got {ch.path!r}.")
     if ch.interpolation not in INTERPOLATIONS:
@@ -190,7 +197,45 @@ def checked_channel(ch: Channel, where: str):
                     f"{where}: `{name}` must have the shape of `values` "
                     f"{values.shape}, got {tan.shape}."
                 )
+    if stored:
+        check_keys(times, f"{where}: `times`", float32=True)
+        for name, keys in (("values", values), ("in_tangents", a), ("out_tangents", b)):
+            if keys is not None:
+                rotation = ch.path == "rotation" and name == "values"
+                check_keys(keys, f"{where}: `{name}`", rotation=rotation, float32=True)
     return times, values, a, b
+
+
+def check_keys(
+    keys: np.ndarray, where: str, what: str = "value", rotation: bool = False, float32: bool = False
+) -> None:
+    """Raise the ValueError for the first key of `keys` that a file cannot hold.
+
+    The rule (:func:`quatbatch._validate.key_value_problem`): finite components
+    and, for rotation values, a non-zero quaternion. `where` names the channel
+    (and the file), `what` the kind of key (``"value"``, ``"in-tangent"``,
+    ...). With `float32` the keys are checked as float32 (what a writer
+    stores), so a float64 value beyond float32's range is refused as well.
+    """
+    checked = keys
+    if float32 and keys.dtype != np.float32:
+        with np.errstate(over="ignore", under="ignore"):
+            checked = keys.astype(np.float32)
+    problem = key_value_problem(checked, rotation)
+    if problem is None:
+        return
+    kind, k = problem
+    if kind == "zero norm":
+        raise ValueError(
+            f"{where} has a zero-norm quaternion at key {k}: a key must be a rotation."
+        )
+    row = np.reshape(checked[k], -1)
+    value = float(np.reshape(keys[k], -1)[np.flatnonzero(~np.isfinite(row))[0]])
+    beyond = ", beyond float32's range" if np.isfinite(value) else ""
+    raise ValueError(
+        f"{where} has a non-finite {what} at key {k} ({value!r}{beyond}): "
+        "key values must be finite."
+    )
 
 
 def real_array(x, what):

@@ -12,7 +12,7 @@ from ..._parents import parents_problem
 from ..._validate import time_order_problem
 from ...convert import from_matrix, from_xyzw
 from .container import REQUIRED, Document, is_int, short
-from .model import INTERPOLATIONS, PATHS, Animation, Channel, Node
+from .model import INTERPOLATIONS, PATHS, Animation, Channel, Node, check_keys
 
 
 def _read_channel(doc: Document, anim: dict, a: int, c: int) -> Channel | None:
@@ -80,9 +80,14 @@ def _read_channel(doc: Document, anim: dict, a: int, c: int) -> Channel | None:
     if per_key == 3:
         a_tan, vals, b_tan = (np.ascontiguousarray(vals[:, j]) for j in range(3))
     name = node_obj.get("name")
-    return Channel(
-        node, name if isinstance(name, str) else None, path, interp, times, vals, a_tan, b_tan
-    )
+    name = name if isinstance(name, str) else None
+    label = f"node {node}" + ("" if name is None else f" {name!r}")
+    channel = f"{doc.path}: {where} ({label}, {path}; output accessors[{out}])"
+    check_keys(vals, channel, rotation=path == "rotation")
+    for what, tan in (("in-tangent", a_tan), ("out-tangent", b_tan)):
+        if tan is not None:
+            check_keys(tan, channel, what)
+    return Channel(node, name, path, interp, times, vals, a_tan, b_tan)
 
 
 def _morph_target_count(doc: Document, node_obj: dict) -> int | None:
@@ -131,7 +136,10 @@ def load_animations(
         For a malformed file (invalid JSON or GLB, missing or short buffers,
         indices or byte ranges out of range, an accessor of the wrong type for
         its path, input and output counts that disagree, times not strictly
-        increasing); the message names the file and the problem.
+        increasing), or keys a file must not hold: a NaN or infinite value or
+        tangent, a rotation key of zero norm (as decoded: normalized integers
+        that are all 0 too). The message names the file and the problem (for
+        keys: ``animations[a].channels[c]``, its node and path, the key index).
     OSError
         When `path` itself cannot be read.
 
@@ -192,7 +200,10 @@ def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) ->
     ------
     ValueError
         A malformed file, a child index out of range, a node with two parents,
-        a cycle.
+        a cycle, a ``translation``, ``rotation``, ``scale`` or ``matrix`` that
+        is not all finite numbers (JSON's ``NaN``, ``Infinity``, ``1e400``), a
+        ``rotation`` of zero norm (other non-unit rotations are kept as
+        stored).
 
     Examples
     --------
@@ -205,14 +216,17 @@ def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) ->
         obj = doc.item("nodes", i, f"nodes[{i}]")
         where = f"nodes[{i}]"
         if "matrix" in obj:
-            mat = doc.typed(obj, "matrix", "list", where)
-            if len(mat) != 16 or not all(isinstance(x, (int, float)) for x in mat):
-                raise doc.error(f"{where}.matrix must be 16 numbers")
+            mat = _json_vector(doc, obj, "matrix", 16, None, where)
             t, r, s = _decompose(mat, f"{doc.path}: {where}")
         else:
             t = _json_vector(doc, obj, "translation", 3, [0.0, 0.0, 0.0], where)
             r = from_xyzw(_json_vector(doc, obj, "rotation", 4, [0.0, 0.0, 0.0, 1.0], where))
             s = _json_vector(doc, obj, "scale", 3, [1.0, 1.0, 1.0], where)
+            if not np.any(r != 0.0):
+                raise doc.error(
+                    f"{where}.rotation{_of_node(obj)} has a zero-norm quaternion: "
+                    "a rest rotation must be a rotation"
+                )
         cam = doc.typed(obj, "camera", "int>=0", where)
         camera = dict(doc.item("cameras", cam, f"{where}.camera")) if cam is not None else None
         extras = obj.get("extras")
@@ -251,7 +265,8 @@ def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) ->
     return out
 
 
-def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list, where: str):
+def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list | None, where: str):
+    """``obj[key]``: `n` finite numbers (JSON's NaN, Infinity and 1e400 are refused)."""
     value = obj.get(key, default)
     if (
         not isinstance(value, list)
@@ -259,4 +274,17 @@ def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list, wher
         or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
     ):
         raise doc.error(f"{where}.{key} must be {n} numbers, got {short(value)}")
-    return np.array(value, dtype=np.float64)
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except OverflowError:  # an integer beyond float64
+        arr = np.full(n, np.inf)
+    if not np.all(np.isfinite(arr)):
+        raise doc.error(
+            f"{where}.{key}{_of_node(obj)} must be {n} finite numbers, got {short(value)}"
+        )
+    return arr
+
+
+def _of_node(obj: dict) -> str:
+    name = obj.get("name")
+    return f" (node {name!r})" if isinstance(name, str) else ""
