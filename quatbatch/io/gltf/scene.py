@@ -19,44 +19,62 @@ from .write import Blob, load_pygltflib, write_document
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
-def _bone(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An octahedral bone from the origin to `b`: 6 vertices (float64), 8 triangles."""
-    length = float(np.linalg.norm(b))
+#: Triangles of one octahedral bone (vertices: base, tip, then a ring of four), counter-
+#: clockwise seen from outside.
+_BONE_TRIANGLES = np.array(
+    [tri for k in range(4) for tri in ((1, 2 + k, 2 + (k + 1) % 4), (0, 2 + (k + 1) % 4, 2 + k))]
+)
+
+
+def _bones(b: np.ndarray) -> np.ndarray:
+    """Octahedral bones from the origin to each row of `b` (B, 3): vertices (B, 6, 3), float64."""
+    length = np.linalg.norm(b, axis=1)[:, None]
     d = b / length
-    u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
+    ref = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    u = np.cross(d, ref)
+    u /= np.linalg.norm(u, axis=1)[:, None]
     v = np.cross(d, u)
     w = 0.1 * length
     ring = [0.15 * b + w * r for r in (u, v, -u, -v)]
-    verts = np.array([np.zeros(3), b, *ring])
-    tris = []
-    for k in range(4):
-        r0, r1 = 2 + k, 2 + (k + 1) % 4
-        tris += [(1, r0, r1), (0, r1, r0)]  # counter-clockwise seen from outside
-    return verts, np.array(tris)
+    return np.stack([np.zeros_like(b), b, *ring], axis=1)
 
 
 def _bone_meshes(
     nodes: list[Node], translations: list[np.ndarray | None]
 ) -> tuple[dict[int, int], list[dict], list[dict], list[dict], bytes]:
-    """Stick-figure meshes, a bone from each node towards each child: JSON parts and bytes."""
+    """Stick-figure meshes, a bone from each node towards each child: JSON parts and bytes.
+
+    One pass over the nodes finds every bone (a child with a non-zero
+    translation, neither end a camera), and the bones' vertices are computed
+    together: linear in the number of nodes.
+    """
+    owners: list[int] = []  # the parent of each bone, children in node order
+    tips: list[np.ndarray] = []
+    for child, t in zip(nodes, translations, strict=True):
+        p = child.parent
+        if p >= 0 and nodes[p].camera is None and child.camera is None:
+            if t is not None and np.any(t != 0):
+                owners.append(p)
+                tips.append(t)
     blob = Blob()
     meshes: list[dict] = []
     accessors: list[dict] = []
     views: list[dict] = []
     node_mesh: dict[int, int] = {}
-    for i, node in enumerate(nodes):
-        if node.camera is not None:
-            continue
-        parts = []
-        for c, child in enumerate(nodes):
-            t = translations[c]
-            if child.parent == i and child.camera is None and t is not None and np.any(t != 0):
-                parts.append(_bone(t))
-        if not parts:
-            continue
-        verts = np.concatenate([p[0] for p in parts]).astype("<f4")
-        tris = np.concatenate([p[1] + 6 * k for k, p in enumerate(parts)]).reshape(-1)
+    if not owners:
+        return node_mesh, meshes, accessors, views, blob.bytes()
+    order = np.argsort(np.array(owners), kind="stable")  # by parent, children in node order
+    owner = np.array(owners)[order]
+    verts_all = _bones(np.array(tips, dtype=np.float64)[order]).astype("<f4")
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    ends = np.r_[starts[1:], owner.shape[0]]
+    flat = verts_all.reshape(-1, 3)
+    lows = np.minimum.reduceat(flat, 6 * starts).tolist()  # each mesh's accessor min and max
+    highs = np.maximum.reduceat(flat, 6 * starts).tolist()
+    for s, e, low, high in zip(starts.tolist(), ends.tolist(), lows, highs, strict=True):
+        i = int(owner[s])
+        verts = verts_all[s:e].reshape(-1, 3)
+        tris = (_BONE_TRIANGLES + 6 * np.arange(e - s)[:, None, None]).reshape(-1)
         tris = tris.astype("<u2" if verts.shape[0] < 65536 else "<u4")
         for data, target in ((verts, _ARRAY_BUFFER), (tris, _ELEMENT_ARRAY_BUFFER)):
             views.append(
@@ -73,8 +91,8 @@ def _bone_meshes(
                 "componentType": FLOAT,
                 "count": verts.shape[0],
                 "type": "VEC3",
-                "min": verts.min(axis=0).tolist(),
-                "max": verts.max(axis=0).tolist(),
+                "min": low,
+                "max": high,
             }
         )
         accessors.append(
@@ -92,19 +110,30 @@ def _bone_meshes(
             "mode": 4,
         }
         mesh = {"primitives": [prim]}
-        if node.name is not None:
-            mesh = {"name": f"{node.name} bones", **mesh}
+        if nodes[i].name is not None:
+            mesh = {"name": f"{nodes[i].name} bones", **mesh}
         node_mesh[i] = len(meshes)
         meshes.append(mesh)
     return node_mesh, meshes, accessors, views, blob.bytes()
 
 
 def _vector(x: Any, n: int, where: str) -> np.ndarray | None:
+    """A node's rest translation, rotation or scale: `n` numbers, finite as float32.
+
+    glTF readers hold them as float32 (and the bone meshes are float32), so a
+    value beyond float32's range is refused like NaN and infinity.
+    """
     if x is None:
         return None
     arr = real_array(x, where).astype(np.float64)
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (n,):
         raise ValueError(f"{where} must be {n} finite numbers, got shape {arr.shape}.")
+    with np.errstate(over="ignore"):
+        if not np.all(np.isfinite(arr.astype(np.float32))):
+            raise ValueError(
+                f"{where} must be {n} finite numbers (within float32's range), "
+                f"got {arr.tolist()}."
+            )
     return arr
 
 
@@ -149,7 +178,10 @@ def save_scene(
     Raises
     ------
     ValueError
-        A parent out of range, a misshapen transform, an invalid channel.
+        A parent out of range, a misshapen transform, one that is not finite
+        as float32 (NaN, infinity, beyond float32's range) or a rotation of
+        zero norm, an invalid channel (as for :func:`save_animations`: keys
+        that are not finite as float32, rotation keys of zero norm as stored).
     ImportError
         pygltflib (the ``[gltf]`` extra) is not installed.
 
@@ -195,6 +227,12 @@ def save_scene(
         s = _vector(node.scale, 3, f"`nodes[{j}].scale`")
         translations.append(t)
         if r is not None:
+            if not np.any(r != 0.0):
+                raise ValueError(
+                    f"`nodes[{j}].rotation` has a zero-norm quaternion: "
+                    "a rest rotation must be a rotation."
+                )
+            r = r / np.max(np.abs(r))  # first: the norm of a tiny quaternion would underflow
             r = r / np.linalg.norm(r)
             obj["rotation"] = to_xyzw(r).tolist()
         if s is not None:
