@@ -161,7 +161,8 @@ class Motion:
         Each joint's channels in file order, e.g. ``["Zrotation", "Yrotation",
         "Xrotation"]`` (matched case-insensitively, stored in this spelling).
     frame_time : float
-        Seconds per frame, positive.
+        Seconds per frame, positive (and not so small that ``1 / frame_time``
+        overflows).
     euler : array_like, shape (F, J, 3)
         Each joint's rotation channels in degrees, in the joint's own order
         (``orders[j]``), as in the file; a joint with fewer than 3 rotation
@@ -234,8 +235,11 @@ class Motion:
             raise TypeError(
                 f"Expected `frame_time` to be a number, got {self.frame_time!r}."
             ) from None
-        if not (np.isfinite(ft) and ft > 0):
-            raise ValueError(f"Expected `frame_time` to be positive and finite, got {ft!r}.")
+        if not (0 < ft < np.inf and np.isfinite(1.0 / ft)):
+            raise ValueError(
+                f"Expected `frame_time` to be positive and finite, with a finite frame rate "
+                f"1 / frame_time, got {ft!r}."
+            )
         put("frame_time", ft)
         euler = _float_field(self.euler, "euler", (None, nj, 3))
         put("euler", euler)

@@ -98,10 +98,16 @@ class _Node:
     children: bool = False
 
 
-def _number(tz: _Tokens, tok: str, what: str) -> float:
+def _number(tz: _Tokens, tok: str, what: str, label: str) -> float:
+    """A decimal number (no nan, inf or hex), finite as a float64 (``1e309`` is refused)."""
     if not _NUMBER.fullmatch(tok):
-        raise tz.error(tz.line, f"expected a number in {what}, got {tok!r}.")
-    return float(tok)
+        raise tz.error(tz.line, f"expected a number in {what}, got {tok!r} ({label}).")
+    value = float(tok)
+    if not np.isfinite(value):
+        raise tz.error(
+            tz.line, f"expected a finite number in {what}, got {tok!r}, beyond float64 ({label})."
+        )
+    return value
 
 
 @dataclass
@@ -175,7 +181,7 @@ class _Hierarchy:
         vals = tz.take(3)
         if len(vals) != 3:
             raise tz.error(line, f"expected 3 numbers after OFFSET, got {len(vals)}.")
-        xyz = [_number(tz, v, "OFFSET") for v in vals]
+        xyz = [_number(tz, v, "OFFSET", top.label) for v in vals]
         (self.offsets[top.joint] if top.joint >= 0 else self.es_offsets[-1])[:] = xyz
         top.offset = True
 
@@ -312,17 +318,23 @@ def _motion_header(lines: list[str], i: int, err: Any) -> tuple[int, int, float,
             i + 1, f"expected 'Frame Time: T' after 'Frames:', got {lines[i].strip()[:40]!r}."
         )
     ft = m.group(1).strip()
-    if not _NUMBER.fullmatch(ft) or not float(ft) > 0 or not np.isfinite(float(ft)):
+    if not _NUMBER.fullmatch(ft) or not 0 < float(ft) < np.inf or not np.isfinite(1.0 / float(ft)):
         raise err(
-            i + 1, f"expected a positive number of seconds after 'Frame Time:', got {ft[:40]!r}."
+            i + 1,
+            "expected a positive number of seconds (finite, with a finite frame rate 1/T) "
+            f"after 'Frame Time:', got {ft[:40]!r}.",
         )
     return n_header, frames_line, float(ft), i + 1
 
 
 def _motion_rows(
-    lines: list[str], start: int, n_ch: int, n_header: int, frames_line: int, err: Any
+    lines: list[str], start: int, labels: list[str], n_header: int, frames_line: int, err: Any
 ) -> np.ndarray:
-    """The MOTION rows from line index ``start`` on, shape (F, n_ch)."""
+    """The MOTION rows from line index ``start`` on, shape (F, n_ch), finite.
+
+    ``labels`` names the columns (``Joint.Xrotation``) for the messages.
+    """
+    n_ch = len(labels)
     data_lines = lines[start:]
     has_data = any(line.strip(" \t") for line in data_lines)
     if n_ch == 0:
@@ -344,7 +356,23 @@ def _motion_rows(
         return np.empty((0, n_ch))
     if data.shape[1] != n_ch:
         _raise_row_error(data_lines, start, n_ch, err, None)
+    if not np.isfinite(data).all():
+        _raise_not_finite(data, data_lines, start, labels, err)
     return data
+
+
+def _raise_not_finite(
+    data: np.ndarray, lines: list[str], start: int, labels: list[str], err: Any
+) -> NoReturn:
+    """Raise for the first NaN or infinite value (``nan``, ``inf``, ``1e309``) of the rows."""
+    r, c = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+    rows = [idx for idx, line in enumerate(lines) if line.split()]  # the reader skips blank ones
+    tok = lines[rows[r]].split()[c]
+    raise err(
+        start + rows[r] + 1,
+        f"frame index {r}, channel {labels[c]}: {tok[:40]!r} is not a finite number "
+        "(MOTION values must be finite).",
+    )
 
 
 def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
@@ -358,9 +386,8 @@ def _parse(text: str, source: str) -> tuple[Motion, list[str]]:
     h = _parse_hierarchy(tz)
     n_header, frames_line, frame_time, start = _motion_header(lines, tz.i + 1, tz.error)
     channels = h.channels
-    data = _motion_rows(
-        lines, start, sum(len(c) for c in channels), n_header, frames_line, tz.error
-    )
+    labels = [f"{name}.{c}" for name, chs in zip(h.names, channels, strict=True) for c in chs]
+    data = _motion_rows(lines, start, labels, n_header, frames_line, tz.error)
     messages = []
     if data.shape[0] != n_header:
         messages.append(
@@ -469,9 +496,13 @@ def load(path: str | os.PathLike[str]) -> Motion:
     Raises
     ------
     ValueError
-        Malformed file: truncated or over-long rows, non-numbers, unbalanced
-        braces, unknown channels, a missing MOTION section or ``Frames:`` /
-        ``Frame Time:`` line, no joints. The message names the file and line.
+        Malformed file: truncated or over-long rows, non-numbers, values
+        that are not finite (``nan``, ``inf``, ``1e309`` in a MOTION row, with
+        the frame index and the channel as ``Joint.Xrotation``; an OFFSET
+        beyond float64), unbalanced braces, unknown channels, a missing MOTION
+        section or ``Frames:`` / ``Frame Time:`` line, a Frame Time that is
+        not positive and finite (or whose 1/T overflows), no joints. The
+        message names the file and line.
     OSError
         The file cannot be read.
 

@@ -48,6 +48,34 @@ def _check_name(name: str, j: int) -> None:
         )
 
 
+def _check_finite(m: Motion) -> None:
+    """Refuse NaN and infinity in what a file would hold: offsets and the MOTION values."""
+    for j in np.flatnonzero(~np.all(np.isfinite(m.offsets), axis=1))[:1].tolist():
+        raise ValueError(
+            f"`motion.offsets[{j}]` (joint {m.names[j]!r}) is {m.offsets[j].tolist()}: "
+            "BVH values must be finite."
+        )
+    for e in np.flatnonzero(~np.all(np.isfinite(m.end_site_offsets), axis=1))[:1].tolist():
+        raise ValueError(
+            f"`motion.end_site_offsets[{e}]` (the End Site of joint "
+            f"{m.names[m.end_site_parents[e]]!r}) is {m.end_site_offsets[e].tolist()}: "
+            "BVH values must be finite."
+        )
+    rj, rk, rc, pj, pa, pc = layout(m.channels)
+    for name, values, j, slot, col in (
+        ("euler", m.euler, rj, rk, rc),
+        ("positions", m.positions, pj, pa, pc),
+    ):
+        written = values[:, j, slot]  # (F, columns): what the MOTION rows hold
+        if not np.isfinite(written).all():
+            f, c = (int(i) for i in np.argwhere(~np.isfinite(written))[0])
+            labels = [f"{n}.{ch}" for n, chs in zip(m.names, m.channels, strict=True) for ch in chs]
+            raise ValueError(
+                f"`motion.{name}` at frame {f}, channel {labels[col[c]]}, is "
+                f"{float(written[f, c])!r}: BVH values must be finite."
+            )
+
+
 def _header(m: Motion) -> str:
     nj = m.n_joints
     children: list[list[int]] = [[] for _ in range(nj)]
@@ -96,6 +124,7 @@ def _chunks(motion: Any, order: str | None) -> Iterator[str]:
     if not isinstance(motion, Motion):
         raise TypeError(f"Expected `motion` to be a Motion, got {type(motion).__name__}.")
     m = motion if order is None else motion.with_order(order)
+    _check_finite(m)
     header = _header(m)
 
     def rows() -> Iterator[str]:
@@ -164,7 +193,9 @@ def save(path: str | os.PathLike[str], motion: Motion, *, order: str | None = No
     ------
     ValueError
         A bad ``order``, a joint name that BVH cannot hold, joints not in
-        depth-first order.
+        depth-first order, a NaN or infinite value among those the file would
+        hold (offsets, end-site offsets, the angles and positions of the
+        channels), named by frame and channel; nothing is written then.
     """
     chunks = _chunks(motion, order)
     header = next(chunks)  # every check happens before the file system is touched
