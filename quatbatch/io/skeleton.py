@@ -278,14 +278,19 @@ def fps_from_keys(channels: list) -> float:
     return min(best, MAX_AUTO_FPS)
 
 
-def _bvh_name(name: str | None, index: int, taken: set[str]) -> str:
-    """A name BVH can hold (no braces or spaces), unique among ``taken`` (updated)."""
+def _bvh_name(name: str | None, index: int, taken: dict[str, int]) -> str:
+    """A name BVH can hold (no braces or spaces), unique among ``taken`` (updated).
+
+    ``taken`` maps each name given to the last suffix tried for it as a base,
+    so that many nodes of one name cost linear time.
+    """
     base = "_".join((name or "").replace("{", "_").replace("}", "_").split()) or f"node{index}"
-    out, k = base, 1
+    out, k = base, taken.get(base, 1)
     while out in taken:
         k += 1
         out = f"{base}_{k}"
-    taken.add(out)
+    taken[base] = k
+    taken.setdefault(out, 1)
     return out
 
 
@@ -315,21 +320,35 @@ class _Skeleton:
 
 
 def _skeleton(nodes: list[gltf.Node], animated: list[int]) -> _Skeleton:
-    """The animated nodes and their ancestors up to the deepest common one per scene root."""
+    """The animated nodes and their ancestors up to the deepest common one per scene root.
+
+    Linear in the number of nodes: each ancestor path is walked only up to a
+    node already marked, and each scene root's common ancestor is found by
+    descending while one marked child continues the path.
+    """
     sk = _Skeleton(nodes, [], [], set(), {})
-    groups: dict[int, list[list[int]]] = {}
-    for n in animated:
-        c = sk.chain(n)
-        groups.setdefault(c[0], []).append(c)
-    for chains in groups.values():
-        depth = 0
-        while all(len(c) > depth + 1 for c in chains) and len({c[depth + 1] for c in chains}) == 1:
-            depth += 1
-        sk.roots.append(chains[0][depth])
-        for c in chains:
-            sk.joint_set.update(c[depth:])
     for i, nd in enumerate(nodes):
         sk.children.setdefault(nd.parent, []).append(i)
+    wanted = set(animated)
+    marked: set[int] = set()  # the animated nodes and all their ancestors
+    tops: list[int] = []  # the scene roots reached, in the order of `animated`
+    for n in animated:
+        while n not in marked:
+            marked.add(n)
+            if nodes[n].parent == -1:
+                tops.append(n)
+                break
+            n = nodes[n].parent
+    for top in tops:
+        n = top
+        while n not in wanted:
+            below = [c for c in sk.children.get(n, []) if c in marked]
+            if len(below) != 1:
+                break
+            marked.discard(n)  # above the common ancestor: not a joint
+            n = below[0]
+        sk.roots.append(n)
+    sk.joint_set = marked
     stack = sorted(sk.roots, reverse=True)
     while stack:  # depth first, as BVH needs
         n = stack.pop()
@@ -497,9 +516,10 @@ def scene_to_motion(
     sk = _skeleton(nodes, sorted(set(moving).union(*[s for s in skins if s.intersection(moving)])))
     order_ = sk.order
     pos_in = {n: k for k, n in enumerate(order_)}
-    taken: set[str] = set()
+    taken: dict[str, int] = {}
     names = [_bvh_name(nodes[n].name, n, taken) for n in order_]
-    parents = [-1 if n in sk.roots else pos_in[nodes[n].parent] for n in order_]
+    root_nodes = set(sk.roots)
+    parents = [-1 if n in root_nodes else pos_in[nodes[n].parent] for n in order_]
 
     used = [ch for n in order_ for ch in by_node.get(n, {}).values() if ch.path != "weights"]
     times, rate = _frame_times(used, rate)
