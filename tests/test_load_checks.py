@@ -23,6 +23,7 @@ from __future__ import annotations
 import base64
 import json
 import re
+import warnings
 import struct
 import sys
 from pathlib import Path
@@ -270,6 +271,20 @@ def test_load_nodes_refuses_a_zero_norm_rest_rotation(tmp_path):
         ),
     ):
         gltf.load_nodes(path)
+
+
+@pytest.mark.parametrize("big", [1e308, -1.7e308])
+def test_load_nodes_refuses_a_matrix_whose_scale_overflows(tmp_path, big):
+    # every entry finite, but the column norms (the scale) are beyond float64: sqrt(3) * 1e308
+    cols = [big, big, big, 0, big, -big, 0, 0, big, 0, -big, 0, 0, 0, 0, 1]
+    path = _node_file(tmp_path, f'{{"name": "Knee", "matrix": {cols}}}')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning escapes either
+        with pytest.raises(
+            ValueError,
+            match=re.escape(f"{path}: nodes[1]: the matrix has a zero or non-finite scale."),
+        ):
+            gltf.load_nodes(path)
 
 
 def test_load_nodes_keeps_a_non_unit_rest_rotation_as_stored(tmp_path):

@@ -164,8 +164,9 @@ def _decompose(matrix: Any, where: str) -> tuple[np.ndarray, np.ndarray, np.ndar
     m = np.array(matrix, dtype=np.float64).reshape(4, 4).T  # glTF stores columns
     t = m[:3, 3].copy()
     basis = m[:3, :3]
-    s = np.linalg.norm(basis, axis=0)
-    if np.any(s == 0) or not np.all(np.isfinite(m)):
+    with np.errstate(over="ignore", under="ignore"):  # (judged just below)
+        s = np.linalg.norm(basis, axis=0)
+    if not (np.all(s > 0) and np.all(np.isfinite(s)) and np.all(np.isfinite(m))):
         raise ValueError(f"{where}: the matrix has a zero or non-finite scale.")
     if np.linalg.det(basis) < 0:
         s[0] = -s[0]
