@@ -61,6 +61,9 @@ def one_line(exc: BaseException, src: str) -> str:
         msg = f"{name}: {exc.strerror}" if name else exc.strerror
     elif isinstance(exc, ImportError):
         msg = str(exc)
+    elif isinstance(exc, MemoryError):  # a file (or what it declares) larger than memory
+        detail = " ".join(str(exc).split())
+        msg = f"{src}: too large to load (out of memory{': ' + detail if detail else ''})"
     else:
         msg = " ".join(str(exc).split()) or type(exc).__name__
         if not isinstance(exc, (CliError, ValueError, TypeError)):

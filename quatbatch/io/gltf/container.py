@@ -12,6 +12,8 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import os
+import stat
 import struct
 import urllib.parse
 from pathlib import Path
@@ -58,7 +60,10 @@ class Document:
     def __init__(self, path: Path, allow_outside_paths: bool = False):
         self.path = path
         self.allow_outside_paths = bool(allow_outside_paths)
-        data = path.read_bytes()
+        try:
+            data = path.read_bytes()
+        except MemoryError:
+            raise self.error(f"too large to load ({_size(path)})") from None
         self.is_glb = data[:4] == GLB_MAGIC
         self.bin_chunk: bytes | None = None
         self.extra_chunks: list[tuple[int, bytes]] = []
@@ -167,20 +172,65 @@ class Document:
 
         A URI that leads outside the folder of the file (``../x.bin``, or a
         link out of it) is refused unless the document allows outside paths: a
-        batch tool run on other people's files must not read elsewhere.
+        batch tool run on other people's files must not read elsewhere. So is
+        one that no file can have: not percent-encoded UTF-8 (``%ff``), or
+        with a NUL byte (``%00``).
         """
         parts = urllib.parse.urlsplit(uri)
         if parts.scheme or parts.netloc or uri.startswith("/"):
             return None
-        file = self.path.parent / urllib.parse.unquote(parts.path)
+        try:
+            name = urllib.parse.unquote(parts.path, errors="strict")
+        except UnicodeDecodeError:
+            raise self.error(
+                f"{where}: uri {short(uri)} is not percent-encoded UTF-8 (glTF URIs are)"
+            ) from None
+        if "\0" in name:
+            raise self.error(f"{where}: uri {short(uri)} holds a NUL byte (%00)")
+        file = self.path.parent / name
         if not self.allow_outside_paths:
             folder = self.path.parent.resolve()
-            if not file.resolve().is_relative_to(folder):
+            try:
+                inside = file.resolve().is_relative_to(folder)
+            except (OSError, RuntimeError) as exc:  # a symbolic link loop (RuntimeError < 3.13)
+                raise self.error(f"{where}: cannot resolve uri {short(uri)} ({exc})") from None
+            if not inside:
                 raise self.error(
                     f"{where}: uri {short(uri)} leads outside the file's folder; refused "
                     "(allow_outside_paths=True or --allow-outside-paths for trusted files)"
                 )
         return file
+
+    def file_bytes(
+        self, file: Path, length: int | None, what: str, where: str, missing_ok: bool = False
+    ) -> bytes | None:
+        """The first `length` bytes (all when None) of the regular file `file` that `where` names.
+
+        Only a regular file is read: a FIFO, a device or a folder is refused
+        before it is opened and again by the opened descriptor's own type (the
+        name may change in between), so no read can block. Exactly `length`
+        bytes are read, however long the file; a shorter file is refused
+        before anything is allocated. Any problem (a missing file too, unless
+        `missing_ok`, which gives None) is a one-line ValueError naming
+        `where` and the file.
+        """
+        try:
+            try:
+                return read_regular(file, length)
+            except FileNotFoundError:
+                if missing_ok:
+                    return None
+                raise
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+        except _ShortFile as exc:
+            why = f"byteLength is {length} but its data has {exc.size} bytes"
+            raise self.error(f"{where}: {why} (file {_shown(file)})") from None
+        except ValueError as exc:  # not a regular file
+            why = str(exc)
+        except MemoryError:
+            why = f"too large to load: {_size(file) if length is None else f'{length:,} bytes'}"
+        raise self.error(f"{where}: cannot read {what} file {_shown(file)} ({why})")
 
     def buffer(self, index: int, where: str) -> memoryview:
         if index in self._buffers:
@@ -201,18 +251,16 @@ class Document:
                 data = base64.b64decode(payload, validate=True)
             except (binascii.Error, ValueError) as exc:
                 raise self.error(f"{here}: bad base64 data URI ({exc})") from None
+            except MemoryError:
+                raise self.error(f"{here}: data URI too large to decode ({len(payload):,} "
+                                 "characters)") from None  # fmt: skip
         else:
             file = self.resolve_uri(uri, here)
             if file is None:
                 raise self.error(
                     f"{here}: cannot read buffer URI {short(uri)} (not a relative path)"
                 )
-            try:
-                data = file.read_bytes()
-            except OSError as exc:
-                raise self.error(
-                    f"{here}: cannot read buffer file {file} ({exc.strerror})"
-                ) from None
+            data = self.file_bytes(file, length, "buffer", here)
         if len(data) < length:
             raise self.error(f"{here}: byteLength is {length} but its data has {len(data)} bytes")
         view = memoryview(data)[:length]
@@ -344,6 +392,58 @@ _KIND_WORDS = {
     "dict": "an object",
     "list": "an array",
 }
+
+
+class _ShortFile(Exception):
+    """A file shorter than the bytes asked for."""
+
+    def __init__(self, size: int):
+        super().__init__(f"the file has {size} bytes")
+        self.size = size
+
+
+def read_regular(file: Path, length: int | None = None) -> bytes:
+    """The first `length` bytes (all when None) of `file`, which must be a regular file.
+
+    Raises OSError when it cannot be opened or read, ValueError (saying what
+    it is) when it is not a regular file (checked by name, then on the opened
+    descriptor, which is opened non-blocking so that a FIFO swapped in cannot
+    block), _ShortFile when it has fewer than `length` bytes.
+    """
+    _regular(os.stat(file))
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    fd = os.open(file, flags | getattr(os, "O_BINARY", 0))
+    with open(fd, "rb", closefd=True) as fh:
+        size = _regular(os.fstat(fd))
+        if length is not None and size < length:
+            raise _ShortFile(size)
+        data = fh.read(size if length is None else length)
+    if length is not None and len(data) < length:  # it shrank while being read
+        raise _ShortFile(len(data))
+    return data
+
+
+def _regular(st: os.stat_result) -> int:
+    """The size of a regular file's stat; ValueError naming any other kind of file."""
+    if stat.S_ISREG(st.st_mode):
+        return st.st_size
+    kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+            else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")  # fmt: skip
+    raise ValueError(f"{kind}, not a regular file")
+
+
+def _size(path: Path) -> str:
+    try:
+        return f"{os.stat(path).st_size:,} bytes"
+    except (OSError, ValueError):
+        return "size unknown"
+
+
+def _shown(path: Path) -> str:
+    """A path for a one-line message: a very long one shortened in the middle."""
+    text = str(path)
+    return text if len(text) <= 160 else f"{text[:100]}...{text[-50:]}"
 
 
 def is_int(x: Any) -> bool:
