@@ -277,7 +277,8 @@ def test_glb_to_gltf_and_back_changes_only_the_container(capsys, walk_bvh, tmp_p
     assert main(capsys, "convert", str(walk_bvh), str(glb))[0] == 0
     code, out, _ = main(capsys, "convert", str(glb), str(tmp_path / "w2.gltf"))
     assert code == 0 and "GLB -> glTF (JSON)" in out
-    assert (tmp_path / "w2.bin").is_file()  # the BIN chunk, beside the .gltf
+    [bin_uri] = [b["uri"] for b in raw_json_and_bin(tmp_path / "w2.gltf")[0]["buffers"]]
+    assert (tmp_path / bin_uri).is_file() and bin_uri.startswith("w2.")  # the BIN chunk, beside
     code, out, _ = main(capsys, "convert", str(tmp_path / "w2.gltf"), str(tmp_path / "w3.glb"))
     assert code == 0 and "glTF (JSON) -> GLB" in out
     [a] = gltf.load_animations(glb)

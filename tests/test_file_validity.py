@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import base64
+import hashlib
 import itertools
 import json
 import os
@@ -464,13 +465,14 @@ def test_container_round_trip_keeps_every_byte_that_matters(tmp_path, name):
         doc, _ = raw_json_and_bin(middle)
         assert len(doc["buffers"]) == 1 and "uri" not in doc["buffers"][0]
         assert all("uri" not in im for im in doc.get("images", []))
-    else:  # the BIN chunk as x.bin, embedded images as files, no dead image bytes
+    else:  # the BIN chunk as x.<hash>.bin, embedded images as files, no dead image bytes
         doc, _ = raw_json_and_bin(middle)
-        assert doc["buffers"][0]["uri"] == "x.bin"
+        bin_name = doc["buffers"][0]["uri"]
+        bin_bytes = (middle.parent / bin_name).read_bytes()
+        assert bin_name == f"x.{hashlib.sha256(bin_bytes).hexdigest()[:16]}.bin"  # by content
         names = {im["uri"] for im in doc.get("images", [])}
-        assert sorted(p.name for p in middle.parent.iterdir()) == sorted({"x.gltf", "x.bin"}
+        assert sorted(p.name for p in middle.parent.iterdir()) == sorted({"x.gltf", bin_name}
                                                                           | names)  # fmt: skip
-        bin_bytes = (middle.parent / "x.bin").read_bytes()
         for i in range(len(names)):
             assert image_bytes(middle, doc, None, i) not in bin_bytes
 

@@ -4,16 +4,14 @@ The animations are laid out here (each channel with its own storage: int8 or
 int16 normalized rotations, float32 otherwise; channels with the same key
 times share one input accessor) and handed to the container layers of
 :mod:`quatbatch.io.gltf` (:mod:`~quatbatch.io.gltf.pack`), which place the
-bytes for a ``.glb`` or ``.gltf`` as every other writer does. The files are
-first written to a temporary folder beside the target, read back with
+bytes for a ``.glb`` or ``.gltf`` as every other writer does. The main file is
+first written to a temporary file beside the target, read back with
 :func:`quatbatch.io.gltf.load_animations` and checked by the caller; only then
-are they moved into place.
+is it moved into place (the commit of :func:`quatbatch.io._atomic.commit_files`).
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,9 +19,8 @@ from typing import Any
 import numpy as np
 
 from ..convert import to_xyzw
-from ..io._atomic import atomic_write
 from ..io.gltf import container as _container
-from ..io.gltf import pack as _pack
+from ..io.gltf.write import commit_document
 from ..storage import encode_normalized
 from .search import Plan
 
@@ -164,27 +161,6 @@ def _source_channel(p: Plan, accessors, view, blob, inputs, samplers, channels) 
                      "target": {"node": int(p.node), "path": p.path}})  # fmt: skip
 
 
-def _files(doc: _container.Document, dst: Path, new: dict, data: bytes) -> dict[Path, bytes]:
-    """Every file to write for `dst` (resources first, `dst` last), as the glTF writer lays them."""
-    to_glb = dst.suffix.lower() == ".glb"
-    files: dict[Path, bytes] = {}
-    if to_glb and doc.is_glb:
-        payload = _container.glb_bytes(*_pack.appended_to_bin(doc, new, data), doc.extra_chunks)
-    elif to_glb:
-        payload = _container.glb_bytes(*_pack.embedded(doc, new, data), [])
-    elif doc.is_glb:
-        new = _pack.externalized(doc, new, data, dst, files)
-        payload = _pack.json_bytes(new)
-    else:
-        payload = _pack.json_bytes(_pack.as_data_uri(new, data))
-    copies = _pack.resource_copies(doc, dst)
-    for target in files.keys() & copies.keys():
-        raise ValueError(f"{target} would hold two different files; choose another `dst` name.")
-    out = {**copies, **files}
-    out[dst] = payload
-    return out
-
-
 def write_verified(
     base: Path,
     dst: Path,
@@ -195,30 +171,20 @@ def write_verified(
 ) -> tuple[Any, dict]:
     """Write `base` with `animations` as `dst` once ``check(written_path)`` has passed.
 
-    The files go to a temporary folder beside `dst` first; `check` reads them
-    back (raising if the bound fails); then they are moved into place, `dst`
-    last. On any failure nothing is left at `dst`. Returns `check`'s result
-    and the written JSON.
+    The files are laid out and committed as :func:`quatbatch.io.gltf.save_animations`
+    does (:func:`~quatbatch.io.gltf.write.commit_document`): the resource files
+    first, under names no old file uses, then `dst` written to a temporary
+    file beside it, which `check` reads back (raising if the bound fails),
+    and only then renamed into place. On any failure the files this call
+    made are removed and an old `dst` is untouched; after a kill at any
+    moment `dst` is the old set of files or the new one, each complete. A
+    missing folder of `dst` is created. Returns `check`'s result and the
+    written JSON.
     """
     doc = _container.Document(base, allow_outside_paths)
     if dst.resolve() == base.resolve():
         raise ValueError(f"`dst` must differ from the source ({base}).")
     new, data = _layout(doc, animations)
-    files = _files(doc, dst, new, data)
-    parent = dst.parent.resolve()
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".compress-", dir=parent))
-    try:
-        for target, content in files.items():
-            here = tmp / target.resolve().relative_to(parent)
-            here.parent.mkdir(parents=True, exist_ok=True)
-            here.write_bytes(content)
-        result = check(tmp / dst.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    for target, content in files.items():
-        if target != dst:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write(target, content)
-    atomic_write(dst, files[dst])
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    result = commit_document(doc, dst, new, data, check)
     return result, new

@@ -3,18 +3,62 @@
 ``.glb`` from ``.glb``: new bytes appended to the BIN chunk. ``.gltf`` from
 ``.gltf``: one more buffer as a data URI. ``.glb`` from ``.gltf``: every
 buffer and image embedded in one BIN chunk. ``.gltf`` from ``.glb``: the BIN
-chunk and embedded images written as files beside the ``.gltf``.
+chunk and embedded images written as files beside the ``.gltf``, named by
+their content (:func:`sidecar_name`), so that a new pair never overwrites a
+file of the old one (:func:`quatbatch.io._atomic.commit_files`).
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
+import hashlib
 import json
+import re
+import urllib.parse
 from pathlib import Path
 from typing import Any
 
-from .container import DATA_URI_HEADER, REQUIRED, Document, is_int, short
+from .container import DATA_URI_HEADER, REQUIRED, Document, is_int, read_regular, short
+
+#: Hex digits of the content hash in a sidecar's name (64 bits).
+_DIGEST = 16
+
+
+def sidecar_name(dst: Path, role: str, content: bytes, suffix: str) -> str:
+    """The name of a file written beside the ``.gltf`` `dst`: ``<stem><role>.<hash>.<suffix>``.
+
+    `role` is ``""`` for the buffer, ``_image<i>`` for image `i`; the hash is
+    the first 16 hex digits of the SHA-256 of `content`. Rewriting the same
+    bytes gives the same name; other bytes give another name.
+    """
+    digest = hashlib.sha256(content).hexdigest()[:_DIGEST]
+    return f"{dst.stem}{role}.{digest}{suffix}"
+
+
+def old_sidecars(dst: Path) -> list[Path]:
+    """The files that the ``.gltf`` now at `dst` names and that this writer made beside it.
+
+    Only URIs that are plain file names in `dst`'s folder, of the pattern of
+    :func:`sidecar_name` for `dst`'s stem: never a file of the user's naming.
+    None when `dst` is not a ``.gltf`` or holds no readable JSON.
+    """
+    if dst.suffix.lower() != ".gltf":
+        return []
+    try:
+        doc = json.loads(read_regular(dst).decode("utf-8-sig"))
+    except (OSError, ValueError, RecursionError, MemoryError):  # absent, not ours, unreadable
+        return []
+    tail = rf"(?:_image\d+)?\.[0-9a-f]{{{_DIGEST}}}\.[A-Za-z0-9]+"
+    pattern = re.compile(re.escape(dst.stem) + tail)
+    found = []
+    for key in ("buffers", "images"):
+        items = doc.get(key) if isinstance(doc, dict) else None
+        for obj in items if isinstance(items, list) else []:
+            uri = obj.get("uri") if isinstance(obj, dict) else None
+            if isinstance(uri, str) and pattern.fullmatch(urllib.parse.unquote(uri)):
+                found.append(dst.with_name(urllib.parse.unquote(uri)))
+    return found
 
 
 def json_bytes(doc: dict) -> bytes:
@@ -130,7 +174,12 @@ def embedded(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]
 
 
 def _image_bytes(doc: Document, uri: str, where: str) -> bytes | None:
-    """The bytes an image URI names (data URI or relative file), None if not readable."""
+    """The bytes an image URI names (data URI or relative file), None if there are none.
+
+    A missing file, a remote URI or a malformed data URI gives None (the URI
+    is kept); a file that exists but cannot be read (not a regular file, no
+    permission) is an error.
+    """
     if uri.startswith("data:"):
         head, sep, payload = uri.partition(",")
         if not sep or not head.endswith(";base64"):
@@ -140,9 +189,9 @@ def _image_bytes(doc: Document, uri: str, where: str) -> bytes | None:
         except (binascii.Error, ValueError):
             return None
     file = doc.resolve_uri(uri, where)
-    if file is None or not file.is_file():
+    if file is None:
         return None
-    return file.read_bytes()
+    return doc.file_bytes(file, None, "image", where, missing_ok=True)
 
 
 def externalized(
@@ -164,9 +213,10 @@ def externalized(
         v = image["bufferView"]
         content = _view_bytes(doc, v, f"images[{i}]")
         kind = _image_type(content)
-        name = f"{dst.stem}_image{i}{kind[1] if kind else '.bin'}"
+        name = sidecar_name(dst, f"_image{i}", content, kind[1] if kind else ".bin")
         files[dst.with_name(name)] = content
-        images[i] = {**{k: x for k, x in image.items() if k != "bufferView"}, "uri": name}
+        uri = urllib.parse.quote(name)  # a URI: "my walk.gltf" names "my%20walk..."
+        images[i] = {**{k: x for k, x in image.items() if k != "bufferView"}, "uri": uri}
         if bin_chunk is not None and new["bufferViews"][v].get("buffer") == 0:
             dropped.add(v)
     if images:
@@ -183,9 +233,10 @@ def externalized(
             start = len(content) + (-len(content) % 4)
             content = content + b"\0" * (start - len(content)) + data
             _new_view(new, target, start, len(data))
-        bin_name = dst.with_suffix(".bin").name
+        bin_name = sidecar_name(dst, "", content, ".bin")
         buffers = list(new["buffers"])
-        buffers[target] = {**buffers[target], "uri": bin_name, "byteLength": len(content)}
+        uri = urllib.parse.quote(bin_name)
+        buffers[target] = {**buffers[target], "uri": uri, "byteLength": len(content)}
         new["buffers"] = buffers
         files[dst.with_name(bin_name)] = content
     return new
@@ -289,8 +340,11 @@ def resource_copies(doc: Document, dst: Path) -> dict[Path, bytes]:
             uri = obj.get("uri") if isinstance(obj, dict) else None
             if not isinstance(uri, str) or uri.startswith("data:"):
                 continue
-            source = doc.resolve_uri(uri, f"{key}[{i}]")
-            if source is None or not source.is_file():
+            where = f"{key}[{i}]"
+            source = doc.resolve_uri(uri, where)
+            content = None if source is None else doc.file_bytes(source, None, key[:-1], where,
+                                                                 missing_ok=True)  # fmt: skip
+            if source is None or content is None:
                 continue  # absolute or missing in src too: the copy refers to it the same way
             target = (dst_dir / source.relative_to(doc.path.parent)).resolve()
             if target == source.resolve():
@@ -300,12 +354,19 @@ def resource_copies(doc: Document, dst: Path) -> dict[Path, bytes]:
                     f"{doc.path}: {key}[{i}] uri {short(uri)} points outside its "
                     f"folder; save {dst.name} next to {doc.path.name} instead."
                 )
-            content = source.read_bytes()
             if not target.exists():
                 out[target] = content
-            elif target.read_bytes() != content:
+            elif _file_or_none(target) != content:
                 raise ValueError(
                     f"{target} exists and differs from {source} ({key}[{i}]); "
                     "refusing to overwrite it."
                 )
     return out
+
+
+def _file_or_none(path: Path) -> bytes | None:
+    """The bytes of a regular file, None for anything else (a folder, a FIFO, unreadable)."""
+    try:
+        return read_regular(path)
+    except (OSError, ValueError):
+        return None

@@ -11,18 +11,28 @@ empty ones). :mod:`.pack` lays the bytes out for the container of the output.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 import numpy as np
 
 from ...convert import to_xyzw
 from ...storage import check_quantize, encode_normalized
-from .._atomic import atomic_write
+from .._atomic import commit_files
 from .container import BYTE, OUTPUT_TYPE, SHORT, TYPE_WIDTHS, Document, glb_bytes, is_int
 from .model import Animation, Channel, checked_channel
-from .pack import appended_to_bin, as_data_uri, embedded, externalized, json_bytes, resource_copies
+from .pack import (
+    appended_to_bin,
+    as_data_uri,
+    embedded,
+    externalized,
+    json_bytes,
+    old_sidecars,
+    resource_copies,
+)
+
+T = TypeVar("T")
 
 #: glTF componentType of each normalized-integer storage (``quatbatch.storage``).
 _QUANTIZED_TYPE = {"int16": SHORT, "int8": BYTE}
@@ -138,16 +148,27 @@ def save_animations(
       moved accordingly) and every image with a URI is embedded as a
       bufferView with its ``mimeType``.
     - ``.gltf`` from a ``.glb``: the BIN chunk, with the new keys appended, is
-      written as ``<dst stem>.bin`` beside `dst`, and every image held in a
-      bufferView as ``<dst stem>_image<i>.<ext>`` (its bytes stay in the
-      ``.bin`` too, unreferenced). Both are replaced if they exist.
+      written beside `dst` as ``<dst stem>.<hash>.bin``, and every image held
+      in a bufferView as ``<dst stem>_image<i>.<hash>.<ext>`` (an image's
+      bytes leave the ``.bin`` when nothing else uses them). ``<hash>`` is 16
+      hex digits of the SHA-256 of the file's bytes: the same bytes get the
+      same name, so the URIs in `dst` change with the content, and a new
+      file never overwrites one that an old `dst` refers to.
 
     The accessors of the old animations stay in the file, unreferenced. Input
     (time) accessors get the ``min``/``max`` the spec requires. If `dst` is in
     another folder than `src`, the buffer and image files that `src` names by
     relative URI are copied beside `dst` (an existing different file there is
-    an error). Every file is written to a temporary name, then moved into
-    place, `dst` last.
+    an error; an identical one is kept).
+
+    Every file is written to a temporary name, then moved into place, `dst`
+    last: after a kill at any moment `dst` is the old file with its old files
+    or the new one with its new files, each complete. When `dst` replaces a
+    ``.gltf``, the files of that old ``.gltf`` that this writer made (by
+    plain-name URI in `dst`'s folder, of the ``<dst stem>[_image<i>].<hash>.<ext>``
+    pattern, and not used by the new one) are removed afterwards; no other
+    file is ever removed. A replaced `dst` keeps its permission bits, and the
+    new files beside it get them too.
 
     Parameters
     ----------
@@ -244,27 +265,36 @@ def _with_animations(
 def write_document(
     doc: Document, dst_path: Path, animations: Sequence[Animation], quantize: str | None, pg
 ) -> None:
-    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically.
-
-    Resource files are written first and `dst_path` last, so a failure never
-    leaves a `dst_path` that refers to missing files.
-    """
+    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically."""
     new, data = _with_animations(doc, animations, quantize, pg)
-    to_glb = dst_path.suffix.lower() == ".glb"
+    commit_document(doc, dst_path, new, data)
+
+
+def commit_document(
+    doc: Document, dst: Path, new: dict, data: bytes, check: Callable[[Path], T] | None = None
+) -> T | None:
+    """Write the JSON `new` (with the new bytes `data`) of `doc`'s copy as `dst`, with its files.
+
+    The bytes are laid out for `dst`'s container (:mod:`.pack`) and written
+    by :func:`~quatbatch.io._atomic.commit_files`: the resource files first
+    (under names no old file of `dst` uses for other bytes), `dst` last, then
+    the old ``.gltf``'s own files removed; after a kill at any moment `dst`
+    and its files are the old set or the new one. ``check(temporary dst)``
+    runs before the commit (see ``commit_files``); its result is returned.
+    """
+    to_glb = dst.suffix.lower() == ".glb"
     files: dict[Path, bytes] = {}
     if to_glb and doc.is_glb:
         payload = glb_bytes(*appended_to_bin(doc, new, data), doc.extra_chunks)
     elif to_glb:
         payload = glb_bytes(*embedded(doc, new, data), [])
     elif doc.is_glb:
-        new = externalized(doc, new, data, dst_path, files)
+        new = externalized(doc, new, data, dst, files)
         payload = json_bytes(new)
     else:
         payload = json_bytes(as_data_uri(new, data))
-    copies = resource_copies(doc, dst_path)
-    for target in files.keys() & copies.keys():
+    copies = resource_copies(doc, dst)
+    for target in (files.keys() & copies.keys()) | ({dst} & copies.keys()):
         raise ValueError(f"{target} would hold two different files; choose another `dst` name.")
-    for target, content in {**copies, **files}.items():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(target, content)
-    atomic_write(dst_path, payload)
+    return commit_files(dst, payload, {**copies, **files}, remove=old_sidecars(dst),
+                        check=check)  # fmt: skip
