@@ -103,9 +103,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--output",
         required=True,
         metavar="OUT",
-        help="output file (one input file) or folder (several, or a folder)",
+        help="output file (one input file) or folder (several, or a folder); missing "
+        "folders are created",
     )
-    writes.add_argument("--force", "-f", action="store_true", help="replace existing outputs")
+    writes.add_argument(
+        "--force",
+        "-f",
+        action="store_true",
+        help="replace existing outputs (a replaced file keeps its permissions)",
+    )
     cluster = argparse.ArgumentParser(add_help=False)
     where = cluster.add_mutually_exclusive_group()
     where.add_argument(
@@ -201,10 +207,17 @@ def build_parser() -> argparse.ArgumentParser:
         "inputs",
         nargs="+",
         metavar="IN",
-        help="input files (folders, globs); the last is OUT unless -o is given",
+        help="input files (folders, globs); the last is OUT (file or folder, created when "
+        "missing) unless -o is given",
     )
-    p.add_argument("-o", "--output", metavar="OUT", help="output file or folder")
-    p.add_argument("--force", "-f", action="store_true", help="replace existing outputs")
+    p.add_argument("-o", "--output", metavar="OUT",
+                   help="output file or folder; missing folders are created")  # fmt: skip
+    p.add_argument(
+        "--force",
+        "-f",
+        action="store_true",
+        help="replace existing outputs (a replaced file keeps its permissions)",
+    )
     p.add_argument("--to", choices=["glb", "gltf", "bvh"], help="output format for a folder")
     p.add_argument("--order", type=_order, help="BVH rotation order to write, e.g. ZXY")
     p.add_argument("--fps", type=_positive, help="glTF -> BVH: frame rate (default: the keys')")
