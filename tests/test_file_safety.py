@@ -40,8 +40,7 @@ from conftest import SHARED_DATA
 from gltf_reference import assert_file_holds, raw_json_and_bin, ref_animations
 
 from quatbatch import cli
-from quatbatch.io import bvh, gltf
-from quatbatch.io.gltf import container
+from quatbatch.io import _atomic, bvh, gltf
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -316,7 +315,7 @@ def test_a_fifo_swapped_in_after_the_name_check_is_refused_by_its_descriptor(tmp
     lying = types.ModuleType("os")
     lying.__dict__.update(vars(os))
     lying.stat = lambda p, *a, **k: regular if Path(p).name == "fifo.bin" else os.stat(p, *a, **k)
-    monkeypatch.setattr(container, "os", lying)  # the name says "regular file" ...
+    monkeypatch.setattr(_atomic, "os", lying)  # the name says "regular file" ...
     with deadline(20), pytest.raises(ValueError, match=r"fifo\.bin \(a FIFO, not a regular"):
         gltf.load_animations(src)  # ... the opened descriptor says FIFO, and open did not block
 
@@ -342,7 +341,7 @@ def test_an_unreadable_buffer_file_is_a_one_line_error_naming_it(tmp_path, monke
     denying = types.ModuleType("os")
     denying.__dict__.update(vars(os))
     denying.open = denied
-    monkeypatch.setattr(container, "os", denying)
+    monkeypatch.setattr(_atomic, "os", denying)
     with pytest.raises(ValueError) as exc:
         gltf.load_animations(src)
     assert re.search(r"buffers\[0\]: cannot read buffer file .*a\.bin \(Permission denied\)",
@@ -518,6 +517,7 @@ def test_stale_temporaries_of_dead_writers_are_removed_by_the_next_write(tmp_pat
         f".other.bin.{dead}-{host}-0123456789ab.tmp": False,  # another target, same folder
         f".out.glb.{alive}-{host}-0123456789ab.tmp": True,  # a running writer's: kept
         f".out.glb.{dead}-{other_host}-0123456789ab.tmp": True,  # another host's: kept
+        f".out.glb.{'9' * 30}-{host}-0123456789ab.tmp": True,  # no such process id: kept
         ".out.glb.0123456789ab.tmp": True,  # not our pattern: kept
         f"out.glb.{dead}-{host}-0123456789ab.tmp": True,  # no leading dot: kept
     }

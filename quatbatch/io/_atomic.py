@@ -1,4 +1,4 @@
-"""Atomic file writes, shared by the BVH and glTF writers and the command line.
+"""Atomic file writes, shared by the BVH and glTF writers and the command line; safe reads.
 
 One file (:func:`atomic_open`, :func:`atomic_write`): the data goes to a
 temporary file in the target's folder, created exclusively, is flushed to
@@ -24,6 +24,9 @@ liveness test, not an age: a slow or suspended writer keeps its file however
 old it is, and a reused process id can only delay a removal. Names from
 another host (a shared folder) are left alone, since their writer cannot be
 tested from here, and so is every name of another pattern.
+
+Reading (:func:`read_regular`): a regular file only (a FIFO or a device
+named by a file is refused, and can never block), exactly the bytes asked for.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, TypeVar
 
-__all__ = ["atomic_open", "atomic_write", "commit_files"]
+__all__ = ["ShortFile", "atomic_open", "atomic_write", "commit_files", "read_regular"]
 
 T = TypeVar("T")
 
@@ -57,7 +60,7 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except OSError:  # PermissionError: another user's process, alive
+    except (OSError, OverflowError):  # PermissionError: another user's; a number too large
         return True
     return True
 
@@ -182,18 +185,6 @@ def atomic_write(
     return Path(path)
 
 
-def _holds(path: Path, data: bytes) -> bool:
-    """Whether `path` is a regular file holding exactly `data`."""
-    try:
-        st = os.stat(path)
-        if not stat.S_ISREG(st.st_mode) or st.st_size != len(data):
-            return False
-        with open(path, "rb") as fh:
-            return fh.read(len(data) + 1) == data
-    except OSError:
-        return False
-
-
 def commit_files(
     main: Path,
     payload: bytes,
@@ -266,3 +257,53 @@ def commit_files(
             with contextlib.suppress(OSError):
                 os.unlink(old)
     return outcome[0] if outcome else None
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether `path` is a regular file holding exactly `data`."""
+    try:
+        return os.stat(path).st_size == len(data) and read_regular(path, len(data)) == data
+    except (OSError, ValueError, ShortFile):
+        return False
+
+
+# -- reading
+
+
+class ShortFile(Exception):
+    """A file shorter than the bytes asked for."""
+
+    def __init__(self, size: int):
+        super().__init__(f"the file has {size} bytes")
+        self.size = size
+
+
+def read_regular(file: Path, length: int | None = None) -> bytes:
+    """The first `length` bytes (all when None) of `file`, which must be a regular file.
+
+    Raises OSError when it cannot be opened or read, ValueError (saying what
+    it is) when it is not a regular file (checked by name, then on the opened
+    descriptor, which is opened non-blocking so that a FIFO swapped in cannot
+    block), ShortFile when it has fewer than `length` bytes.
+    """
+    _regular(os.stat(file))
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    fd = os.open(file, flags | getattr(os, "O_BINARY", 0))
+    with open(fd, "rb", closefd=True) as fh:
+        size = _regular(os.fstat(fd))
+        if length is not None and size < length:
+            raise ShortFile(size)
+        data = fh.read(size if length is None else length)
+    if length is not None and len(data) < length:  # it shrank while being read
+        raise ShortFile(len(data))
+    return data
+
+
+def _regular(st: os.stat_result) -> int:
+    """The size of a regular file's stat; ValueError naming any other kind of file."""
+    if stat.S_ISREG(st.st_mode):
+        return st.st_size
+    kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+            else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")  # fmt: skip
+    raise ValueError(f"{kind}, not a regular file")

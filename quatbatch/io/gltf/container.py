@@ -13,7 +13,6 @@ import base64
 import binascii
 import json
 import os
-import stat
 import struct
 import urllib.parse
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ...storage import decode_normalized
+from .._atomic import ShortFile, read_regular
 
 BYTE, UBYTE, SHORT, USHORT, UINT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
 _COMPONENT_DTYPES = {
@@ -223,7 +223,7 @@ class Document:
                 raise
         except OSError as exc:
             why = exc.strerror or type(exc).__name__
-        except _ShortFile as exc:
+        except ShortFile as exc:
             why = f"byteLength is {length} but its data has {exc.size} bytes"
             raise self.error(f"{where}: {why} (file {_shown(file)})") from None
         except ValueError as exc:  # not a regular file
@@ -392,45 +392,6 @@ _KIND_WORDS = {
     "dict": "an object",
     "list": "an array",
 }
-
-
-class _ShortFile(Exception):
-    """A file shorter than the bytes asked for."""
-
-    def __init__(self, size: int):
-        super().__init__(f"the file has {size} bytes")
-        self.size = size
-
-
-def read_regular(file: Path, length: int | None = None) -> bytes:
-    """The first `length` bytes (all when None) of `file`, which must be a regular file.
-
-    Raises OSError when it cannot be opened or read, ValueError (saying what
-    it is) when it is not a regular file (checked by name, then on the opened
-    descriptor, which is opened non-blocking so that a FIFO swapped in cannot
-    block), _ShortFile when it has fewer than `length` bytes.
-    """
-    _regular(os.stat(file))
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
-    fd = os.open(file, flags | getattr(os, "O_BINARY", 0))
-    with open(fd, "rb", closefd=True) as fh:
-        size = _regular(os.fstat(fd))
-        if length is not None and size < length:
-            raise _ShortFile(size)
-        data = fh.read(size if length is None else length)
-    if length is not None and len(data) < length:  # it shrank while being read
-        raise _ShortFile(len(data))
-    return data
-
-
-def _regular(st: os.stat_result) -> int:
-    """The size of a regular file's stat; ValueError naming any other kind of file."""
-    if stat.S_ISREG(st.st_mode):
-        return st.st_size
-    kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
-            else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-            else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")  # fmt: skip
-    raise ValueError(f"{kind}, not a regular file")
 
 
 def _size(path: Path) -> str:

@@ -19,7 +19,8 @@ import urllib.parse
 from pathlib import Path
 from typing import Any
 
-from .container import DATA_URI_HEADER, REQUIRED, Document, is_int, read_regular, short
+from .._atomic import read_regular
+from .container import DATA_URI_HEADER, REQUIRED, Document, is_int, short
 
 #: Hex digits of the content hash in a sidecar's name (64 bits).
 _DIGEST = 16
