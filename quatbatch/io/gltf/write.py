@@ -10,6 +10,7 @@ empty ones). :mod:`.pack` lays the bytes out for the container of the output.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -47,8 +48,13 @@ def load_pygltflib():
 
 
 def as_dict(obj) -> dict:
-    """A pygltflib object as a JSON dict without its empty/None properties."""
-    return load_pygltflib().delete_empty_keys(obj.to_dict())
+    """A pygltflib object as a JSON dict without its empty/None properties.
+
+    (``dataclasses.asdict``, not pygltflib's ``to_dict``: the same dict for the
+    accessors, samplers and channels written here, at a fiftieth of the cost,
+    which was most of a 10,000-joint ``convert``.)
+    """
+    return load_pygltflib().delete_empty_keys(dataclasses.asdict(obj))
 
 
 class Blob:
