@@ -9,6 +9,8 @@ functions here turn the report into an error message.
 
 from __future__ import annotations
 
+import math
+import sys
 from collections.abc import Sequence
 from math import prod
 from typing import Any, NamedTuple
@@ -46,9 +48,9 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
         elif kind in "iuf":  # float16, longdouble and integers become float64
             dtype = _FLOAT64
         else:
-            raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {dt}.")
+            raise not_real(x, arr, name)
     elif kind not in "iuf":
-        raise TypeError(f"Expected `{name}` to be an array of real numbers, got dtype {dt}.")
+        raise not_real(x, arr, name)
     nc = len(core)
     shape = arr.shape
     if len(shape) < nc or shape[len(shape) - nc :] != core:
@@ -67,10 +69,45 @@ def shape_name(core: tuple[int, ...]) -> str:
 
 
 def asarray(x: Any, name: str) -> np.ndarray:
+    if type(x) is not _ndarray and isinstance(x, _ndarray):
+        no_masked_values(x, name)
     try:
         return np.asarray(x)  # also turns ndarray subclasses into plain arrays
     except (ValueError, TypeError) as exc:  # ragged nested lists
-        raise ValueError(f"Expected `{name}` to be a rectangular array of numbers: {exc}") from None
+        raise ValueError(
+            f"Expected `{name}` to be a rectangular array of numbers: {str(exc).splitlines()[0]}"
+        ) from None
+
+
+def no_masked_values(x: np.ndarray, name: str) -> None:
+    """Refuse a masked array with masked values: ``np.asarray`` would read the data under them.
+
+    (Without masked values it is its data. ``numpy.ma`` is looked up, never imported:
+    no masked array exists before it is.)
+    """
+    ma = sys.modules.get("numpy.ma")
+    if ma is not None and isinstance(x, ma.MaskedArray):
+        count = int(np.count_nonzero(ma.getmaskarray(x)))
+        if count:
+            raise ValueError(
+                f"Expected `{name}` to have no masked values, got {count} of {x.size} masked: "
+                f"pass `{name}.filled(value)` with the value you mean."
+            )
+
+
+def not_real(x: Any, arr: np.ndarray, name: str) -> TypeError:
+    """The error for an operand that is no array of real numbers (bool, str, complex, object)."""
+    if x is None:
+        got = "None"
+    elif arr.dtype.kind == "O" and any(
+        type(e) is int and not -(2**63) <= e < 2**64 for e in arr.flat
+    ):
+        got = "an integer beyond the 64-bit range (dtype object)"
+    elif arr.dtype.kind == "O" and arr.ndim == 0 and type(x) is not _ndarray:
+        got = type(x).__name__
+    else:
+        got = f"dtype {arr.dtype}"
+    return TypeError(f"Expected `{name}` to be an array of real numbers, got {got}.")
 
 
 def same_dtype(*arrays: np.ndarray) -> list[np.ndarray]:
@@ -170,6 +207,31 @@ def output(out: Any, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
     return out
 
 
+def apart(out: np.ndarray, *operands: np.ndarray) -> list[np.ndarray]:
+    """The operands a kernel may read while it writes the caller's ``out``.
+
+    NumPy's rule for ufuncs: an operand that is ``out`` itself (same first
+    element, shape and strides) stays, since every kernel reads a row before
+    writing it; one that overlaps ``out`` otherwise (a shifted view, a row of
+    it broadcast to every row, a ``(..., 4)`` view under a ``(..., 3)``
+    result) would read rows already written, so it is copied first. Operands
+    reach here C-contiguous (or as one row), so the bounds test
+    ``np.may_share_memory`` is exact. Only for a given ``out``: a new one
+    shares nothing.
+    """
+    return [
+        a.copy() if np.may_share_memory(a, out) and not _same_view(a, out) else a for a in operands
+    ]
+
+
+def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
+    return (
+        a.shape == b.shape
+        and a.strides == b.strides
+        and a.__array_interface__["data"][0] == b.__array_interface__["data"][0]
+    )
+
+
 def check_axis(axis: Any, ndim: int, name: str = "axis") -> int:
     """Normalize an axis over the leading (batch) axes of an array with ``ndim`` of them."""
     if isinstance(axis, (bool, np.bool_)) or not isinstance(axis, (int, np.integer)):
@@ -218,9 +280,20 @@ def raise_zero_norm(q: np.ndarray, name: str, why: str = "a non-zero quaternion 
     Called only after a kernel reported zero norms, so the extra pass is paid
     on the error path alone.
     """
-    zero = np.sum(q * q, axis=-1) == 0  # the kernels' test: |q|^2 == 0, underflow included
     head = f"`{name}` has a zero-norm quaternion"
-    raise IndexedMessage(head, first_index(zero), f": {why}.", name).error()
+    raise IndexedMessage(head, first_index(zero_norms(q)), f": {why}.", name).error()
+
+
+def zero_norms(q: np.ndarray) -> np.ndarray:
+    """Where quaternions ``q`` (shape ``(..., 4)``) have no direction: ``|q|^2 == 0``.
+
+    The kernels' test, in the dtype of ``q``: a quaternion whose squared
+    norm underflows (``1e-200`` in float64, ``1e-23`` in float32) counts as
+    zero, so ``slerp``, ``sample`` and the rest refuse the same inputs. NaN is
+    not zero (NaN rows give NaN results); an overflow to inf is not either.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return np.sum(q * q, axis=-1) == 0
 
 
 def is_real(x: Any) -> bool:
@@ -234,15 +307,20 @@ def time_order_problem(times: np.ndarray) -> tuple[str, int] | None:
     """Where 1-D key times break the rule "finite and strictly increasing", first.
 
     ``("finite", i)`` for a NaN or infinite ``times[i]``, ``("increasing", i)``
-    for ``times[i + 1] <= times[i]``, None when the rule holds. The one test of
-    the rule: each caller words its own message.
+    for ``times[i + 1] <= times[i]``, ``("span", len - 1)`` when
+    ``times[-1] - times[0]`` overflows (``-1.7e308`` to ``1.7e308``: every
+    interval and query offset inside the keys is then finite), None when the
+    rule holds. The one test of the rule: each caller words its own message.
+    Compared, not subtracted (no overflow warning).
     """
     bad = np.flatnonzero(~np.isfinite(times))
     if bad.size:
         return "finite", int(bad[0])
-    bad = np.flatnonzero(np.diff(times) <= 0.0)
+    bad = np.flatnonzero(times[1:] <= times[:-1])
     if bad.size:
         return "increasing", int(bad[0])
+    if times.size and not math.isfinite(float(times[-1]) - float(times[0])):
+        return "span", times.size - 1
     return None
 
 
@@ -258,6 +336,11 @@ def key_times(times: Any, name: str) -> np.ndarray:
         kind, i = problem
         if kind == "finite":
             raise ValueError(f"Expected `{name}` to be finite, got {arr[i]} at index {i}.")
+        if kind == "span":
+            raise ValueError(
+                f"Expected `{name}` to span a finite interval, got {name}[0] = "
+                f"{float(arr[0])!r} to {name}[{i}] = {float(arr[i])!r} (the difference overflows)."
+            )
         raise ValueError(
             f"Expected `{name}` to be strictly increasing, got {name}[{i}] = {float(arr[i])!r} "
             f"followed by {name}[{i + 1}] = {float(arr[i + 1])!r}."
@@ -273,12 +356,17 @@ def key_quaternions(values: Any, n: int, name: str, dtype: Any = None) -> np.nda
             f"Expected `{name}` to have shape (K, ..., 4) with K = {n} (one quaternion per "
             f"key time), got {arr.shape}."
         )
-    if arr.size and not np.all(np.any(arr != 0.0, axis=-1)):
+    if arr.size and zero_norms(arr).any():
         raise_zero_norm(arr, name, "a key must be a rotation")
     return arr
 
 
-def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
+#: The second operand of a one-operand wrapper's :func:`ready_rows` (None would be a bad
+#: operand: ``multiply(q, None)`` must reach the general path and its TypeError).
+ALONE: Any = object()
+
+
+def ready_rows(a: Any, b: Any = ALONE, core_b: int = 4, core_a: int = 4) -> int:
     """The row count when the operands need no coercion at all, else -1.
 
     The small-call fast path: ``a`` of shape ``(n, core_a)`` and (optionally) ``b``
@@ -289,7 +377,9 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
     :func:`same_dtype`, :func:`broadcast_rows`) returns them unchanged, so a
     wrapper may go straight to the kernel; anything else takes the general
     path, with its checks and messages. (Written as few attribute reads as
-    possible: at N = 1 this test is a third of the call.)
+    possible: at N = 1 this test is a third of the call.) A one-operand wrapper
+    leaves ``b`` out (:data:`ALONE`); any other ``b``, None included, is an
+    operand, which is ready only as an array.
     """
     if type(a) is not _ndarray:
         return -1
@@ -302,7 +392,7 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
     if len(shape) == 2:
         if shape[1] != core_a:
             return -1
-        if b is not None and not (
+        if b is not ALONE and not (
             type(b) is _ndarray
             and b.dtype is dt
             and b.shape == (shape[0], core_b)
@@ -312,7 +402,7 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
         return shape[0]
     if shape != (core_a,):
         return -1
-    if b is not None and not (
+    if b is not ALONE and not (
         type(b) is _ndarray and b.dtype is dt and b.shape == (core_b,) and b.flags.carray
     ):
         return -1
@@ -322,7 +412,7 @@ def ready_rows(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> int:
 _ndarray = np.ndarray
 
 
-def ready_lists(a: Any, b: Any = None, core_b: int = 4, core_a: int = 4) -> tuple[Any, Any, int]:
+def ready_lists(a: Any, b: Any = ALONE, core_b: int = 4, core_a: int = 4) -> tuple[Any, Any, int]:
     """Python lists among the operands made arrays, then :func:`ready_rows` of them.
 
     For a wrapper whose operands were not ready: ``np.asarray`` of a list is

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, DTypeLike, NDArray
 from . import _jit
 from ._dispatch import dask_dispatch
 from ._validate import (
+    apart,
     broadcast_rows,
     float_array,
     output,
@@ -45,11 +46,13 @@ def _quaternion_map(kernel: Any, q: ArrayLike, out: Any, why: str | None = None)
     that need a non-zero quaternion) is the reason given in the error.
     """
     q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    if kernel(flat.shape[0])(flat, out.reshape(-1, 4)) and why:
+    res = output(out, q.shape, q.dtype)
+    flat, dest = q.reshape(-1, 4), res.reshape(-1, 4)
+    if out is not None:  # a view of `q` other than `q` itself: copied first
+        (flat,) = apart(dest, flat)
+    if kernel(flat.shape[0])(flat, dest) and why:
         raise_zero_norm(q, "q", why)
-    return out
+    return res
 
 
 def _float_dtype(dtype: DTypeLike) -> np.dtype:
@@ -284,10 +287,12 @@ def _multiply(
     """:func:`multiply` for every input its small-call path does not take."""
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
-    out = output(out, (*shape, 4), p.dtype)
-    flat = out.reshape(-1, 4)
+    res = output(out, (*shape, 4), p.dtype)
+    flat = res.reshape(-1, 4)
+    if out is not None:  # operands overlapping `out` other than as `out` itself: copied first
+        pf, qf = apart(flat, pf, qf)
     k.multiply(flat.shape[0])(pf, qf, flat)
-    return out
+    return res
 
 
 def rotate(
@@ -340,11 +345,13 @@ def _rotate(
     """:func:`rotate` for every input its small-call path does not take."""
     q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
     shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-    out = output(out, (*shape, 3), q.dtype)
-    flat = out.reshape(-1, 3)
+    res = output(out, (*shape, 3), q.dtype)
+    flat = res.reshape(-1, 3)
+    if out is not None:  # operands overlapping `out` other than as `out` itself: copied first
+        qf, vf = apart(flat, qf, vf)
     if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
-    return out
+    return res
 
 
 @dask_dispatch

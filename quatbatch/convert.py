@@ -22,6 +22,7 @@ from . import _jit
 from ._dispatch import dask_dispatch
 from ._validate import (
     IndexedMessage,
+    apart,
     broadcast_rows,
     float_array,
     output,
@@ -104,10 +105,13 @@ def _to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDAr
     """:func:`to_matrix` for every input its small-call path does not take."""
     q = float_array(q, "q")
     flat = q.reshape(-1, 4)
-    out = output(out, (*q.shape[:-1], 3, 3), q.dtype)
-    if k.to_matrix(flat.shape[0])(flat, out.reshape(-1, 3, 3)):
+    res = output(out, (*q.shape[:-1], 3, 3), q.dtype)
+    dest = res.reshape(-1, 3, 3)
+    if out is not None:  # `q` overlapping `out` (never the same view): copied first
+        (flat,) = apart(dest, flat)
+    if k.to_matrix(flat.shape[0])(flat, dest):
         raise_zero_norm(q, "q", "a rotation matrix needs a non-zero quaternion")
-    return out
+    return res
 
 
 @dask_dispatch

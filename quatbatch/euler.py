@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _jit
 from ._dispatch import dask_dispatch
-from ._validate import float_array, raise_zero_norm, ready_lists, ready_rows
+from ._validate import ALONE, float_array, raise_zero_norm, ready_lists, ready_rows
 from .kernels import euler as k
 
 __all__ = ["from_euler", "to_euler"]
@@ -155,7 +155,7 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     axes = _DECODED.get(seq) if type(seq) is str else None  # (the call saved: N = 1 speed)
     i0, i1, i2, extrinsic = axes if axes is not None else _check_seq(seq, angles)
     scale = _DEG2RAD if degrees else 1.0
-    n = ready_rows(angles, None, 4, 3)  # (positional: keywords cost at N = 1)
+    n = ready_rows(angles, ALONE, 4, 3)  # (positional: keywords cost at N = 1)
     if n < 0:
         angles, _, n = ready_lists(angles, core_a=3)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._parents import parents_problem
 from ._validate import (
+    asarray,
     broadcast_rows,
     check_axis,
     float_array,
@@ -63,7 +64,7 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
 
 def _parents(parents: Any, n_joints: int) -> np.ndarray:
     """``parents`` as int64, checked: in range, no joint its own parent, no cycle."""
-    arr = parents if isinstance(parents, np.ndarray) else np.asarray(parents)
+    arr = asarray(parents, "parents")  # (ragged lists and masked values refused by name)
     if arr.dtype.kind not in "iu":
         raise TypeError(f"Expected `parents` to be an array of integers, got dtype {arr.dtype}.")
     if arr.shape != (n_joints,):

@@ -338,6 +338,10 @@ def _frame_slack(duration: float, fps: float) -> float:
     return min(0.01, max(1e-6, 1e-5 * duration * fps))
 
 
+#: More frames than a float64 array can hold (its bytes beyond the address space).
+_MAX_FRAMES = 2.0**60
+
+
 def frame_count(duration: float, fps: float, *, cover: bool = False) -> int:
     """Frames at `fps` from the start of a clip of `duration` seconds.
 
@@ -354,6 +358,11 @@ def frame_count(duration: float, fps: float, *, cover: bool = False) -> int:
     (31, 32)
     """
     frames = duration * fps
+    if not frames < _MAX_FRAMES:  # (also inf and NaN)
+        raise ValueError(
+            f"Expected `fps` and the clip's duration to give a frame count an array can hold: "
+            f"`fps`={fps!r} over {duration!r} s is {frames:.3g} frames."
+        )
     slack = _frame_slack(duration, fps)
     whole = np.ceil(frames - slack) if cover else np.floor(frames + slack)
     return int(whole) + 1
