@@ -86,8 +86,14 @@ def identity(
     array([[1., 0., 0., 0.],
            [1., 0., 0., 0.]], dtype=float32)
     """
-    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
-    out = np.zeros((*shape, 4), dtype=_float_dtype(dtype))
+    dims = (shape,) if isinstance(shape, (int, np.integer)) else shape
+    if not isinstance(dims, (tuple, list)) or not all(
+        isinstance(d, (int, np.integer)) and not isinstance(d, (bool, np.bool_)) for d in dims
+    ):
+        raise TypeError(f"Expected `shape` to be an int or a tuple of ints, got {shape!r}.")
+    if any(d < 0 for d in dims):
+        raise ValueError(f"Expected `shape` to have no negative size, got {shape!r}.")
+    out = np.zeros((*dims, 4), dtype=_float_dtype(dtype))
     out[..., 0] = 1.0
     return out
 

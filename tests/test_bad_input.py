@@ -343,6 +343,17 @@ def test_a_masked_array_without_masked_values_is_its_data():
     np.testing.assert_allclose(qb.rotate(m, V), scipy_rot(Q).apply(V), atol=8 * EPS64)
 
 
+def test_identity_takes_sizes_and_refuses_anything_else_by_name():
+    assert qb.identity([2]).shape == (2, 4) and qb.identity(np.int64(3)).shape == (3, 4)
+    np.testing.assert_array_equal(qb.identity((2, 1)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1, 1)))
+    for bad in (None, "ab", 1j, np.nan, True, (2.0,), {}):
+        with pytest.raises(TypeError, match=r"Expected `shape` to be an int or a tuple of ints"):
+            qb.identity(bad)
+    for bad in (-1, (2, -1)):
+        with pytest.raises(ValueError, match=r"Expected `shape` to have no negative size"):
+            qb.identity(bad)
+
+
 SMALL_CALLS = {
     "multiply": (qb.multiply, {"p": P, "q": Q}),
     "rotate": (qb.rotate, {"q": Q, "v": V}),
@@ -489,3 +500,24 @@ def test_resample_to_more_frames_than_an_array_holds_is_refused_by_name():
     for times, fps in (([0.0, 1e308], 30.0), ([0.0, 1e20], 30.0), ([0.0, 1.0], 1e300)):
         with pytest.raises(ValueError, match=r"`fps`=.* frames\."):
             qb.resample(times, keys, fps=fps)
+
+
+@pytest.mark.filterwarnings("error")
+def test_cubic_over_a_huge_interval_is_the_normalized_spline():
+    # the tangent terms are the interval (1e300) times the tangents: their squared norm
+    # overflows unless the blend is scaled first; the normalized spline is finite
+    keys = random_quaternions(2, seed=27)
+    into, out_of = random_quaternions(2, seed=28), random_quaternions(2, seed=29)
+    t = np.array([1e299, 5e299])
+    got = qb.sample([0.0, 1e300], keys, t, interpolation="cubic",
+                    in_tangents=into, out_tangents=out_of)  # fmt: skip
+    u = (t / 1e300)[:, None]
+    d = 1e300  # glTF's Hermite form divided by d (the same direction): no overflow
+    blend = (
+        (2 * u**3 - 3 * u**2 + 1) / d * keys[0]
+        + (u**3 - 2 * u**2 + u) * out_of[0]
+        + (3 * u**2 - 2 * u**3) / d * keys[1]
+        + (u**3 - u**2) * into[1]
+    )
+    ref = blend / np.linalg.norm(blend, axis=1, keepdims=True)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=8 * EPS64)

@@ -102,6 +102,11 @@ def evaluate(mode, times, keys, into, out_of, k, k1, j, u):
         y = h00 * ay + h10 * oy + h01 * by + h11 * iy
         z = h00 * az + h10 * oz + h01 * bz + h11 * iz
         zero = 1 if scalar.norm2(w, x, y, z) == 0.0 else 0
+        # tangent terms scale with the interval: over a huge one the squared norm of a
+        # finite blend may overflow, so the blend is scaled down first (rare, exact)
+        big = max(abs(w), abs(x), abs(y), abs(z))
+        if big > 1e150:
+            w, x, y, z = w / big, x / big, y / big, z / big
         w, x, y, z = scalar.unit(w, x, y, z)
         return w, x, y, z, zero
     # SQUAD on sign-continuous unit keys: slerp(slerp(q_k, q_k1), slerp(a_k, b_k1), 2u(1-u)).
