@@ -191,7 +191,8 @@ def output(out: Any, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
     ``out`` must be a writeable C-contiguous NumPy array of exactly the result's
     shape and dtype (no casting: a silent cast would defeat the point of
     passing it, which is to skip allocating and first-touching fresh pages).
-    It may be one of the inputs: every kernel reads a row before writing it.
+    It may be one of the inputs: every kernel reads a row before writing it;
+    :func:`apart` copies an input that overlaps it otherwise.
     """
     if out is None:
         return np.empty(shape, dtype)
@@ -325,7 +326,7 @@ def time_order_problem(times: np.ndarray) -> tuple[str, int] | None:
 
 
 def key_times(times: Any, name: str) -> np.ndarray:
-    """Float64 key times: 1-D, at least one, finite, strictly increasing."""
+    """Float64 key times: 1-D, at least one, finite, strictly increasing, a finite span."""
     arr = float_array(times, name, core=(), dtype=np.float64)
     if arr.ndim != 1:
         raise ValueError(f"Expected `{name}` to have shape (K,), got {arr.shape}.")

@@ -173,7 +173,9 @@ def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -200,7 +202,9 @@ def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -225,7 +229,9 @@ def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray
         Non-zero quaternions; a zero one is a ``ValueError`` naming its index.
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -255,7 +261,8 @@ def multiply(
     p, q : array_like, shape (..., 4)
     out : ndarray, shape (broadcast(...), 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        ``p`` or ``q`` when they have the result's shape).
+        ``p`` or ``q`` when they have the result's shape; an operand that
+        overlaps it otherwise is copied first, as NumPy does).
 
     Returns
     -------
@@ -316,7 +323,8 @@ def rotate(
     v : array_like, shape (..., 3)
     out : ndarray, shape (broadcast(...), 3), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        ``v`` when it has the result's shape).
+        ``v`` when it has the result's shape; an operand that overlaps it
+        otherwise is copied first, as NumPy does).
 
     Returns
     -------
@@ -372,7 +380,9 @@ def canonicalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> ND
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------

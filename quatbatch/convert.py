@@ -62,7 +62,8 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
         Non-zero quaternions ``(w, x, y, z)``; a zero one is a ``ValueError``
         naming its index. NaN rows give NaN matrices.
     out : ndarray, shape (..., 3, 3), optional
-        Where to write the result: C-contiguous, the result's dtype.
+        Where to write the result: C-contiguous, the result's dtype (a ``q``
+        that overlaps it is copied first, as NumPy does).
 
     Returns
     -------

@@ -191,12 +191,16 @@ def sample(
     Parameters
     ----------
     times : array_like, shape (K,)
-        Key times, finite and strictly increasing, ``K >= 1``.
+        Key times, finite and strictly increasing, ``K >= 1``, with a finite
+        span ``times[-1] - times[0]``.
     values : array_like, shape (K, ..., 4)
-        Key quaternions ``(w, x, y, z)``, not necessarily unit, none zero. The
+        Key quaternions ``(w, x, y, z)``, not necessarily unit, none zero: as
+        for :func:`quatbatch.slerp`, one whose ``|q|²`` underflows to 0 in its
+        dtype (``1e-200`` in float64) is zero. NaN keys give NaN samples. The
         middle axes are tracks sharing ``times``.
     t : array_like, any shape
-        Query times (real numbers).
+        Query times (real numbers); any beyond the keys, infinite ones
+        included, clamp to the end keys.
     interpolation : {"linear", "step", "cubic", "squad"}, default "linear"
         Case-insensitive; glTF's ``"CUBICSPLINE"`` is accepted for ``"cubic"``.
     in_tangents, out_tangents : array_like, shape (K, ..., 4), optional
@@ -212,10 +216,10 @@ def sample(
     Raises
     ------
     ValueError
-        Bad ``times`` (empty, unsorted, repeated, non-finite), ``values`` whose
-        shape does not match or that hold a zero quaternion, an unknown
-        ``interpolation``, missing or misshapen tangents, or a cubic blend that
-        is exactly zero.
+        Bad ``times`` (empty, unsorted, repeated, non-finite, or a span that
+        overflows), ``values`` whose shape does not match or that hold a zero
+        quaternion, an unknown ``interpolation``, missing or misshapen
+        tangents, or a cubic blend that is exactly zero.
 
     Examples
     --------
