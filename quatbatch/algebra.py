@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, DTypeLike, NDArray
 from . import _jit
 from ._dispatch import dask_dispatch
 from ._validate import (
+    apart,
     broadcast_rows,
     float_array,
     output,
@@ -45,11 +46,13 @@ def _quaternion_map(kernel: Any, q: ArrayLike, out: Any, why: str | None = None)
     that need a non-zero quaternion) is the reason given in the error.
     """
     q = float_array(q, "q")
-    out = output(out, q.shape, q.dtype)
-    flat = q.reshape(-1, 4)
-    if kernel(flat.shape[0])(flat, out.reshape(-1, 4)) and why:
+    res = output(out, q.shape, q.dtype)
+    flat, dest = q.reshape(-1, 4), res.reshape(-1, 4)
+    if out is not None:  # a view of `q` other than `q` itself: copied first
+        (flat,) = apart(dest, flat)
+    if kernel(flat.shape[0])(flat, dest) and why:
         raise_zero_norm(q, "q", why)
-    return out
+    return res
 
 
 def _float_dtype(dtype: DTypeLike) -> np.dtype:
@@ -83,8 +86,14 @@ def identity(
     array([[1., 0., 0., 0.],
            [1., 0., 0., 0.]], dtype=float32)
     """
-    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
-    out = np.zeros((*shape, 4), dtype=_float_dtype(dtype))
+    dims = (shape,) if isinstance(shape, (int, np.integer)) else shape
+    if not isinstance(dims, (tuple, list)) or not all(
+        isinstance(d, (int, np.integer)) and not isinstance(d, (bool, np.bool_)) for d in dims
+    ):
+        raise TypeError(f"Expected `shape` to be an int or a tuple of ints, got {shape!r}.")
+    if any(d < 0 for d in dims):
+        raise ValueError(f"Expected `shape` to have no negative size, got {shape!r}.")
+    out = np.zeros((*dims, 4), dtype=_float_dtype(dtype))
     out[..., 0] = 1.0
     return out
 
@@ -164,7 +173,9 @@ def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -191,7 +202,9 @@ def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -216,7 +229,9 @@ def inverse(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray
         Non-zero quaternions; a zero one is a ``ValueError`` naming its index.
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------
@@ -246,7 +261,8 @@ def multiply(
     p, q : array_like, shape (..., 4)
     out : ndarray, shape (broadcast(...), 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        ``p`` or ``q`` when they have the result's shape).
+        ``p`` or ``q`` when they have the result's shape; an operand that
+        overlaps it otherwise is copied first, as NumPy does).
 
     Returns
     -------
@@ -284,10 +300,12 @@ def _multiply(
     """:func:`multiply` for every input its small-call path does not take."""
     p, q = same_dtype(float_array(p, "p"), float_array(q, "q"))
     shape, (pf, qf) = broadcast_rows(((p, 1), (q, 1)), ("p", "q"))
-    out = output(out, (*shape, 4), p.dtype)
-    flat = out.reshape(-1, 4)
+    res = output(out, (*shape, 4), p.dtype)
+    flat = res.reshape(-1, 4)
+    if out is not None:  # operands overlapping `out` other than as `out` itself: copied first
+        pf, qf = apart(flat, pf, qf)
     k.multiply(flat.shape[0])(pf, qf, flat)
-    return out
+    return res
 
 
 def rotate(
@@ -305,7 +323,8 @@ def rotate(
     v : array_like, shape (..., 3)
     out : ndarray, shape (broadcast(...), 3), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        ``v`` when it has the result's shape).
+        ``v`` when it has the result's shape; an operand that overlaps it
+        otherwise is copied first, as NumPy does).
 
     Returns
     -------
@@ -340,11 +359,13 @@ def _rotate(
     """:func:`rotate` for every input its small-call path does not take."""
     q, v = same_dtype(float_array(q, "q"), float_array(v, "v", (3,)))
     shape, (qf, vf) = broadcast_rows(((q, 1), (v, 1)), ("q", "v"))
-    out = output(out, (*shape, 3), q.dtype)
-    flat = out.reshape(-1, 3)
+    res = output(out, (*shape, 3), q.dtype)
+    flat = res.reshape(-1, 3)
+    if out is not None:  # operands overlapping `out` other than as `out` itself: copied first
+        qf, vf = apart(flat, qf, vf)
     if k.rotate(flat.shape[0])(qf, vf, flat):
         raise_zero_norm(q, "q", "rotating needs a non-zero quaternion")
-    return out
+    return res
 
 
 @dask_dispatch
@@ -359,7 +380,9 @@ def canonicalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> ND
     q : array_like, shape (..., 4)
     out : ndarray, shape (..., 4), optional
         Where to write the result: C-contiguous, the result's dtype (it may be
-        the input itself). Saves allocating the result for big batches.
+        the input itself; a view that overlaps the input otherwise is written
+        as NumPy would, from a copy of the input). Saves allocating the result
+        for big batches.
 
     Returns
     -------

@@ -191,12 +191,16 @@ def sample(
     Parameters
     ----------
     times : array_like, shape (K,)
-        Key times, finite and strictly increasing, ``K >= 1``.
+        Key times, finite and strictly increasing, ``K >= 1``, with a finite
+        span ``times[-1] - times[0]``.
     values : array_like, shape (K, ..., 4)
-        Key quaternions ``(w, x, y, z)``, not necessarily unit, none zero. The
+        Key quaternions ``(w, x, y, z)``, not necessarily unit, none zero: as
+        for :func:`quatbatch.slerp`, one whose ``|q|²`` underflows to 0 in its
+        dtype (``1e-200`` in float64) is zero. NaN keys give NaN samples. The
         middle axes are tracks sharing ``times``.
     t : array_like, any shape
-        Query times (real numbers).
+        Query times (real numbers); any beyond the keys, infinite ones
+        included, clamp to the end keys.
     interpolation : {"linear", "step", "cubic", "squad"}, default "linear"
         Case-insensitive; glTF's ``"CUBICSPLINE"`` is accepted for ``"cubic"``.
     in_tangents, out_tangents : array_like, shape (K, ..., 4), optional
@@ -212,10 +216,10 @@ def sample(
     Raises
     ------
     ValueError
-        Bad ``times`` (empty, unsorted, repeated, non-finite), ``values`` whose
-        shape does not match or that hold a zero quaternion, an unknown
-        ``interpolation``, missing or misshapen tangents, or a cubic blend that
-        is exactly zero.
+        Bad ``times`` (empty, unsorted, repeated, non-finite, or a span that
+        overflows), ``values`` whose shape does not match or that hold a zero
+        quaternion, an unknown ``interpolation``, missing or misshapen
+        tangents, or a cubic blend that is exactly zero.
 
     Examples
     --------
@@ -338,6 +342,10 @@ def _frame_slack(duration: float, fps: float) -> float:
     return min(0.01, max(1e-6, 1e-5 * duration * fps))
 
 
+#: More frames than a float64 array can hold (its bytes beyond the address space).
+_MAX_FRAMES = 2.0**60
+
+
 def frame_count(duration: float, fps: float, *, cover: bool = False) -> int:
     """Frames at `fps` from the start of a clip of `duration` seconds.
 
@@ -354,6 +362,11 @@ def frame_count(duration: float, fps: float, *, cover: bool = False) -> int:
     (31, 32)
     """
     frames = duration * fps
+    if not frames < _MAX_FRAMES:  # (also inf and NaN)
+        raise ValueError(
+            f"Expected `fps` and the clip's duration to give a frame count an array can hold: "
+            f"`fps`={fps!r} over {duration!r} s is {frames:.3g} frames."
+        )
     slack = _frame_slack(duration, fps)
     whole = np.ceil(frames - slack) if cover else np.floor(frames + slack)
     return int(whole) + 1
