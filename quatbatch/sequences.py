@@ -249,7 +249,7 @@ def mean_sums(q: np.ndarray, view: np.ndarray, w: np.ndarray) -> tuple[np.ndarra
     kern = k.mean(na * nk * nb)
     chunks = 1
     threads = numba.get_num_threads()
-    if kern is k.mean.parallel and groups < threads and nk >= 2 * threads:
+    if kern is not k.mean.serial and groups < threads and nk >= 2 * threads:
         chunks = 4 * threads  # too few columns to keep the threads busy: split K too
     mats = np.empty((groups * chunks, 4, 4))
     wsum = np.empty(groups * chunks)

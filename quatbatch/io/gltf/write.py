@@ -10,7 +10,6 @@ empty ones). :mod:`.pack` lays the bytes out for the container of the output.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -50,11 +49,21 @@ def load_pygltflib():
 def as_dict(obj) -> dict:
     """A pygltflib object as a JSON dict without its empty/None properties.
 
-    (``dataclasses.asdict``, not pygltflib's ``to_dict``: the same dict for the
-    accessors, samplers and channels written here, at a fiftieth of the cost,
-    which was most of a 10,000-joint ``convert``.)
+    (pygltflib's ``to_dict`` and ``delete_empty_keys`` give the same dict for
+    the accessors, samplers and channels written here, at fifty times the cost:
+    most of a 10,000-joint ``convert``.)
     """
-    return load_pygltflib().delete_empty_keys(dataclasses.asdict(obj))
+    out = {}
+    for name, value in vars(obj).items():  # (a pygltflib object's attributes are its fields)
+        if isinstance(value, (list, dict, str)):
+            if not value:
+                continue
+        elif value is None:
+            continue
+        elif hasattr(value, "__dataclass_fields__"):
+            value = as_dict(value)
+        out[name] = value
+    return out
 
 
 class Blob:
