@@ -23,9 +23,9 @@ from __future__ import annotations
 import base64
 import json
 import re
-import warnings
 import struct
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
