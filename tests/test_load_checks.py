@@ -292,6 +292,40 @@ def test_load_nodes_keeps_a_non_unit_rest_rotation_as_stored(tmp_path):
     np.testing.assert_array_equal(gltf.load_nodes(path)[1].rotation, [2.0, 0.0, 0.0, 0.0])
 
 
+@pytest.mark.parametrize(
+    ("children", "message"),
+    [
+        ("[true]", "nodes[0].children has True, not another node's index"),
+        ("[0]", "nodes[0].children has 0, not another node's index"),
+        ("[1, 1]", "nodes[1] is a child of nodes[0] and nodes[0]"),
+    ],
+)
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_a_copy_refuses_a_node_hierarchy_that_load_nodes_refuses(tmp_path, children, message,
+                                                                suffix):  # fmt: skip
+    src = _node_file(tmp_path, '{"name": "Knee"}')
+    doc = json.loads(src.read_text())
+    doc["nodes"][0]["children"] = json.loads(children)
+    src.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=re.escape(f"{src}: {message}")):
+        gltf.load_nodes(src)
+    dst = tmp_path / f"copy{suffix}"
+    with pytest.raises(ValueError, match=re.escape(f"{src}: {message}")):
+        gltf.save_animations(src, dst, [])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["nodes.gltf"]  # nothing written
+    assert cli.main(["convert", str(src), str(dst)]) == 1
+    assert not dst.exists()
+
+
+def test_a_copy_keeps_a_cyclic_free_forest_of_nodes(tmp_path):
+    src = _node_file(tmp_path, '{"name": "Knee"}')
+    doc = json.loads(src.read_text())
+    doc["nodes"][0]["children"] = [1]
+    src.write_text(json.dumps(doc))
+    gltf.save_animations(src, tmp_path / "copy.glb", [])
+    assert [n.parent for n in gltf.load_nodes(tmp_path / "copy.glb")] == [-1, 0]
+
+
 @pytest.mark.parametrize("command", ["info", "convert"])
 def test_info_and_convert_refuse_a_zero_norm_key_in_one_line(capsys, tmp_path, command):
     path = write_gltf(tmp_path / "z.glb", rotations([0, 0, 0, 1], [0, 0, 0, 0]))

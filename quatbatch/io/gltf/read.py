@@ -253,17 +253,32 @@ def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) ->
                 skin=joints,
             )
         )
+    for node, parent in zip(out, node_parents(doc)):
+        node.parent = parent
+    return out
+
+
+def node_parents(doc: Document) -> list[int]:
+    """Each node's parent index (-1 for a root), from the ``children`` lists.
+
+    The rule "the nodes form a forest": each child another node's index, no
+    node the child of two, no cycle. Copies of a file (``save_animations``)
+    check it too, so that what is written is what ``load_nodes`` reads.
+    """
+    items = doc.array("nodes")
+    parents = [-1] * len(items)
     for i in range(len(items)):
-        for c in doc.typed(items[i], "children", "list", f"nodes[{i}]", []):
+        for c in doc.typed(doc.item("nodes", i, f"nodes[{i}]"), "children", "list",
+                           f"nodes[{i}]", []):  # fmt: skip
             if not is_int(c) or not 0 <= c < len(items) or c == i:
                 raise doc.error(f"nodes[{i}].children has {short(c)}, not another node's index")
-            if out[c].parent != -1:
-                raise doc.error(f"nodes[{c}] is a child of nodes[{out[c].parent}] and nodes[{i}]")
-            out[c].parent = i
-    bad = parents_problem(np.array([n.parent for n in out], dtype=np.int64))
+            if parents[c] != -1:
+                raise doc.error(f"nodes[{c}] is a child of nodes[{parents[c]}] and nodes[{i}]")
+            parents[c] = i
+    bad = parents_problem(np.array(parents, dtype=np.int64))
     if bad is not None:  # children lists give no range or self problem: a cycle
         raise doc.error(f"the parents of nodes[{bad.joint}] form a cycle")
-    return out
+    return parents
 
 
 def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list | None, where: str):

@@ -31,6 +31,7 @@ from .pack import (
     old_sidecars,
     resource_copies,
 )
+from .read import node_parents
 
 T = TypeVar("T")
 
@@ -203,8 +204,10 @@ def save_animations(
     Raises
     ------
     ValueError
-        For a malformed `src`, an invalid channel, a bad `quantize`, a URI
-        outside `src`'s folder, or `dst` equal to `src`.
+        For a malformed `src` (its nodes included: children that are not
+        another node's index, a node with two parents, a cycle), an invalid
+        channel, a bad `quantize`, a URI outside `src`'s folder, or `dst`
+        equal to `src`.
 
     Examples
     --------
@@ -230,6 +233,7 @@ def save_animations(
     doc = Document(src_path, allow_outside_paths)
     if dst_path.resolve() == src_path.resolve():
         raise ValueError(f"`dst` must differ from `src` ({src_path}): src is never modified.")
+    node_parents(doc)  # a copy holds a node forest that load_nodes reads
     write_document(doc, dst_path, animations, quantize, pg)
 
 
