@@ -363,6 +363,34 @@ def _component_types(path):
     return [acc[s["output"]]["componentType"] for s in doc["animations"][0]["samplers"]]
 
 
+@pytest.mark.parametrize("path", ["translation", "scale", "weights"])
+def test_componentwise_reduction_at_tolerance_zero_drops_exactly_reproduced_keys(path):
+    # the componentwise twin of reduce_keys (translations, scales; weights measured by
+    # their largest component): at tolerance 0 a key goes only where the line through
+    # its neighbours, computed as a reader does from the float32 keys, gives it back
+    # exactly: constant values and values linear in time with binary-exact steps
+    from quatbatch.compress.search import Plan, _reduce
+
+    frames = np.arange(10.0)
+    width = 2 if path == "weights" else 3
+    tracks = {
+        "constant": np.tile([1.0, -2.0, 0.5][:width], (10, 1)),
+        "zero": np.zeros((10, width)),
+        "linear": np.stack([frames, 2.0 * frames, -0.25 * frames][:width], axis=1),
+    }
+    for name, values in tracks.items():
+        plan = Plan(0, path, "LINEAR", values, np.zeros(0, np.intp), tolerance=0.0)
+        keep = _reduce(plan, frames, "float32")
+        np.testing.assert_array_equal(keep, [0, 9], err_msg=name)
+        back = Channel(0, None, path, "LINEAR", frames[keep].astype(np.float32),
+                       values[keep].astype(np.float32)).sample(frames)  # fmt: skip
+        np.testing.assert_array_equal(back, values)  # what a reader gets: exactly the values
+    bump = tracks["linear"].copy()
+    bump[5, 0] += 2.0**-10  # one key off the line: it and its neighbours stay
+    plan = Plan(0, path, "LINEAR", bump, np.zeros(0, np.intp), tolerance=0.0)
+    np.testing.assert_array_equal(_reduce(plan, frames, "float32"), [0, 4, 5, 6, 9])
+
+
 def test_int8_only_when_it_fits(tmp_path):
     t = np.linspace(0.0, 1.0, 30)
     q = qb.from_axis_angle([0.0, 0.0, 1.0], 0.5 * t**2)

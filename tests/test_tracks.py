@@ -699,6 +699,33 @@ def test_reduce_keys_special_tracks():
     assert {19, 20, 21} <= set(qb.reduce_keys(times, nan, 0.1))  # NaN never fits a segment
 
 
+def test_reduce_keys_at_tolerance_zero_drops_exactly_reproduced_keys():
+    # At tolerance 0 a key may go only where the slerp of its neighbours gives it back
+    # exactly (error 0 <= 0): constant tracks whose interpolant is exact in binary (the
+    # identity, components of 0.5, either sign of each key; float64 or float32 keys)
+    # keep just their two end keys, stored in any precision.
+    times = np.arange(10.0)
+    ident = np.tile([1.0, 0.0, 0.0, 0.0], (10, 1))
+    halves = np.tile([0.5, -0.5, 0.5, 0.5], (10, 1))
+    halves[::3] *= -1  # the same rotation
+    for values, storages in (
+        (ident, [None, "float64", "float32", "int16", "int8"]),
+        (halves, [None, "float32", "int16", "int8"]),
+        (np.stack([ident, halves], axis=1), [None, "int16"]),  # two tracks, one key set
+        (halves.astype(np.float32), [None, "float32", "int8"]),
+    ):
+        for storage in storages:
+            idx = qb.reduce_keys(times, values, 0.0, storage=storage)
+            np.testing.assert_array_equal(idx, [0, 9], err_msg=f"storage {storage}")
+            assert reduction_error(times, values, idx) == 0.0
+    # one key turned by 1e-6 rad: it and its neighbours stay, the exact runs go
+    bump = ident.copy()
+    bump[5] = qb.from_axis_angle([0.0, 0.0, 1.0], 1e-6)
+    idx = qb.reduce_keys(times, bump, 0.0)
+    np.testing.assert_array_equal(idx, [0, 4, 5, 6, 9])
+    assert reduction_error(times, bump, idx) == 0.0
+
+
 def test_reduce_keys_track_set_is_shared():
     times, q = smooth_track(300, seed=63, tracks=(2, 2))
     tol = np.radians(0.5)
