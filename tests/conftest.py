@@ -135,6 +135,55 @@ def euler_jump_bound(step, mid, symmetric):
         return np.minimum(1.1 * np.asarray(step) / lever, 90.0)
 
 
+def write_morph_gltf(path, times, weights) -> Path:
+    """A minimal glTF written by hand: one triangle with ``T`` morph targets, animated by one
+    LINEAR morph-weight channel with key times ``times`` (K,) and weights (K, T).
+
+    JSON and one base64 data-URI buffer, built here (not by quatbatch's writers), so
+    tests of morph weights need neither the shared data nor the code under test.
+    """
+    import base64
+    import json
+
+    times = np.asarray(times, dtype="<f4")
+    weights = np.asarray(weights, dtype="<f4")
+    n_targets = weights.shape[1]
+    triangle = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4")
+    shifts = [np.roll(np.eye(3, dtype="<f4"), k, axis=0) * 0.1 for k in range(n_targets)]
+    parts = [triangle, *shifts, times, weights.reshape(-1)]
+    blob, views, accessors = b"", [], []
+    for arr in parts:
+        data = arr.tobytes()
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)})
+        kind = "VEC3" if arr.ndim == 2 else "SCALAR"
+        acc = {"bufferView": len(views) - 1, "componentType": 5126, "type": kind,
+               "count": int(arr.shape[0])}  # fmt: skip
+        if arr.ndim == 2 or arr is times:  # POSITION and animation inputs need bounds
+            acc["min"] = np.atleast_1d(arr.min(axis=0)).tolist()
+            acc["max"] = np.atleast_1d(arr.max(axis=0)).tolist()
+        accessors.append(acc)
+        blob += data
+    primitive = {"attributes": {"POSITION": 0},
+                 "targets": [{"POSITION": 1 + k} for k in range(n_targets)]}  # fmt: skip
+    sampler = {"input": 1 + n_targets, "output": 2 + n_targets, "interpolation": "LINEAR"}
+    channel = {"sampler": 0, "target": {"node": 0, "path": "weights"}}
+    uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode("ascii")
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"name": "blob", "mesh": 0}],
+        "meshes": [{"primitives": [primitive], "weights": [0.0] * n_targets}],
+        "animations": [{"name": "morph", "channels": [channel], "samplers": [sampler]}],
+        "buffers": [{"byteLength": len(blob), "uri": uri}],
+        "bufferViews": views,
+        "accessors": accessors,
+    }
+    path = Path(path)
+    path.write_text(json.dumps(doc))
+    return path
+
+
 @pytest.fixture(params=[np.float64, np.float32], ids=["f64", "f32"])
 def dtype(request):
     return request.param

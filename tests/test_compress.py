@@ -488,6 +488,96 @@ def test_failed_bound_leaves_no_output(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["src.glb"]  # no temporary folder
 
 
+# The last line of defence: whatever was planned, the written file is read back and
+# measured; a file worse than planned is refused and nothing is left. Each test below
+# makes the written file worse than the plan by corrupting one stored key on its way
+# into the file (below everything that planned it), so each check runs on a real file.
+
+
+def _corrupt_encoder(monkeypatch, turn):
+    """Route the writer's integer encoder of rotation keys through one that stores the
+    middle key of every channel as ``turn`` instead (the plan is made with the real one)."""
+    from quatbatch.compress import write
+
+    encode = write.encode_normalized
+    corrupted = []
+
+    def corrupt(values, storage):
+        data = encode(values, storage)
+        k = len(data) // 2
+        data[k] = encode(qb.to_xyzw(turn)[None], storage)[0]
+        corrupted.append(k)
+        return data
+
+    monkeypatch.setattr(write, "encode_normalized", corrupt)
+    return corrupted
+
+
+def _left_in(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_file_worse_than_planned_is_refused_on_its_shell_error(tmp_path, monkeypatch, suffix):
+    t = np.linspace(0.0, 1.0, 30)
+    q = qb.from_axis_angle([0.0, 0.0, 1.0], 0.5 * t**2)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t, q)])
+    corrupted = _corrupt_encoder(monkeypatch, qb.from_axis_angle([1.0, 0.0, 0.0], 0.5))
+    with pytest.raises(ValueError, match=r"the written file's shell error \S+ exceeds the "
+                       r"precision 0\.001 at \{'clip': 0, .*\}: nothing written"):  # fmt: skip
+        compress(src, tmp_path / f"out{suffix}", precision=1e-3, shell=0.1)
+    assert corrupted  # the keys were stored as integers, through the corrupted encoder
+    assert _left_in(tmp_path) == ["src.glb"]  # no output, no .bin, no temporary folder
+
+
+def test_file_whose_weights_are_worse_than_planned_is_refused(tmp_path, monkeypatch):
+    from conftest import write_morph_gltf
+
+    from quatbatch.compress import write
+
+    t = np.linspace(0.0, 2.0, 61)
+    src = write_morph_gltf(tmp_path / "morph.gltf", t, np.stack([0.5 + 0.5 * np.sin(3 * t),
+                                                              0.5 - 0.5 * np.cos(2 * t)], 1))
+    layout = write._layout
+
+    def corrupt(doc, animations):  # one stored weight off by 0.01 (the tolerance is 0.001)
+        new, data = layout(doc, animations)
+        [sampler] = new["animations"][0]["samplers"]
+        out = new["accessors"][sampler["output"]]
+        at = out["byteOffset"] + 4 * (out["count"] // 2)
+        data = bytearray(data)
+        value = np.frombuffer(bytes(data[at : at + 4]), "<f4")[0]
+        data[at : at + 4] = np.float32(value + 0.01).tobytes()
+        return new, bytes(data)
+
+    monkeypatch.setattr(write, "_layout", corrupt)
+    with pytest.raises(ValueError, match=r"morph weights of node 0 exceed `weights_tolerance`"):
+        compress(src, tmp_path / "out.glb", precision=1e-3, shell=0.1, weights_tolerance=1e-3)
+    assert _left_in(tmp_path) == ["morph.gltf"]
+
+
+def test_file_with_a_longer_segment_than_planned_is_refused(tmp_path, monkeypatch):
+    # a steady spin of 30 degrees per key keeps segments of 3 or 4 frames (exact, under
+    # 120 degrees; one key would move the hand's vertices by up to 4); the middle kept key
+    # stored 60 degrees further on moves them by 2 sin(30 deg) 2 = 2, within the precision
+    # of 3, and makes the segment before it 150 degrees or more: the segment check alone
+    # refuses the file
+    t = np.arange(13.0)
+    spin = qb.from_axis_angle([0.0, 0.0, 1.0], np.radians(30.0) * t)
+    src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t, spin)])
+    plain = tmp_path / "plain" / "out.glb"
+    compress(src, plain, precision=3.0, shell=1.0)
+    [anim] = gltf.load_animations(plain)
+    kept = anim.channels[0].times.astype(int)  # the plan, which the corruption builds on
+    middle = len(kept) // 2
+    assert kept[middle] - kept[middle - 1] >= 3
+    turn = np.radians(30.0 * kept[middle] + 60.0)
+    _corrupt_encoder(monkeypatch, qb.from_axis_angle([0.0, 0.0, 1.0], turn))
+    with pytest.raises(ValueError, match=r"new rotation segment of 120 degrees or more on node 1"):
+        compress(src, tmp_path / "out.glb", precision=3.0, shell=1.0)
+    assert _left_in(tmp_path) == ["plain", "src.glb"]
+
+
 def test_compress_file_lines_and_report(tmp_path):
     from quatbatch.compress.command import compress_file, report_path
 
