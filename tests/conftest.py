@@ -1,8 +1,13 @@
-"""Shared fixtures: the edge-case sampler, random rotations, comparisons up to sign."""
+"""Shared fixtures: the edge-case sampler, random rotations, comparisons up to sign.
+
+Also the count of real-data tests (those that read ``SHARED_DATA``) in the summary.
+"""
 
 from __future__ import annotations
 
 import itertools
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -200,3 +205,113 @@ def parallel_path(monkeypatch):
     import quatbatch._jit as jit
 
     monkeypatch.setattr(jit, "PARALLEL_THRESHOLD", 0)
+
+
+# --------------------------------------------------------------------------- real-data tests
+#
+# A real-data test is one that reads ../shared/data (SHARED_DATA): found by watching, with
+# an audit hook, for the files and folders it opens, lists, globs, copies or hands to a
+# subprocess, in its own setup, call and teardown or in a fixture it uses (a module-scoped
+# fixture that read the data counts for every test that uses it). A test skipped with a
+# reason that names the shared data is one that would have read it. The summary says how
+# many ran; with QUATBATCH_REQUIRE_DATA=1 (CI: .ci/run sets it) a test skipped for the
+# data's absence fails the session, while a clone without the data stays green.
+
+_DATA_EVENTS = {"open", "os.listdir", "os.scandir", "glob.glob", "shutil.copyfile",
+                "subprocess.Popen"}  # fmt: skip
+
+
+class _RealData:
+    def __init__(self) -> None:
+        self.prefix = str(SHARED_DATA)
+        self.watching = False
+        self.reads = 0  # audited touches of the data while watching
+        self.tests: set[str] = set()  # node ids that touched it themselves
+        self.fixtures: set[int] = set()  # ids of fixture definitions whose setup touched it
+        self.current: str | None = None
+        self.ran: dict[str, str] = {}  # node id -> "passed" / "failed"
+        self.skipped_without_data: set[str] = set()
+
+    def names_data(self, value) -> bool:
+        if isinstance(value, (list, tuple)):
+            return any(self.names_data(v) for v in value)
+        try:
+            text = os.fsdecode(value)
+        except TypeError:
+            return False
+        return self.prefix in text
+
+    def audit(self, event: str, args: tuple) -> None:
+        if self.watching and event in _DATA_EVENTS and self.names_data(args[:2]):
+            self.reads += 1
+            if self.current is not None:
+                self.tests.add(self.current)
+
+    def is_data_test(self, item) -> bool:
+        if item.nodeid in self.tests:
+            return True
+        info = getattr(item, "_fixtureinfo", None)
+        for defs in getattr(info, "name2fixturedefs", {}).values():
+            if defs and id(defs[-1]) in self.fixtures:
+                return True
+        return False
+
+    @staticmethod
+    def skip_names_data(report) -> bool:
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        return "shared/data" in reason or "shared data" in reason or str(SHARED_DATA) in reason
+
+
+_REAL = _RealData()
+
+
+def pytest_configure(config):
+    sys.addaudithook(_REAL.audit)  # (an audit hook cannot be removed: it checks a flag first)
+    _REAL.watching = True
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _REAL.current = item.nodeid
+    yield
+    _REAL.current = None
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    before = _REAL.reads
+    yield
+    if _REAL.reads > before:
+        _REAL.fixtures.add(id(fixturedef))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and _REAL.skip_names_data(report):
+        _REAL.skipped_without_data.add(item.nodeid)
+    elif report.when == "call" and _REAL.is_data_test(item):
+        _REAL.ran[item.nodeid] = "failed" if report.failed else "passed"
+    elif report.failed and _REAL.is_data_test(item):  # a setup or teardown error
+        _REAL.ran[item.nodeid] = "failed"
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if os.environ.get("QUATBATCH_REQUIRE_DATA") == "1" and _REAL.skipped_without_data:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    ran, skipped = _REAL.ran, _REAL.skipped_without_data - set(_REAL.ran)
+    if not ran and not skipped:
+        return
+    failed = sum(v == "failed" for v in ran.values())
+    where = SHARED_DATA if SHARED_DATA.is_dir() else f"{SHARED_DATA}, absent"
+    line = f"real-data tests ({where}): {len(ran)} ran ({failed} failed), {len(skipped)} skipped"
+    terminalreporter.write_sep("-", line)
+    if skipped and os.environ.get("QUATBATCH_REQUIRE_DATA") == "1":
+        terminalreporter.write_line(
+            f"QUATBATCH_REQUIRE_DATA=1: {len(skipped)} real-data test(s) skipped because "
+            f"the shared data is absent, e.g. {sorted(skipped)[0]}: the session fails"
+        )
