@@ -272,9 +272,9 @@ def test_to_axis_angle_near_zero_and_across_the_rescaling(dtype):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="to_axis_angle divides x by |v| after rounding |v| to "
-    "a subnormal number (13 bits left at 5e-320): the axis of a rotation by a "
-    "subnormal angle is off by up to 1e-4 relative (137 ulp measured in float32)",
+    reason="to_axis_angle divides x by |v| after rounding |v| to a subnormal number: the "
+    "axis of a rotation by a subnormal angle is off by up to 1e-4 relative (6e-5 measured "
+    "at |v| = 5e-320 in float64 and 7e-42 in float32)",
 )
 @pytest.mark.parametrize("dtype", DTYPES, ids=IDS)
 def test_to_axis_angle_axis_of_a_subnormal_rotation(dtype):
@@ -570,7 +570,7 @@ def test_to_euler_on_both_sides_of_the_gimbal_lock_band(dtype, seq):
     )
     assert 0 < locked.sum() < len(q)  # both sides are there
     eps = np.finfo(dtype).eps
-    bound = by_dtype(dtype, 16, 16) * eps  # test_accuracy's bound on the encoded rotation
+    bound = 16 * eps  # test_accuracy's bound on the encoded rotation
     for row, angles, d, lock in zip(q, ours, delta, locked):
         ref = mp_unit(mp_q(row))
         enc = mp_from_euler(angles.astype(np.float64), seq)
