@@ -270,12 +270,6 @@ def test_to_axis_angle_near_zero_and_across_the_rescaling(dtype):
     check_ulps("to_axis_angle axis", axis[normal], refs, dtype, 2.0, q[normal])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="to_axis_angle divides x by |v| after rounding |v| to a subnormal number: the "
-    "axis of a rotation by a subnormal angle is off by up to 1e-4 relative (6e-5 measured "
-    "at |v| = 5e-320 in float64 and 7e-42 in float32)",
-)
 @pytest.mark.parametrize("dtype", DTYPES, ids=IDS)
 def test_to_axis_angle_axis_of_a_subnormal_rotation(dtype):
     tiny = np.finfo(dtype).smallest_subnormal
@@ -337,12 +331,6 @@ def test_from_axis_angle_on_both_sides_of_the_zero_axis(dtype):
     check_ulps("from_axis_angle |axis| near 0", got, exact, dtype, 3.0, axis)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="from_axis_angle takes |axis| as sqrt(x^2 + y^2 + z^2) "
-    "without vector_norm's rescaling: an axis whose squared norm underflows is "
-    "read as the zero axis (identity), one whose squared norm overflows gives NaN",
-)
 @pytest.mark.parametrize("dtype", DTYPES, ids=IDS)
 def test_from_axis_angle_of_axes_whose_squared_norm_leaves_the_range(dtype):
     scales = by_dtype(dtype, [1e-162, 1e160], [1e-21, 1e20])

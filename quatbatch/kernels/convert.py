@@ -118,8 +118,10 @@ def to_axis_angle(q, axis, angle):
         else:
             # the canonical sign of q: angle in [0, pi], one axis for a half turn
             # x / s, not x * (1 / s): 1 / s overflows for a subnormal |v| (2e-311)
+            # (scaled first: x / s loses bits when |v| is subnormal, 5e-320)
             f = scalar.canonical_sign(w, x, y, z)
-            axis[i, 0], axis[i, 1], axis[i, 2] = f * x / s, f * y / s, f * z / s
+            ux, uy, uz, _ = scalar.unit_vector(x, y, z)
+            axis[i, 0], axis[i, 1], axis[i, 2] = f * ux, f * uy, f * uz
             angle[i] = 2.0 * half
     return zeros
 
@@ -132,13 +134,14 @@ def from_axis_angle(axis, angle, out):
         a = i * sa
         ax, ay, az = axis[a, 0], axis[a, 1], axis[a, 2]
         h = 0.5 * angle[i * st]
-        n = sqrt(ax * ax + ay * ay + az * az)
-        if n == 0.0:  # the lecture's rule: a zero axis is no rotation
+        # scaled: an axis whose squares underflow (1e-200) or overflow (1e200) is still an axis
+        ux, uy, uz, n = scalar.unit_vector(ax, ay, az)
+        if n == 0.0:  # a zero axis is no rotation
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = 1.0, 0.0, 0.0, 0.0
         else:
-            f = sin(h) / n
+            f = sin(h)
             # ``+ 0 n`` makes w NaN too for a NaN (or infinite) axis: the whole row is NaN.
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = cos(h) + 0.0 * n, f * ax, f * ay, f * az
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = cos(h) + 0.0 * n, f * ux, f * uy, f * uz
 
 
 @row_twins

@@ -153,6 +153,27 @@ def vector_norm(x, y, z):
 
 
 @jit
+def unit_vector(x, y, z):
+    """``(x, y, z) / |(x, y, z)|`` and ``|(x, y, z)|``, scaled like :func:`vector_norm`.
+
+    The components are divided after the same exact power-of-two scaling, so
+    the direction of a vector whose length is subnormal (5e-320) or whose
+    squares overflow keeps every bit a normal one has; a zero vector gives NaN
+    components (callers test the length first).
+    """
+    s2 = x * x + y * y + z * z
+    up = vm.by_type(x, 2.0**600, 2.0**100)
+    down = vm.by_type(x, 2.0**-600, 2.0**-100)
+    f = up if s2 <= vm.by_type(x, 1e-290, 1e-30) else vm.like(x, 1.0)
+    f = down if s2 >= vm.by_type(x, 1e290, 1e30) else f
+    g = down if s2 <= vm.by_type(x, 1e-290, 1e-30) else vm.like(x, 1.0)
+    g = up if s2 >= vm.by_type(x, 1e290, 1e30) else g
+    x, y, z = x * f, y * f, z * f
+    n = sqrt(x * x + y * y + z * z)
+    return x / n, y / n, z / n, n * g
+
+
+@jit
 def canonical_sign(w, x, y, z):
     """-1 when ``-q`` is the canonical representative of the rotation, else 1 (type of ``w``).
 
