@@ -397,6 +397,35 @@ def test_save_animations_refuses_non_finite_cubicspline_tangents(tmp_path, name)
         gltf.save_animations(_src(tmp_path), tmp_path / "o.glb", [gltf.Animation("a", [ch])])
 
 
+@pytest.mark.parametrize(("quantize", "small"), [("int16", 1e-5), ("int8", 3e-3)])
+@pytest.mark.parametrize("interpolation", ["LINEAR", "CUBICSPLINE"])
+def test_save_animations_refuses_a_rotation_key_that_quantizes_to_zero(tmp_path, quantize, small,
+                                                                       interpolation):  # fmt: skip
+    # round(1e-5 * 32767) = 0 and round(3e-3 * 127) = 0: the stored key would be (0, 0, 0, 0)
+    keys = np.array([[1.0, 0, 0, 0], [small, 0, 0, 0]])
+    tangents = np.zeros_like(keys) if interpolation == "CUBICSPLINE" else None  # zero is fine
+    ch = gltf.Channel(0, "box", "rotation", interpolation, np.array([0.0, 1.0]), keys,
+                      in_tangents=tangents, out_tangents=tangents)  # fmt: skip
+    dst = tmp_path / "o.glb"
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            f"`animations[0].channels[0]`: rotation key 1 rounds to the zero quaternion as "
+            f"{quantize}: a key must be a rotation"
+        ),
+    ):
+        gltf.save_animations(_src(tmp_path), dst, [gltf.Animation("a", [ch])], quantize=quantize)
+    assert not dst.exists()
+    # one step above the rounding threshold it is stored, and loads as the identity's sign
+    keys = keys.copy()
+    keys[1, 0] = 1.0 / (32767 if quantize == "int16" else 127)
+    ch = gltf.Channel(0, "box", "rotation", interpolation, np.array([0.0, 1.0]), keys,
+                      in_tangents=tangents, out_tangents=tangents)  # fmt: skip
+    gltf.save_animations(_src(tmp_path), dst, [gltf.Animation("a", [ch])], quantize=quantize)
+    [anim] = gltf.load_animations(dst)
+    assert anim.channels[0].values[1, 0] > 0
+
+
 @pytest.mark.parametrize(
     "key", [[0.0, 0.0, 0.0, 0.0], [1e-50, 0.0, 0.0, 0.0]], ids=["zero", "zero-in-float32"]
 )

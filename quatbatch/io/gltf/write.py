@@ -109,6 +109,13 @@ def _encode_channel(
     if quantize is not None and ch.path == "rotation":
         ctype = _QUANTIZED_TYPE[quantize]
         out = encode_normalized(out, quantize, f"{where}: rotation values")  # type: ignore[arg-type]
+        keys_as_stored = out if a is None else out[1::3]  # (tangents may be zero)
+        zero = ~np.any(keys_as_stored != 0, axis=1)
+        if zero.any():
+            raise ValueError(
+                f"{where}: rotation key {int(np.flatnonzero(zero)[0])} rounds to the zero "
+                f"quaternion as {quantize}: a key must be a rotation (normalize the keys first)."
+            )
         normalized = True
     else:
         out = out.astype("<f4")
