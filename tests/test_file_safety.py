@@ -348,14 +348,32 @@ def test_an_unreadable_buffer_file_is_a_one_line_error_naming_it(tmp_path, monke
                      one_line_error(exc, src))  # fmt: skip
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
-                    reason="root reads files of any mode")  # fmt: skip
+def _without_dac_override() -> None:
+    """preexec_fn: drop CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH, so that root (CI) obeys modes.
+
+    (Dropped from the bounding set, they are gone from the program the child then runs.)
+    """
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in (1, 2):
+        if libc.prctl(24, cap, 0, 0, 0) != 0:  # PR_CAPBSET_DROP
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP) failed")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux's prctl")
 def test_a_buffer_file_without_read_permission_is_a_one_line_error(tmp_path):
     src = hand_made(tmp_path)
     (tmp_path / "a.bin").chmod(0)
-    with pytest.raises(ValueError) as exc:
-        gltf.load_animations(src)
-    assert "(Permission denied)" in one_line_error(exc, src)
+    code = ("import sys\nfrom quatbatch.io import gltf\n"
+            "try:\n    gltf.load_animations(sys.argv[1])\n"
+            "except ValueError as exc:\n    print(exc)\n")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code, str(src)], capture_output=True, text=True,
+                          timeout=300, preexec_fn=_without_dac_override)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    [line] = done.stdout.splitlines()
+    assert line.startswith(f"{src}: buffers[0]: cannot read buffer file ")
+    assert line.endswith("a.bin (Permission denied).")
 
 
 @pytest.mark.parametrize(
