@@ -26,6 +26,8 @@ from typing import Any
 
 import numba
 
+from . import _shipped
+
 
 def cache_folder() -> str | None:
     """The folder Numba caches the kernels in, or None where no candidate is writable.
@@ -82,7 +84,17 @@ OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"
 #: thread wake-up on a busy machine a small part of the call.
 PARALLEL_THRESHOLD = 4_096
 
-jit = partial(numba.njit, **OPTIONS)
+
+
+def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """``numba.njit`` with :data:`OPTIONS`; its cache looks in the shipped kernels first.
+
+    ``@jit`` or ``@jit(parallel=True)``. The wheel's precompiled kernels
+    (:mod:`quatbatch._shipped`) are used where they match this machine.
+    """
+    if func is None:
+        return partial(jit, **options)
+    return _shipped.attach(numba.njit(func, **OPTIONS, **options))
 
 #: For per-row helpers on the hot path: inlined into the caller's Numba IR, so
 #: that a loop over rows is one function LLVM can vectorize (a helper left as a

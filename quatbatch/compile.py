@@ -1,21 +1,23 @@
 """Compile every kernel into Numba's on-disk cache ahead of time.
 
 A new process with an empty cache compiles each kernel on its first call
-(seconds for the track sampler). Containers and cluster workers that start
-empty pay that on every start; :func:`compile_all` (``quatbatch compile`` or
+(seconds for the track sampler). A wheel built for an x86-64-v3 machine ships
+them compiled (:mod:`quatbatch._shipped`); elsewhere (another CPU, an editable
+install, another Numba) containers and cluster workers that start empty pay
+that on every start. :func:`compile_all` (``quatbatch compile`` or
 ``python -m quatbatch.compile``) pays it once, in an image build step or on a
 shared ``NUMBA_CACHE_DIR``: it calls every public array function for float32
-and float64, on one row (the serial twin) and on
-:data:`quatbatch._jit.PARALLEL_THRESHOLD` rows (the ``prange`` twin), with
-every interpolation mode and Euler sequence, so that each kernel a later call
-can reach is compiled and written to the cache.
+and float64, on one row (the serial kernel) and on
+:data:`quatbatch._jit.PARALLEL_THRESHOLD` rows (the parallel path), with every
+interpolation mode and Euler sequence, and runs every command (``demo``,
+``info``, ``resample``, ``reduce``, ``convert``, ``compress``) on BVH and glTF
+files, so that each kernel a later call can reach is compiled and written to
+the cache. It reports, per step, what it compiled and how long it took.
 
 The cache is Numba's: ``__pycache__`` beside the installed package, or
 ``NUMBA_CACHE_DIR`` when set (Numba falls back to a user cache directory for a
 read-only install). Compiled code is specific to the machine's CPU and the
-Numba version. Numba types a read-only array (``np.broadcast_to``, a memory
-map opened ``"r"``) apart from a writable one, so read-only inputs still
-compile their own specialization on first use.
+Numba version.
 """
 
 from __future__ import annotations
@@ -139,14 +141,49 @@ def _kinematics(rows: int, dtype: np.dtype) -> None:
         qb.unwrap_euler(angles, seq)
 
 
-#: Every group of kernels, by the public functions that reach them.
+def _commands(rows: int, dtype: np.dtype) -> None:
+    """Every command on the files the demo writes: the loaders' arrays, ``compress``'s kernels."""
+    import contextlib
+    import io
+    import tempfile
+
+    from .cli import main
+
+    with tempfile.TemporaryDirectory(prefix="quatbatch-compile-") as folder:
+        d = Path(folder)
+        runs = [["demo", "--out", str(d), "--minutes", "0.02", "--no-scipy"]]
+        for src in ("walk.bvh", "walk.glb"):
+            s, stem = str(d / src), src.replace(".", "_")
+            runs += [
+                ["info", s],
+                ["resample", s, "--fps", "30", "-o", str(d / f"{stem}_30{Path(src).suffix}")],
+                ["reduce", s, "--tolerance", "0.5", "-o", str(d / f"{stem}_r.glb")],
+                ["compress", s, "--precision", "0.01", "--shell", "1", "--scale", "1",
+                 "-o", str(d / f"{stem}_c.glb")],
+            ]  # fmt: skip
+        runs += [["convert", str(d / "walk.bvh"), str(d / "c.glb")],
+                 ["convert", str(d / "walk.glb"), str(d / "c.bvh")],
+                 ["convert", str(d / "walk.bvh"), str(d / "c.gltf")]]  # fmt: skip
+        sink = io.StringIO()
+        for argv in runs:
+            with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+                status = main(argv)
+            if status != 0:
+                raise RuntimeError(f"quatbatch {' '.join(argv)} failed: {sink.getvalue()[-2000:]}")
+
+
+#: Every group of kernels, by the public functions and commands that reach them.
 GROUPS: dict[str, Callable[[int, np.dtype], None]] = {
     "algebra and conversions": _algebra,
     "Euler angles": _euler,
     "interpolation": _interp,
     "tracks and key reduction": _tracks,
     "kinematics": _kinematics,
+    "commands and file I/O": _commands,
 }
+
+#: Groups whose kernels follow the files' dtypes, not the step's: run once.
+_ONCE = ("commands and file I/O",)
 
 
 def warm_ups() -> list[tuple[str, str, int]]:
@@ -158,24 +195,56 @@ def warm_ups() -> list[tuple[str, str, int]]:
         for group in GROUPS
         for dtype in ("float64", "float32")
         for rows in (1, PARALLEL_THRESHOLD)
-    ]
+        if group not in _ONCE
+    ] + [(group, "float64", 1) for group in _ONCE]
 
 
-def _run_step(step: tuple[str, str, int]) -> tuple[str, str, int, float]:
+@dataclass
+class Step:
+    """One step of :func:`compile_all`: what it ran, what it compiled, how long it took."""
+
+    group: str
+    dtype: str
+    rows: int
+    seconds: float
+    compiled: list[str]
+
+    def label(self) -> str:
+        if self.group in _ONCE:
+            return self.group
+        return f"{self.group} ({self.dtype}, {self.rows} row{'s' if self.rows != 1 else ''})"
+
+
+def _run_step(step: tuple[str, str, int]) -> Step:
+    from numba.core import event
+
     group, dtype, rows = step
+    recorder = event.RecordingListener()
     start = time.perf_counter()
-    GROUPS[group](rows, np.dtype(dtype))
-    return group, dtype, rows, time.perf_counter() - start
+    with event.install_listener("numba:compile", recorder):
+        GROUPS[group](rows, np.dtype(dtype))
+    compiled = [
+        f"{e.data['dispatcher'].py_func.__module__}.{e.data['dispatcher'].py_func.__qualname__}"
+        f"{e.data['args']}"
+        for _, e in recorder.buffer
+        if e.is_start
+    ]
+    return Step(group, dtype, rows, time.perf_counter() - start, compiled)
 
 
 @dataclass
 class CompileReport:
-    """What :func:`compile_all` did: seconds per step, the cache folders and their size."""
+    """What :func:`compile_all` did: its steps, the cache folders and their size."""
 
-    steps: list[tuple[str, str, int, float]]
+    steps: list[Step]
     seconds: float
     cache_dirs: list[Path]
     cache_bytes: int
+
+    @property
+    def compiled(self) -> list[str]:
+        """Every specialization compiled, as ``module.function(argument types)``."""
+        return [c for s in self.steps for c in s.compiled]
 
 
 def cache_dirs() -> list[Path]:
@@ -217,8 +286,8 @@ def compile_all(
     Examples
     --------
     >>> from quatbatch.compile import warm_ups
-    >>> len(warm_ups())   # 5 groups x 2 dtypes x (serial, parallel)
-    20
+    >>> len(warm_ups())   # 5 groups x 2 dtypes x (serial, parallel), and the commands
+    21
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
         raise ValueError(f"`jobs` must be an integer >= 0, got {jobs!r}.")
@@ -232,9 +301,9 @@ def compile_all(
     steps = warm_ups()
     workers = jobs or os.cpu_count() or 1
     start = time.perf_counter()
-    done: list[tuple[str, str, int, float]] = []
+    done: list[Step] = []
     if workers == 1:
-        results: Iterable[tuple[str, str, int, float]] = map(_run_step, steps)
+        results: Iterable[Step] = map(_run_step, steps)
         pool = None
     else:
         pool = ProcessPoolExecutor(max_workers=workers)
@@ -243,7 +312,7 @@ def compile_all(
         for r in results:
             done.append(r)
             if progress is not None:
-                progress(len(done), len(steps), f"{r[0]} ({r[1]}, {r[2]} rows)")
+                progress(len(done), len(steps), r.label())
     finally:
         if pool is not None:
             pool.shutdown()
@@ -267,6 +336,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N",
                         help="compile in N processes (0: one per CPU; default 1)")  # fmt: skip
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    parser.add_argument("--verbose", "-v", action="store_true",
+                        help="list every specialization compiled, under its step")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -276,13 +347,34 @@ def run(args: argparse.Namespace) -> int:
         return 2
     show = not args.quiet and sys.stderr.isatty()
     report = compile_all(jobs=args.jobs, progress=_bar(sys.stderr) if show else None)
+    for step in report.steps:
+        print(f"  {step.label():55} {len(step.compiled):3} compiled  {step.seconds:6.1f} s")
+        if args.verbose:
+            for name in step.compiled:
+                print(f"      {name}")
     folders = ", ".join(str(d) for d in report.cache_dirs) or "(none found)"
+    kernels = len({c.split("(")[0] for c in report.compiled})
     print(
-        f"compiled {len(report.steps)} steps (every kernel, float32 and float64, serial and "
-        f"parallel) in {report.seconds:.1f} s; cache: {folders}, "
+        f"compiled {len(report.compiled)} specializations of {kernels} kernels in "
+        f"{len(report.steps)} steps (every public function for float32 and float64, serial "
+        f"and parallel, and every command) in {report.seconds:.1f} s; cache: {folders}, "
         f"{report.cache_bytes / 1e6:.1f} MB"
     )
+    shipped = _shipped_note()
+    if shipped:
+        print(shipped)
     return 0
+
+
+def _shipped_note() -> str | None:
+    """A line on the shipped kernels when they served this machine (nothing left to compile)."""
+    from numba.core.registry import cpu_target
+
+    from . import _shipped
+
+    if _shipped.why_not(cpu_target.target_context.codegen()) is None:
+        return f"the kernels shipped in this install ({_shipped.TIER}) serve this machine"
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
+from conftest import SHARED_DATA
 
 import quatbatch as qb
 from quatbatch import compile as qc
@@ -84,15 +87,49 @@ CALLS = textwrap.dedent(
                 if call is not None:
                     call()
             sample_components(times, keys[:, :3], t)
+    # every command, on files it did not write itself: the demo's, and real ones where present
+    import contextlib, io, pathlib, tempfile
+    from quatbatch.cli import main
+    commands = set()
+    with tempfile.TemporaryDirectory() as d:
+        d = pathlib.Path(d)
+        sink = io.StringIO()
+        with contextlib.redirect_stdout(sink):
+            assert main(["demo", "--out", str(d), "--minutes", "0.01", "--no-scipy"]) == 0
+        inputs = [d / "walk.bvh", d / "walk.glb"] + [pathlib.Path(p) for p in sys.argv[1:]]
+        for i, src in enumerate(inputs):
+            keys = ".glb" if src.suffix == ".bvh" else src.suffix  # (reduced keys: not BVH)
+            runs = {"info": ["info", str(src)],
+                    "resample": ["resample", str(src), "--fps", "24",
+                                 "-o", str(d / f"r{i}{src.suffix}")],
+                    "reduce": ["reduce", str(src), "--tolerance", "1",
+                               "-o", str(d / f"k{i}{keys}")],
+                    "convert": ["convert", str(src), str(d / f"c{i}.gltf")],
+                    "compress": ["compress", str(src), "--precision", "0.1", "--shell", "3",
+                                 "-o", str(d / f"z{i}.glb")]}
+            for name, argv in runs.items():
+                with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+                    status = main(argv)
+                assert status == 0, (argv, sink.getvalue()[-2000:])
+                commands.add(name)
     compiled = sorted({e.data["dispatcher"].py_func.__qualname__
                        for _, e in recorder.buffer if e.is_start})
-    print(json.dumps({"called": sorted(called), "compiled": compiled}))
+    print(json.dumps({"called": sorted(called), "commands": sorted(commands),
+                      "compiled": compiled}))
     """
 )
 
+#: Real files for the commands (when ../shared/data is present): a BVH capture and glTF
+#: animations the compile plan never saw (skins, cubic and step channels).
+REAL_FILES = [SHARED_DATA / "bvh" / "cmu_01_01.bvh",
+              SHARED_DATA / "gltf" / "CesiumMan" / "CesiumMan.glb",
+              SHARED_DATA / "gltf" / "InterpolationTest" / "InterpolationTest.gltf"]  # fmt: skip
 
-def _env() -> dict[str, str]:
+
+def _env(cache: Path | None = None) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "QUATBATCH_DISABLE_CACHE"}
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache)
     return env
 
 
@@ -100,28 +137,39 @@ def _env() -> dict[str, str]:
     os.environ.get("QUATBATCH_DISABLE_CACHE", "").lower() not in ("", "0", "false", "no"),
     reason="the on-disk cache is disabled (QUATBATCH_DISABLE_CACHE)",
 )
-def test_after_compile_a_new_process_compiles_nothing():
+def test_after_compile_a_new_process_compiles_nothing(tmp_path):
+    # an empty cache of its own: what the new process finds is what compile wrote
+    cache = tmp_path / "numba-cache"
     done = subprocess.run(
-        [sys.executable, "-m", "quatbatch.compile", "--quiet"],
-        capture_output=True, text=True, env=_env(), timeout=1800, check=True,
+        [sys.executable, "-m", "quatbatch.compile", "--quiet", "--jobs", "2"],
+        capture_output=True, text=True, env=_env(cache), timeout=1800, check=True,
     )  # fmt: skip
-    assert "compiled 20 steps" in done.stdout and " MB" in done.stdout
-    assert "cache: " in done.stdout and "(none found)" not in done.stdout
+    summary = done.stdout.splitlines()[-1]
+    assert re.match(r"compiled \d+ specializations of \d+ kernels in 21 steps ", summary), summary
+    assert "cache: " in summary and " MB" in summary and "(none found)" not in summary
+    steps = [line for line in done.stdout.splitlines() if line.startswith("  ")]
+    assert len(steps) == 21 and steps[-1].split()[:4] == ["commands", "and", "file", "I/O"]
+    real = [str(p) for p in REAL_FILES if p.is_file()]  # (without them: the demo's files only)
     after = subprocess.run(
-        [sys.executable, "-c", CALLS], capture_output=True, text=True, env=_env(), timeout=600,
-        check=True,
+        [sys.executable, "-c", CALLS, *real], capture_output=True, text=True, env=_env(cache),
+        timeout=900,
     )  # fmt: skip
+    assert after.returncode == 0, after.stderr[-3000:]
     result = json.loads(after.stdout.splitlines()[-1])
     assert set(result["called"]) == set(qb.__all__)  # every public function was called
+    assert result["commands"] == ["compress", "convert", "info", "reduce", "resample"]
     assert result["compiled"] == []  # and none of them compiled anything
 
 
 def test_the_command_line_runs_it(capsys):
     from quatbatch import cli
 
-    assert cli.main(["compile", "--quiet"]) == 0  # everything is cached by now: quick
-    out = capsys.readouterr().out
-    assert out.startswith("compiled 20 steps") and "cache: " in out
+    assert cli.main(["compile", "--quiet", "--verbose"]) == 0  # everything is cached by now
+    lines = capsys.readouterr().out.splitlines()
+    summary = [line for line in lines if line.startswith("compiled ")]
+    assert len(summary) == 1 and " in 21 steps " in summary[0] and "cache: " in summary[0]
+    assert summary[0].startswith("compiled 0 specializations of 0 kernels")  # all cached
+    assert sum(line.startswith("  ") for line in lines) == 21
 
 
 def test_compile_options_are_checked():
@@ -129,5 +177,5 @@ def test_compile_options_are_checked():
         qc.compile_all(jobs=-1)
     with pytest.raises(ValueError, match=r"`jobs` must be an integer >= 0, got 1\.5"):
         qc.compile_all(jobs=1.5)  # type: ignore[arg-type]
-    assert len(qc.warm_ups()) == 20
+    assert len(qc.warm_ups()) == 21
     assert {g for g, _, _ in qc.warm_ups()} == set(qc.GROUPS)
