@@ -1,8 +1,10 @@
 """The one place that decides how quatbatch compiles its kernels.
 
 Every kernel module imports ``jit`` (per-row helpers and serial kernels) and
-``twins`` (a serial kernel plus a ``parallel=True`` copy) from here, so the
-cache switch, the GIL release and the absence of blanket fastmath are set once.
+``row_twins`` (a serial kernel plus a parallel twin that runs it on blocks in
+threads, :class:`RowBlocks`) from here, so the cache switch, the GIL release
+and the absence of blanket fastmath are set once. No kernel is compiled with
+``parallel=True``: each is compiled once, serially.
 
 Nothing is compiled here or at import time: Numba compiles lazily on the first
 call for each dtype and then reuses the on-disk cache (``cache=True``) in later
@@ -17,7 +19,6 @@ from __future__ import annotations
 import itertools
 import os
 import threading
-import types
 import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -109,27 +110,18 @@ def serial_only():
 
 
 class Twins:
-    """A kernel compiled twice: a serial loop and a parallel one.
+    """A serial kernel and its parallel twin (:class:`RowBlocks`, or the serial kernel itself).
 
     ``entries`` holds, per key, the serial twin's compiled entry point for one
-    fixed set of argument types (see :meth:`__call__`). ``shared_layer`` says
-    that the parallel twin launches on Numba's threading layer (a ``prange``
-    copy, not :class:`RowBlocks`), which may not take concurrent launches.
-    (A plain class with slots, not a NamedTuple: its attributes are read on
-    every call.)
+    fixed set of argument types (see :meth:`__call__`). (A plain class with
+    slots, not a NamedTuple: its attributes are read on every call.)
     """
 
-    __slots__ = ("entries", "parallel", "serial", "shared_layer")
+    __slots__ = ("entries", "parallel", "serial")
 
-    def __init__(
-        self,
-        serial: Callable[..., Any],
-        parallel: Callable[..., Any],
-        shared_layer: bool = False,
-    ):
+    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any]):
         self.serial = serial
         self.parallel = parallel
-        self.shared_layer = shared_layer
         self.entries: dict[Any, Callable[..., Any]] = {}
 
     def __call__(self, n: int, key: Any = None) -> Callable[..., Any]:
@@ -149,8 +141,6 @@ class Twins:
                 return self.serial
             entry = self.entries.get(key)
             return entry if entry is not None else partial(_first_call, self, key)
-        if self.shared_layer and not _layer_is_threadsafe():
-            return partial(_one_launch_at_a_time, self)
         return self.parallel
 
 
@@ -166,58 +156,10 @@ def _first_call(kernel: Twins, key: Any, *args: Any) -> Any:
     return result
 
 
-_layer_threadsafe: bool | None = None
-_launch_lock = threading.Lock()
-
-
-def _layer_is_threadsafe() -> bool:
-    """Whether Numba's threading layer takes parallel launches from several threads at once.
-
-    TBB and OpenMP do; ``workqueue``, which Numba falls back to when neither
-    loads (a slim container), aborts the process on a concurrent launch
-    ("Concurrent access has been detected"). The layer is only known once
-    Numba has started its threads, so this starts them (once per process).
-    """
-    global _layer_threadsafe
-    if _layer_threadsafe is None:
-        try:
-            from numba.np.ufunc import parallel
-
-            parallel._launch_threads()
-            _layer_threadsafe = numba.threading_layer() != "workqueue"
-        except Exception:  # an unknown layer or an internal change: assume the worst
-            _layer_threadsafe = False
-    return _layer_threadsafe
-
-
-def _one_launch_at_a_time(kernel: Twins, *args: Any) -> Any:
-    """Call the parallel twin if no other thread is launching one, else the serial twin.
-
-    Under a layer that is not thread-safe, a second concurrent caller runs in
-    its own thread instead of waiting: the first launch already has the cores.
-    """
-    if not _launch_lock.acquire(blocking=False):
-        return kernel.serial(*args)
-    try:
-        return kernel.parallel(*args)
-    finally:
-        _launch_lock.release()
-
-
-def twins(func: Callable[..., Any]) -> Twins:
-    """Compile ``func`` (written with ``numba.prange``) serially and in parallel.
-
-    ``prange`` is a plain ``range`` without ``parallel=True``, so one source
-    serves both. The parallel copy gets its own ``__qualname__`` so that the two
-    never share an entry in Numba's on-disk cache.
-    """
-    clone = types.FunctionType(
-        func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__
-    )
-    clone.__qualname__ = func.__qualname__ + "_parallel"
-    clone.__module__ = func.__module__
-    clone.__doc__ = func.__doc__
-    return Twins(jit(func), jit(parallel=True)(clone), shared_layer=True)
+def serial_kernel(func: Callable[..., Any]) -> Twins:
+    """A kernel with no parallel twin (its threads would not pay), called like the others."""
+    serial = jit(func)
+    return Twins(serial, serial)
 
 
 class RowBlocks:
@@ -235,8 +177,11 @@ class RowBlocks:
     The rows are counted on the argument at position ``count`` (default: the
     last, the output). The arguments at positions ``split`` (default: every
     array) that have that many rows are cut into the blocks; the others (1-row
-    broadcast operands, per-joint tables, scalars) pass whole. The counts the
-    blocks return are added.
+    broadcast operands, per-joint tables, scalars) pass whole. With ``tasks``
+    the kernel's last two arguments are instead a range ``lo, hi`` of
+    independent tasks (the columns of a scan along a later axis, which no cut
+    of the first axis reaches without a strided copy): the blocks cut that range
+    and every array passes whole. The counts the blocks return are added.
     """
 
     def __init__(
@@ -244,23 +189,32 @@ class RowBlocks:
         serial: Callable[..., Any],
         split: tuple[int, ...] | None = None,
         count: int = -1,
+        tasks: bool = False,
     ):
         self.serial = serial
         self.split = split
         self.count = count
+        self.tasks = tasks
 
     def __call__(self, *args: Any) -> Any:
-        rows = args[self.count].shape[0]
-        blocks = _threads()
-        edges = [rows * b // blocks for b in range(blocks + 1)]
-        split = range(len(args)) if self.split is None else self.split
-        cut = [i in split and getattr(a, "ndim", 0) > 0 and a.shape[0] == rows
-               for i, a in enumerate(args)]  # fmt: skip
-        jobs = [
-            [a[lo:hi] if c else a for a, c in zip(args, cut)]
-            for lo, hi in itertools.pairwise(edges)
-            if hi > lo
-        ]
+        blocks = threads()
+        if self.tasks:
+            start, stop = args[-2], args[-1]
+            edges = [start + (stop - start) * b // blocks for b in range(blocks + 1)]
+            jobs = [(*args[:-2], lo, hi) for lo, hi in itertools.pairwise(edges) if hi > lo]
+        else:
+            rows = args[self.count].shape[0]
+            edges = [rows * b // blocks for b in range(blocks + 1)]
+            split = range(len(args)) if self.split is None else self.split
+            cut = [i in split and getattr(a, "ndim", 0) > 0 and a.shape[0] == rows
+                   for i, a in enumerate(args)]  # fmt: skip
+            jobs = [
+                [a[lo:hi] if c else a for a, c in zip(args, cut)]
+                for lo, hi in itertools.pairwise(edges)
+                if hi > lo
+            ]
+        if len(jobs) < 2:  # nothing to share out (an empty batch, one task)
+            return self.serial(*(jobs[0] if jobs else args))
         results = list(_pool().map(lambda block: self.serial(*block), jobs))
         first = results[0]
         if first is None:
@@ -270,7 +224,8 @@ class RowBlocks:
         return sum(results)
 
 
-def _threads() -> int:
+def threads() -> int:
+    """The threads :class:`RowBlocks` shares a batch among (``NUMBA_NUM_THREADS``)."""
     return max(1, numba.config.NUMBA_NUM_THREADS)
 
 
@@ -291,7 +246,7 @@ def _pool() -> Any:
             if _executor is None or _executor_pid != os.getpid():
                 from concurrent.futures import ThreadPoolExecutor
 
-                _executor = ThreadPoolExecutor(_threads(), thread_name_prefix="quatbatch")
+                _executor = ThreadPoolExecutor(threads(), thread_name_prefix="quatbatch")
                 _executor_pid = os.getpid()
     return _executor
 
@@ -301,14 +256,16 @@ def row_twins(
     *,
     split: tuple[int, ...] | None = None,
     count: int = -1,
+    tasks: bool = False,
 ) -> Any:
     """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy).
 
     ``@row_twins`` splits every array with the output's rows;
     ``@row_twins(split=..., count=...)`` names the split arguments and the one
-    whose first axis counts the rows (see :class:`RowBlocks`).
+    whose first axis counts the rows; ``@row_twins(tasks=True)`` splits the
+    range of tasks given by the kernel's last two arguments (see :class:`RowBlocks`).
     """
     if func is None:
-        return partial(row_twins, split=split, count=count)
+        return partial(row_twins, split=split, count=count, tasks=tasks)
     serial = jit(func)
-    return Twins(serial, RowBlocks(serial, split, count))
+    return Twins(serial, RowBlocks(serial, split, count, tasks))

@@ -161,7 +161,8 @@ def unwrap_euler(
     out = np.empty_like(grid)
     full = a.dtype.type(360.0 if degrees else 2.0 * pi)
     half = a.dtype.type(180.0 if degrees else pi)
-    k.unwrap_euler(grid.size // 3)(grid, full, half, symmetric, out)
+    columns = grid.shape[0] * grid.shape[2]
+    k.unwrap_euler(grid.size // 3)(grid, full, half, symmetric, out, 0, columns)
     return out.reshape(a.shape)
 
 
@@ -345,7 +346,8 @@ def angular_velocity(
     qf = qa.reshape(nk, -1, 4)
     out = np.empty((*qa.shape[:-1], 3), dtype=qa.dtype)
     of = out.reshape(nk, -1, 3)
-    if k.angular_velocity(of.shape[0] * of.shape[1])(t, qf, body, of):
+    rows = of.shape[0] * of.shape[1]
+    if k.angular_velocity(rows)(t, qf, body, of, 0, rows):
         raise_zero_norm(qa, "q", "angular velocity needs non-zero quaternions")
     return out
 
@@ -432,6 +434,6 @@ def integrate_angular_velocity(
         wf = np.ascontiguousarray(np.broadcast_to(w, (nk, *shape, 3))).reshape(nk, n, 3)
     out = np.empty((nk + 1, *shape, 4), dtype=qa.dtype)
     of = out.reshape(nk + 1, n, 4)
-    if k.integrate_angular_velocity(n * max(nk, 1))(qf, wf, d, body, of):
+    if k.integrate_angular_velocity(n * max(nk, 1))(qf, wf, d, body, of, 0, n):
         raise_zero_norm(qa, "q0", "the initial rotation must be non-zero")
     return out

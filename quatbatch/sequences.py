@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from math import prod
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._dispatch import dask_dispatch
+from ._jit import threads as jit_threads
 from ._validate import IndexedMessage, check_axis, first_index, float_array, raise_zero_norm
 from .algebra import canonicalize
 from .kernels import sequences as k
@@ -38,6 +38,11 @@ def _scan_view(q: ArrayLike, axis, func: str):
     ax = check_axis(axis, len(lead))
     view = q.reshape(prod(lead[:ax]), lead[ax], prod(lead[ax + 1 :]), 4)
     return q, view
+
+
+def _columns(view: np.ndarray) -> int:
+    """The independent columns ``A * B`` of a ``(A, K, B, 4)`` view (the kernels' tasks)."""
+    return view.shape[0] * view.shape[2]
 
 
 def _scan_rows(view: np.ndarray) -> int:
@@ -90,7 +95,7 @@ def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """
     q, view = _scan_view(q, axis, "cumprod")
     out = np.empty_like(q)
-    k.cumprod(_scan_rows(view))(view, out.reshape(view.shape))
+    k.cumprod(_scan_rows(view))(view, out.reshape(view.shape), 0, _columns(view))
     return out
 
 
@@ -127,7 +132,7 @@ def unflip(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """
     q, view = _scan_view(q, axis, "unflip")
     out = np.empty_like(q)
-    k.unflip(_scan_rows(view))(view, out.reshape(view.shape))
+    k.unflip(_scan_rows(view))(view, out.reshape(view.shape), 0, _columns(view))
     return out
 
 
@@ -248,12 +253,12 @@ def mean_sums(q: np.ndarray, view: np.ndarray, w: np.ndarray) -> tuple[np.ndarra
     groups = na * nb
     kern = k.mean(na * nk * nb)
     chunks = 1
-    threads = numba.get_num_threads()
+    threads = jit_threads()
     if kern is not k.mean.serial and groups < threads and nk >= 2 * threads:
         chunks = 4 * threads  # too few columns to keep the threads busy: split K too
     mats = np.empty((groups * chunks, 4, 4))
     wsum = np.empty(groups * chunks)
-    if kern(view, w, chunks, mats, wsum):
+    if kern(view, w, chunks, mats, wsum, 0, groups * chunks):
         raise_zero_norm(q, "q", "the mean needs non-zero quaternions")
     if chunks > 1:
         mats = mats.reshape(groups, chunks, 4, 4).sum(axis=1)

@@ -27,8 +27,9 @@ def dispatchers():
         for name, obj in vars(mod).items():
             if isinstance(obj, _jit.Twins):
                 yield f"{info.name}.{name}.serial", obj.serial
-                if isinstance(obj.parallel, numba.core.registry.CPUDispatcher):
-                    yield f"{info.name}.{name}.parallel", obj.parallel  # (not RowBlocks)
+                if (isinstance(obj.parallel, numba.core.registry.CPUDispatcher)
+                        and obj.parallel is not obj.serial):  # (not RowBlocks, not serial-only)
+                    yield f"{info.name}.{name}.parallel", obj.parallel
             elif isinstance(obj, numba.core.registry.CPUDispatcher):
                 yield f"{info.name}.{name}", obj
 
@@ -38,12 +39,13 @@ mode = sys.argv[1]
 if mode == "both":
     import numpy as np
     out = np.empty((2, 4))
-    ka.multiply.parallel(np.ones((2, 4)), np.ones((2, 4)), out)
+    ka.multiply.parallel(np.ones((2, 4)), np.ones((2, 4)), out)  # row blocks of the serial twin
 print(json.dumps({
     "compiled_at_import": compiled_at_import,
     "serial": sum(ka.multiply.serial.stats.cache_hits.values()),
     "serial_misses": sum(ka.multiply.serial.stats.cache_misses.values()),
-    "parallel_hits": sum(ka.multiply.parallel.stats.cache_hits.values()),
+    "serial_signatures": len(ka.multiply.serial.signatures),
+    "parallel_copies": [n for n, d in dispatchers() if n.endswith(".parallel")],
     "n_dispatchers": len(list(dispatchers())),
 }, default=str))
 """
@@ -74,8 +76,9 @@ def test_import_compiles_nothing_and_a_second_process_reuses_the_cache(tmp_path)
     assert second["compiled_at_import"] == []
     assert second["serial"], "the second process must load multiply from the on-disk cache"
     assert not second["serial_misses"]
-    # the prange twin has its own cache entry: loaded, not recompiled, not the serial one
-    assert second["parallel_hits"]
+    # the parallel twin runs the serial kernel's one compiled version: no parallel=True copy
+    assert first["parallel_copies"] == [] and second["parallel_copies"] == []
+    assert second["serial_signatures"] == 1
     # The first call's cost with a warm cache is measured in benchmarks/startup.py; here the
     # counts above (hits, no misses) say the cache was used, which a timing cannot.
 
@@ -101,14 +104,14 @@ p, q = qb.random(n, rng=1), qb.random(n, rng=2)
 times = np.linspace(0.0, 1.0, n)
 queries = np.random.default_rng(3).uniform(0.0, 1.0, n)
 calls = {
-    "multiply": lambda: qb.multiply(p, q),                 # a prange twin
-    "normalize": lambda: qb.normalize(p * 3.0),            # a prange twin with a reduction
-    "slerp": lambda: qb.slerp(p, q, 0.25),                 # row blocks on quatbatch's threads
-    "sample": lambda: qb.sample(times, p, queries),        # a prange twin over queries
-    "cumprod": lambda: qb.cumprod(p.reshape(-1, 8, 4)),
+    "multiply": lambda: qb.multiply(p, q),                 # row blocks
+    "normalize": lambda: qb.normalize(p * 3.0),            # row blocks with a reduction
+    "slerp": lambda: qb.slerp(p, q, 0.25),
+    "sample": lambda: qb.sample(times, p, queries),        # row blocks of queries
+    "cumprod": lambda: qb.cumprod(p.reshape(-1, 8, 4)),    # ranges of columns
+    "mean": lambda: qb.mean(p),                            # ranges of partial sums
 }
 expected = {name: f() for name, f in calls.items()}      # one thread first
-layer = numba.threading_layer()
 mismatches = []
 
 def work(name):
@@ -121,6 +124,10 @@ for t in threads:
     t.start()
 for t in threads:
     t.join()
+try:  # no kernel launches on Numba's threading layer: quatbatch's own threads run them
+    layer = numba.threading_layer()
+except ValueError:
+    layer = "unused"
 # an independent check of what the threads compared against
 ref = (Rotation.from_quat(p, scalar_first=True) * Rotation.from_quat(q, scalar_first=True))
 err = np.abs(np.abs(np.sum(ref.as_quat(scalar_first=True) * expected["multiply"], axis=1)) - 1)
@@ -130,7 +137,8 @@ print(layer, sorted(set(mismatches)), float(err.max()))
 
 def test_concurrent_calls_are_safe_under_the_workqueue_threading_layer():
     # workqueue is what Numba falls back to when neither TBB nor OpenMP loads; it aborts the
-    # process ("Concurrent access has been detected") on two parallel launches at once.
+    # process ("Concurrent access has been detected") on two parallel launches at once. The
+    # parallel twins run the serial kernels on quatbatch's own threads, so they never start it.
     env = dict(os.environ, NUMBA_THREADING_LAYER="workqueue", NUMBA_NUM_THREADS="2")
     out = subprocess.run(
         [sys.executable, "-c", CONCURRENT], cwd=ROOT, env=env, capture_output=True, text=True,
@@ -138,7 +146,7 @@ def test_concurrent_calls_are_safe_under_the_workqueue_threading_layer():
     )
     assert out.returncode == 0, out.stderr[-2000:]
     layer, rest = out.stdout.strip().splitlines()[-1].split(" ", 1)
-    assert layer == "workqueue"
+    assert layer == "unused"
     mismatched, err = rest.rsplit(" ", 1)
     assert mismatched == "[]", "threads got other results than one thread: " + mismatched
     assert float(err) < 1e-14

@@ -95,10 +95,9 @@ def _execute(task: Task) -> Result:
 def _execute_on_worker(task: Task) -> Result:
     """:func:`_execute` in a Dask worker: serial kernel twins (the workers are the parallelism).
 
-    A worker may run several tasks at once in threads, and Numba's ``prange``
-    threads on top of them would oversubscribe the cores (and the
-    ``workqueue`` threading layer does not allow parallel kernels launched
-    from several threads at once). The twins compute each row alike.
+    A worker may run several tasks at once in threads, and the kernels' own
+    row-block threads on top of them would oversubscribe the cores. The twins
+    compute each row alike.
     """
     from quatbatch import _jit
 

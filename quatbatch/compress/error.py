@@ -8,7 +8,8 @@ animation at a frame and joint is the largest distance between a vertex under
 the original and under the candidate. Through the hierarchy, an error at a
 parent moves every descendant's vertices.
 
-Two Numba kernels do the work, ``prange`` over frames: one composes the
+Two Numba kernels do the work, a loop over frames (in threads on blocks of
+frames for a large animation): one composes the
 world transforms (3x4 affine, so non-uniform scale composes exactly), one
 measures the vertex displacements. :class:`ShellEvaluator` keeps the
 original's transforms, so that a search can score many candidates cheaply.
@@ -21,10 +22,9 @@ from math import sqrt
 from typing import NamedTuple
 
 import numpy as np
-from numba import prange
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import twins
+from .._jit import row_twins
 from .._validate import is_real
 from ..io.gltf import Channel
 from ..kernels import scalar
@@ -33,11 +33,11 @@ from .skeleton import Pose, Skeleton, local_pose
 __all__ = ["ShellError", "ShellEvaluator", "shell_error", "world_transforms"]
 
 
-@twins
+@row_twins(split=(2, 3, 4, 5), count=5)  # row blocks of frames: t, r, s and out
 def _world(order, parents, t, r, s, out):
     """``out[f, j]``: joint ``j``'s object-space 3x4 affine ``W_parent · T R S`` (row-major)."""
     nf = t.shape[0]
-    for f in prange(nf):
+    for f in range(nf):
         for i in range(order.shape[0]):
             j = order[i]
             m = scalar.to_matrix(r[f, j, 0], r[f, j, 1], r[f, j, 2], r[f, j, 3])
@@ -62,12 +62,12 @@ def _world(order, parents, t, r, s, out):
                 )
 
 
-@twins
+@row_twins(split=(0, 1, 3), count=3)  # row blocks of frames: a, b and out
 def _shell(a, b, d, out):
     """``out[f, j]``: the largest of the three vertex displacements between ``a`` and ``b``."""
     nf = a.shape[0]
     nj = a.shape[1]
-    for f in prange(nf):
+    for f in range(nf):
         for j in range(nj):
             worst = 0.0
             for k in range(3):  # the vertex on axis k: d * column k + translation

@@ -17,10 +17,9 @@ index of the bad row in the whole array.
 - :mod:`quatbatch.dask.blocks`: what they share (argument checks, block offsets in errors).
 
 Inside a block every kernel runs its serial twin: Dask's threads (or workers)
-are the parallelism, and Numba's ``prange`` threads on top of them would
-oversubscribe the cores (and the ``workqueue`` threading layer does not allow
-parallel kernels launched from several threads at once). The kernels release
-the GIL, so the threaded scheduler uses every core.
+are the parallelism, and the kernels' own row-block threads on top of them
+would oversubscribe the cores. The kernels release the GIL, so the threaded
+scheduler uses every core.
 """
 
 from . import mean, rows, scans

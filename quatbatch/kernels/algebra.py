@@ -7,8 +7,9 @@ Kernels that need a non-zero norm return how many row blocks had a zero norm
 (non-zero when any row had one); the wrapper finds and names the first one (a
 rare path, so it may be slow).
 
-Every kernel is a loop over blocks of :data:`BLOCK` rows (``prange`` in the
-parallel twin) around a loop over the rows of one block. The row loop indexes
+Every kernel is a loop over blocks of :data:`BLOCK` rows around a loop over
+the rows of one block (the parallel twin runs it on row blocks in threads:
+``_jit.RowBlocks``). The row loop indexes
 flat views that start at the block's first row, from 0 with a constant stride,
 so LLVM proves every index non-negative (no wrap-around select) and vectorizes
 it; a ``prange`` over the rows themselves, or a row loop from a non-zero start,
@@ -21,14 +22,11 @@ from __future__ import annotations
 
 from math import sqrt
 
-from numba import prange
-
-from .._jit import inline, twins
+from .._jit import inline, row_twins
 from . import scalar
 from . import vmath as vm
 
-#: Rows per block (one ``prange`` task): large enough that the per-block set-up
-#: is nothing, small enough that two threads split any big batch evenly.
+#: Rows per block: large enough that the per-block set-up is nothing.
 BLOCK = 4096
 
 
@@ -76,11 +74,11 @@ def _multiply_rows(p, q, out):
             )
 
 
-@twins
+@row_twins
 def multiply(p, q, out):
     n = out.shape[0]
     pf, qf, of = p.reshape(-1), q.reshape(-1), out.reshape(-1)
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         _multiply_rows(part(pf, 4, b, n), part(qf, 4, b, n), part(of, 4, b, n))
 
 
@@ -110,12 +108,12 @@ def _rotate_rows(q, v, out):
     return zeros
 
 
-@twins
+@row_twins
 def rotate(q, v, out):
     n = out.shape[0]
     qf, vf, of = q.reshape(-1), v.reshape(-1), out.reshape(-1)
     zeros = 0
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         zeros += _rotate_rows(part(qf, 4, b, n), part(vf, 3, b, n), part(of, 3, b, n))
     return zeros
 
@@ -127,11 +125,11 @@ def _norm_rows(q, out):
         out[i] = sqrt(scalar.norm2(q[a], q[a + 1], q[a + 2], q[a + 3]))
 
 
-@twins
+@row_twins
 def norm(q, out):
     n = out.shape[0]
     qf = q.reshape(-1)
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         _norm_rows(part(qf, 4, b, n), part(out, 1, b, n))
 
 
@@ -142,11 +140,11 @@ def _conjugate_rows(q, out):
         out[a], out[a + 1], out[a + 2], out[a + 3] = q[a], -q[a + 1], -q[a + 2], -q[a + 3]
 
 
-@twins
+@row_twins
 def conjugate(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         _conjugate_rows(part(qf, 4, b, n), part(of, 4, b, n))
 
 
@@ -162,12 +160,12 @@ def _normalize_rows(q, out):
     return zeros
 
 
-@twins
+@row_twins
 def normalize(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
     zeros = 0
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         zeros += _normalize_rows(part(qf, 4, b, n), part(of, 4, b, n))
     return zeros
 
@@ -185,12 +183,12 @@ def _inverse_rows(q, out):
     return zeros
 
 
-@twins
+@row_twins
 def inverse(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
     zeros = 0
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         zeros += _inverse_rows(part(qf, 4, b, n), part(of, 4, b, n))
     return zeros
 
@@ -209,9 +207,9 @@ def _canonicalize_rows(q, out):
         out[a + 3] = (zero - z) if flip else z
 
 
-@twins
+@row_twins
 def canonicalize(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         _canonicalize_rows(part(qf, 4, b, n), part(of, 4, b, n))

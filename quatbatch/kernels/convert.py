@@ -18,7 +18,7 @@ from math import cos, sin, sqrt
 
 from numba import prange
 
-from .._jit import inline, jit, row_twins, twins
+from .._jit import inline, jit, row_twins
 from . import scalar
 from . import vmath as vm
 from .algebra import blocks, part
@@ -41,7 +41,7 @@ def _to_matrix_rows(q, out):
     return zeros
 
 
-@twins
+@row_twins
 def to_matrix(q, out):
     """Row blocks around a vectorized row loop, as in kernels/algebra.py.
 
@@ -51,12 +51,12 @@ def to_matrix(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
     zeros = 0
-    for b in prange(blocks(n)):
+    for b in range(blocks(n)):
         zeros += _to_matrix_rows(part(qf, 4, b, n), part(of, 9, b, n))
     return zeros
 
 
-@twins
+@row_twins
 def from_matrix(m, out):
     """Quaternion of each matrix after dividing it by its RMS column length.
 
@@ -101,7 +101,7 @@ def first_nonpositive_det(m):
     return -1
 
 
-@twins
+@row_twins
 def to_axis_angle(q, axis, angle):
     zeros = 0
     for i in prange(q.shape[0]):
@@ -126,7 +126,7 @@ def to_axis_angle(q, axis, angle):
     return zeros
 
 
-@twins
+@row_twins
 def from_axis_angle(axis, angle, out):
     sa = 1 if axis.shape[0] > 1 else 0
     st = 1 if angle.shape[0] > 1 else 0

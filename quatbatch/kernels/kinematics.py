@@ -1,8 +1,11 @@
 """Batch loops for motion: the Euler filter, forward kinematics, angular velocity.
 
-Every kernel is a scan (along frames, or down a joint tree) inside a ``prange``
-over independent rows: tracks for the Euler filter and for integration, frames
-for forward kinematics, output samples for angular velocity. The per-row
+Every kernel is a scan (along frames, or down a joint tree) inside a loop over
+independent rows: tracks for the Euler filter and for integration, frames for
+forward kinematics, output samples for angular velocity. The parallel twins
+run the serial kernel in threads (``_jit.RowBlocks``): on blocks of frames for
+forward kinematics, on ranges ``lo .. hi`` of the independent rows (the
+kernels' last two arguments) for the others. The per-row
 quaternion algebra is ``scalar.mul``, ``scalar.rotate``, ``scalar.to_rotvec`` and
 ``scalar.from_rotvec``; what is specific to this module is the nearest-angle
 helper of the Euler filter. Kernels that meet zero-norm quaternions return how
@@ -14,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from .._jit import jit, row_twins, twins
+from .._jit import jit, row_twins
 from . import scalar
 
 
@@ -24,8 +27,8 @@ def _nearest(x, ref, full):
     return x + full * np.floor((ref - x) / full + 0.5)
 
 
-@twins
-def unwrap_euler(a, full, half, symmetric, out):
+@row_twins(tasks=True)
+def unwrap_euler(a, full, half, symmetric, out, lo, hi):
     """Euler filter along axis 1 of ``a`` (shape ``(before, frames, after, 3)``).
 
     ``full`` is a turn (2 pi or 360) and ``half`` half of it, in the dtype of
@@ -33,10 +36,9 @@ def unwrap_euler(a, full, half, symmetric, out):
     Frames with a non-finite angle are copied and skipped: the next frame is
     filtered against the last finite one.
     """
-    nb = a.shape[0]
     nk = a.shape[1]
     na = a.shape[2]
-    for r in prange(nb * na):
+    for r in range(lo, hi):  # of before * after
         i = r // na
         j = r - i * na
         have = False
@@ -123,8 +125,8 @@ def forward_kinematics(rot, order, parents, off, root, out_rot, out_pos):
     return zeros
 
 
-@twins
-def angular_velocity(t, q, body, out):
+@row_twins(tasks=True)
+def angular_velocity(t, q, body, out, lo, hi):
     """Central differences of the log map: ``q`` ``(K, M, 4)``, ``t`` ``(K,)`` float64.
 
     World frame: ``rotvec(q[k+1] q[k-1]^-1) / (t[k+1] - t[k-1])``; body frame:
@@ -135,13 +137,13 @@ def angular_velocity(t, q, body, out):
     nk = q.shape[0]
     nm = q.shape[1]
     zeros = 0
-    for r in prange(nk * nm):
+    for r in range(lo, hi):  # of nk * nm
         k = r // nm
         m = r - k * nm
-        lo = k - 1 if k > 0 else 0
-        hi = k + 1 if k < nk - 1 else nk - 1
-        aw, ax, ay, az = q[lo, m, 0], q[lo, m, 1], q[lo, m, 2], q[lo, m, 3]
-        bw, bx, by, bz = q[hi, m, 0], q[hi, m, 1], q[hi, m, 2], q[hi, m, 3]
+        kp = k - 1 if k > 0 else 0
+        kn = k + 1 if k < nk - 1 else nk - 1
+        aw, ax, ay, az = q[kp, m, 0], q[kp, m, 1], q[kp, m, 2], q[kp, m, 3]
+        bw, bx, by, bz = q[kn, m, 0], q[kn, m, 1], q[kn, m, 2], q[kn, m, 3]
         if body:
             dw, dx, dy, dz = scalar.mul(aw, -ax, -ay, -az, bw, bx, by, bz)
         else:
@@ -149,27 +151,26 @@ def angular_velocity(t, q, body, out):
         if scalar.norm2(dw, dx, dy, dz) == 0.0:
             zeros += 1
         rx, ry, rz = scalar.to_rotvec(dw, dx, dy, dz)
-        inv = 1.0 / (t[hi] - t[lo])
+        inv = 1.0 / (t[kn] - t[kp])
         out[k, m, 0] = rx * inv
         out[k, m, 1] = ry * inv
         out[k, m, 2] = rz * inv
     return zeros
 
 
-@twins
-def integrate_angular_velocity(q0, omega, dt, body, out):
+@row_twins(tasks=True)
+def integrate_angular_velocity(q0, omega, dt, body, out, lo, hi):
     """``out[k+1] = exp(omega[k] dt[k]) out[k]`` (world) or ``out[k] exp(...)`` (body).
 
     ``q0`` ``(M or 1, 4)``, ``omega`` ``(K, M or 1, 3)``, ``dt`` ``(K or 1,)``,
     ``out`` ``(K + 1, M, 4)``. Returns the number of zero-norm rows of ``q0``.
     """
     nk = omega.shape[0]
-    nm = out.shape[1]
     s0 = 1 if q0.shape[0] > 1 else 0
     sw = 1 if omega.shape[1] > 1 else 0
     st = 1 if dt.shape[0] > 1 else 0
     zeros = 0
-    for m in prange(nm):
+    for m in range(lo, hi):  # of out.shape[1]
         a = m * s0
         b = m * sw
         w, x, y, z = q0[a, 0], q0[a, 1], q0[a, 2], q0[a, 3]

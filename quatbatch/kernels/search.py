@@ -16,7 +16,7 @@ from numba import prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .._jit import inline, jit, twins
+from .._jit import inline, jit, serial_kernel
 
 
 @intrinsic
@@ -106,7 +106,7 @@ def bucket_of(tv, t0, scale, n):
     return int(x)
 
 
-@twins
+@serial_kernel  # (one pass over the keys: microseconds, no threads needed)
 def bucket_index(times, offsets, buckets):
     """``buckets[lo + b]``: the first candidate segment of bucket ``b`` of its group.
 

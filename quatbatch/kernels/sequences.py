@@ -3,8 +3,9 @@
 The kernels take the quaternions as a C-contiguous ``(A, K, B, 4)`` view:
 ``K`` is the axis being scanned or reduced, ``A`` and ``B`` are the leading
 axes before and after it, so any axis of a C-contiguous array is reached
-without a copy. They run in parallel over the ``A * B`` independent columns
-and serially along ``K``. They flag what the wrapper must report and never
+without a copy. They run serially along ``K`` over the independent columns
+``lo .. hi`` of the ``A * B`` (their last two arguments: the parallel twin gives
+each thread a range of them, ``_jit.RowBlocks``). They flag what the wrapper must report and never
 raise.
 """
 
@@ -13,17 +14,19 @@ from __future__ import annotations
 from math import sqrt
 
 import numpy as np
-from numba import prange
 
-from .._jit import twins
+from .._jit import row_twins
 from . import scalar
 
 
-@twins
-def cumprod(q, out):
-    """Running Hamilton product along axis 1 of ``(A, K, B, 4)``, accumulated in float64."""
-    na, nk, nb = q.shape[0], q.shape[1], q.shape[2]
-    for j in prange(na * nb):
+@row_twins(tasks=True)
+def cumprod(q, out, lo, hi):
+    """Running Hamilton product along axis 1 of ``(A, K, B, 4)``, accumulated in float64.
+
+    Columns ``lo .. hi`` of the ``A * B``.
+    """
+    nk, nb = q.shape[1], q.shape[2]
+    for j in range(lo, hi):
         a = j // nb
         b = j % nb
         if nk == 0:
@@ -42,15 +45,16 @@ def cumprod(q, out):
             out[a, k, b, 0], out[a, k, b, 1], out[a, k, b, 2], out[a, k, b, 3] = w, x, y, z
 
 
-@twins
-def unflip(q, out):
+@row_twins(tasks=True)
+def unflip(q, out, lo, hi):
     """Sign continuity along axis 1 of ``(A, K, B, 4)``.
 
     The reference is the last row that was neither NaN nor zero (a NaN or zero
     row is copied and does not break the chain); before it exists rows are kept.
+    Columns ``lo .. hi`` of the ``A * B``.
     """
-    na, nk, nb = q.shape[0], q.shape[1], q.shape[2]
-    for j in prange(na * nb):
+    nk, nb = q.shape[1], q.shape[2]
+    for j in range(lo, hi):
         a = j // nb
         b = j % nb
         have = False
@@ -69,20 +73,20 @@ def unflip(q, out):
                 rw, rx, ry, rz = w, x, y, z
 
 
-@twins
-def mean(q, weights, chunks, mats, wsum):
+@row_twins(tasks=True)
+def mean(q, weights, chunks, mats, wsum, lo, hi):
     """Partial sums of ``w q^ q^T`` (q^ = q / |q|) along axis 1 of ``(A, K, B, 4)``.
 
-    Task ``i`` of ``A * B * chunks`` accumulates column ``i // chunks`` over its
+    Task ``i`` (``lo <= i < hi``) of ``A * B * chunks`` accumulates column ``i // chunks`` over its
     ``i % chunks``-th slice of ``K`` into ``mats[i]`` (4x4, float64) and its
     weights into ``wsum[i]``; the wrapper adds the slices. ``weights`` is either
     ``(A, K, B)`` or ``(1, 1, 1)`` (one weight for all). Returns the number of
     zero-norm quaternions.
     """
-    na, nk, nb = q.shape[0], q.shape[1], q.shape[2]
+    nk, nb = q.shape[1], q.shape[2]
     one = weights.shape[0] == 1 and weights.shape[1] == 1 and weights.shape[2] == 1
     zeros = 0
-    for i in prange(na * nb * chunks):
+    for i in range(lo, hi):
         g = i // chunks
         c = i % chunks
         a = g // nb

@@ -25,7 +25,7 @@ from math import atan2, sqrt
 import numpy as np
 from numba import prange
 
-from .._jit import jit, twins
+from .._jit import jit, row_twins, serial_kernel
 from . import scalar
 from .search import (
     bucket_find,
@@ -195,7 +195,7 @@ def linear_run(times, lo, hi, buckets, hint, t, i0, cnt, g, segments, ks, blk, u
     return hint
 
 
-@twins  # (prange: its dynamic chunks ran 1.25x faster than two row blocks, 1e6 queries)
+@row_twins(split=(3, 5), count=5)  # row blocks of queries: t and out
 def sample_linear(times, offsets, buckets, t, segments, out):
     """``out[i, g, j]`` = track ``j`` of group ``g`` at time ``t[i]``, glTF LINEAR (slerp).
 
@@ -232,7 +232,7 @@ def sample_linear(times, offsets, buckets, t, segments, out):
             r += cnt
 
 
-@twins
+@row_twins(split=(3, 8), count=8)  # row blocks of queries: t and out
 def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
     """As :func:`sample_linear` for STEP, CUBIC and SQUAD (through :func:`evaluate`).
 
@@ -266,7 +266,7 @@ def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
     return zeros
 
 
-@twins
+@row_twins(split=(1, 6), count=6)  # row blocks of queries: t and out
 def sample_components(times, t, mode, values, into, out_of, out):
     """``out[i]`` = the componentwise glTF interpolant of ``values`` (K, C) at ``t[i]``.
 
@@ -314,7 +314,7 @@ def _offset_by(qw, qx, qy, qz, rx, ry, rz):
     return scalar.mul(qw, qx, qy, qz, ew, ex, ey, ez)
 
 
-@twins
+@serial_kernel  # (a set-up pass: prange gained 9% at 1e5 segments, 2 busy cores)
 def linear_segments(offsets, values, seg):
     """``seg[k, j]`` = ``scalar.slerp_setup`` of track ``j`` from key ``k`` to key ``k + 1``.
 
@@ -339,7 +339,7 @@ def linear_segments(offsets, values, seg):
             ) = scalar.slerp_setup(aw, ax, ay, az, bw, bx, by, bz, True)  # fmt: skip
 
 
-@twins
+@serial_kernel  # (a set-up pass: prange gained 11% at 1e5 keys, 2 busy cores)
 def squad_controls(times, offsets, values, keys, into, out_of):
     """Sign-continuous unit keys and squad's in/out control points, per track.
 
