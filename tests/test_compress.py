@@ -131,6 +131,38 @@ def test_parent_error_moves_every_descendant():
     assert err.errors[0, 6] == 0.0
 
 
+def test_row_blocks_of_frames_match_the_reference(monkeypatch):
+    # the parallel twins cut the frames into blocks; with as many frames as joints the
+    # per-joint tables (order, parents) have the frames' length and must still pass whole
+    import quatbatch._jit as jit
+
+    monkeypatch.setattr(jit, "PARALLEL_THRESHOLD", 0)
+    nf = nj = 9
+    rng = np.random.default_rng(21)
+    parents = [-1, 0, 1, 1, 3, 0, 5, 6, 2]
+    offsets = rng.normal(size=(nj, 3))
+    times = np.arange(nf, dtype=float)
+    t1 = offsets + rng.normal(0.0, 0.1, (nf, nj, 3))
+    s1 = 1.0 + rng.normal(0.0, 0.05, (nf, nj, 3))
+    rot1 = [Rotation.random(nf, random_state=40 + j) for j in range(nj)]
+    channels = []
+    for j in range(nj):
+        channels.append(Channel(j, None, "rotation", "LINEAR", times,
+                                rot1[j].as_quat(scalar_first=True)))  # fmt: skip
+        channels.append(Channel(j, None, "translation", "LINEAR", times, t1[:, j]))
+        channels.append(Channel(j, None, "scale", "LINEAR", times, s1[:, j]))
+    sk = Skeleton(parents, translation=offsets)
+    err = shell_error(sk, [], channels, times, shell=0.4)
+    still = [Rotation.identity(nf)] * nj
+    ref = np.linalg.norm(
+        reference_vertices(parents, np.broadcast_to(offsets, (nf, nj, 3)), still,
+                           np.ones((nf, nj, 3)), 0.4)
+        - reference_vertices(parents, t1, rot1, s1, 0.4),
+        axis=-1,
+    ).max(axis=-1)  # fmt: skip
+    np.testing.assert_allclose(err.errors, ref, rtol=1e-10, atol=1e-12)
+
+
 def test_translation_and_scale_errors():
     sk = Skeleton([-1, 0], translation=[[0, 0, 0], [1, 0, 0]])
     move = Channel(0, None, "translation", "LINEAR", np.array([0.0]), np.array([[0.0, 0.2, 0.0]]))
