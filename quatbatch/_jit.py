@@ -74,13 +74,14 @@ CACHE = _cache_enabled()
 #: division by zero give inf/NaN like NumPy instead of raising inside a kernel.
 OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"}
 
-#: Rows at which a batch goes to the ``prange`` twin. Measured with
-#: ``python -m benchmarks.threshold`` on the 2-core development machine (2
-#: threads, float64): the prange twin wins from about 1,250 rows for the
-#: cheapest kernel (multiply; 0.62x the serial time at 5,600 rows, 0.51x at
-#: 30,000) and from under 100 rows for the trigonometric ones (slerp,
-#: from_euler). 4,096 keeps the cheapest kernel clearly ahead and makes a late
-#: thread wake-up on a busy machine a small part of the call.
+#: Rows at which a batch goes to the parallel twin (:class:`RowBlocks`), times the
+#: kernel's ``scale``. Handing a block to a pool thread costs 45-100 µs on the
+#: 2-core development machine (a ``prange`` launch cost about 10), so a kernel
+#: pays from about 200 µs of serial work: 4,096 rows for the trigonometric ones
+#: (slerp, from_euler: 0.98-1.01x the old prange twin's time there), a ``scale``
+#: of 2-4 for the conversions and scans (25-90 ns a row) and 16-32 for the
+#: cheapest algebra (2-10 ns a row): the serial twin and the row blocks timed
+#: interleaved, on a loaded machine, from 4,096 to 1e6 rows.
 PARALLEL_THRESHOLD = 4_096
 
 jit = partial(numba.njit, **OPTIONS)
@@ -98,8 +99,8 @@ _local = threading.local()
 def serial_only():
     """Within this block, in this thread, every kernel runs its serial twin.
 
-    For callers that are already parallel (Dask's threads and workers): Numba's
-    threads on top of theirs would oversubscribe the cores.
+    For callers that are already parallel (Dask's threads and workers): the
+    row-block threads on top of theirs would oversubscribe the cores.
     """
     before = getattr(_local, "serial", False)
     _local.serial = True
@@ -117,15 +118,19 @@ class Twins:
     slots, not a NamedTuple: its attributes are read on every call.)
     """
 
-    __slots__ = ("entries", "parallel", "serial")
+    __slots__ = ("entries", "parallel", "scale", "serial")
 
-    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any]):
+    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any], scale: int = 1):
         self.serial = serial
         self.parallel = parallel
+        self.scale = scale
         self.entries: dict[Any, Callable[..., Any]] = {}
 
     def __call__(self, n: int, key: Any = None) -> Callable[..., Any]:
         """Return the twin suited to a batch of ``n`` rows.
+
+        The parallel twin from ``scale * PARALLEL_THRESHOLD`` rows: a cheap
+        kernel's rows must be more to pay for the threads' hand-off.
 
         With a ``key`` (the small-call paths pass the dtype) the serial twin
         is returned as the compiled entry point of the overload that the key's
@@ -135,8 +140,9 @@ class Twins:
         same Numba types (same dtype and ndim, C-contiguous, aligned and
         writeable arrays: :func:`quatbatch._validate.ready_rows` checks them).
         """
-        if n < PARALLEL_THRESHOLD or getattr(_local, "serial", False):
-            # (the threshold first: small calls skip the thread-local)
+        if (n < PARALLEL_THRESHOLD or n < PARALLEL_THRESHOLD * self.scale
+                or getattr(_local, "serial", False)):  # fmt: skip
+            # (the threshold first: small calls skip the rest)
             if key is None:
                 return self.serial
             entry = self.entries.get(key)
@@ -162,17 +168,24 @@ def serial_kernel(func: Callable[..., Any]) -> Twins:
     return Twins(serial, serial)
 
 
-class RowBlocks:
-    """A parallel twin that runs the serial kernel on row blocks, one per thread.
+#: Blocks per thread in :class:`RowBlocks`: the threads take them in turn, so a
+#: thread slowed by other work on its core does fewer (as ``prange``'s dynamic
+#: schedule did; two fixed halves ran sample 1.3x slower on the busy 2-core machine).
+SHARES = 4
 
-    For row kernels whose serial loop vectorizes (the branch-free trigonometric
-    ones): Numba's ``prange`` outlining kept their loops scalar, about 2x slower
+
+class RowBlocks:
+    """The parallel twin of every kernel: the serial kernel on row blocks, in threads.
+
+    Nothing is compiled beyond the serial kernel: a ``parallel=True`` copy cost
+    1 to 2.6 s of compilation each on a cold cache (30 % of the demo's compile
+    time). And the serial loops that vectorize stay vectorized: Numba's
+    ``prange`` outlining kept the trigonometric ones scalar, about 2x slower
     than the serial kernel alone, while the serial kernel on halves of the rows
     in two threads (kernels release the GIL) ran 2x faster than it (slerp,
-    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). And
-    nothing is compiled beyond the serial kernel: a ``parallel=True`` copy
-    costs seconds of compilation on a cold cache (tracks.sample: 7.6 s of the
-    demo's 43).
+    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). The
+    threads are quatbatch's own (:func:`_pool`), not Numba's threading layer,
+    so concurrent calls from several threads need no guard under any layer.
 
     The rows are counted on the argument at position ``count`` (default: the
     last, the output). The arguments at positions ``split`` (default: every
@@ -197,7 +210,8 @@ class RowBlocks:
         self.tasks = tasks
 
     def __call__(self, *args: Any) -> Any:
-        blocks = threads()
+        parts = threads()
+        blocks = parts * SHARES
         if self.tasks:
             start, stop = args[-2], args[-1]
             edges = [start + (stop - start) * b // blocks for b in range(blocks + 1)]
@@ -215,7 +229,19 @@ class RowBlocks:
             ]
         if len(jobs) < 2:  # nothing to share out (an empty batch, one task)
             return self.serial(*(jobs[0] if jobs else args))
-        results = list(_pool().map(lambda block: self.serial(*block), jobs))
+        results: list[Any] = [None] * len(jobs)
+        claim = itertools.count()  # (its next() is atomic under the GIL)
+
+        def run() -> None:  # take the next block until none is left
+            while (i := next(claim)) < len(jobs):
+                results[i] = self.serial(*jobs[i])
+
+        # the calling thread takes blocks too: a helper that starts late (a busy core)
+        # leaves its share to the others instead of holding the call up
+        helpers = [_pool().submit(run) for _ in range(min(parts, len(jobs)) - 1)]
+        run()
+        for h in helpers:
+            h.result()
         first = results[0]
         if first is None:
             return None
@@ -257,6 +283,7 @@ def row_twins(
     split: tuple[int, ...] | None = None,
     count: int = -1,
     tasks: bool = False,
+    scale: int = 1,
 ) -> Any:
     """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy).
 
@@ -264,8 +291,9 @@ def row_twins(
     ``@row_twins(split=..., count=...)`` names the split arguments and the one
     whose first axis counts the rows; ``@row_twins(tasks=True)`` splits the
     range of tasks given by the kernel's last two arguments (see :class:`RowBlocks`).
+    ``scale`` sends batches to the threads from ``scale * PARALLEL_THRESHOLD`` rows.
     """
     if func is None:
-        return partial(row_twins, split=split, count=count, tasks=tasks)
+        return partial(row_twins, split=split, count=count, tasks=tasks, scale=scale)
     serial = jit(func)
-    return Twins(serial, RowBlocks(serial, split, count, tasks))
+    return Twins(serial, RowBlocks(serial, split, count, tasks), scale)

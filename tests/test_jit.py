@@ -99,7 +99,7 @@ from scipy.spatial.transform import Rotation
 import numba
 import quatbatch as qb
 
-n = 20_000                               # above PARALLEL_THRESHOLD: the parallel twins
+n = 70_000                               # above every kernel's threshold: the parallel twins
 p, q = qb.random(n, rng=1), qb.random(n, rng=2)
 times = np.linspace(0.0, 1.0, n)
 queries = np.random.default_rng(3).uniform(0.0, 1.0, n)

@@ -78,3 +78,17 @@ def test_zero_counts_of_the_ranges_are_added(monkeypatch):
     assert kk.angular_velocity.parallel(times, view, False, out, 0, 48) == 4
     with pytest.raises(ValueError, match=r"`q` has a zero-norm quaternion at index \(2, 1\)"):
         qb.angular_velocity(times, q)
+
+
+def test_a_kernel_goes_to_the_threads_from_its_scaled_threshold():
+    # multiply (2-10 ns a row) needs 16 times the rows of slerp to pay for the threads
+    from quatbatch.kernels import algebra as ka
+    from quatbatch.kernels import interp as ki
+
+    start = jit.PARALLEL_THRESHOLD * ka.multiply.scale
+    assert ka.multiply.scale == 16 and ki.slerp.scale == 1
+    assert ka.multiply(start - 1) is ka.multiply.serial
+    assert ka.multiply(start) is ka.multiply.parallel
+    assert ki.slerp(jit.PARALLEL_THRESHOLD) is ki.slerp.parallel
+    with jit.serial_only():
+        assert ka.multiply(10 * start) is ka.multiply.serial

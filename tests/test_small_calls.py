@@ -227,7 +227,9 @@ def test_large_ready_batches_still_use_the_parallel_twin(monkeypatch):
         return parallel(*args)
 
     monkeypatch.setattr(k.multiply, "parallel", spy)
-    n = 5000  # above PARALLEL_THRESHOLD (4096)
+    from quatbatch._jit import PARALLEL_THRESHOLD
+
+    n = PARALLEL_THRESHOLD * k.multiply.scale + 1  # above multiply's threshold
     p, q = random_quaternions(n, 1), random_quaternions(n, 2)
     np.testing.assert_allclose(qb.multiply(p, q), hamilton(p, q), atol=4 * EPS64)
     assert seen == [n]

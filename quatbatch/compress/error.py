@@ -33,7 +33,7 @@ from .skeleton import Pose, Skeleton, local_pose
 __all__ = ["ShellError", "ShellEvaluator", "shell_error", "world_transforms"]
 
 
-@row_twins(split=(2, 3, 4, 5), count=5)  # row blocks of frames: t, r, s and out
+@row_twins(split=(2, 3, 4, 5), count=5, scale=2)  # row blocks of frames: t, r, s and out
 def _world(order, parents, t, r, s, out):
     """``out[f, j]``: joint ``j``'s object-space 3x4 affine ``W_parent · T R S`` (row-major)."""
     nf = t.shape[0]
@@ -62,7 +62,7 @@ def _world(order, parents, t, r, s, out):
                 )
 
 
-@row_twins(split=(0, 1, 3), count=3)  # row blocks of frames: a, b and out
+@row_twins(split=(0, 1, 3), count=3, scale=2)  # row blocks of frames: a, b and out
 def _shell(a, b, d, out):
     """``out[f, j]``: the largest of the three vertex displacements between ``a`` and ``b``."""
     nf = a.shape[0]

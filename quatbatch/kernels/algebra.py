@@ -74,7 +74,7 @@ def _multiply_rows(p, q, out):
             )
 
 
-@row_twins
+@row_twins(scale=16)
 def multiply(p, q, out):
     n = out.shape[0]
     pf, qf, of = p.reshape(-1), q.reshape(-1), out.reshape(-1)
@@ -108,7 +108,7 @@ def _rotate_rows(q, v, out):
     return zeros
 
 
-@row_twins
+@row_twins(scale=16)
 def rotate(q, v, out):
     n = out.shape[0]
     qf, vf, of = q.reshape(-1), v.reshape(-1), out.reshape(-1)
@@ -125,7 +125,7 @@ def _norm_rows(q, out):
         out[i] = sqrt(scalar.norm2(q[a], q[a + 1], q[a + 2], q[a + 3]))
 
 
-@row_twins
+@row_twins(scale=32)
 def norm(q, out):
     n = out.shape[0]
     qf = q.reshape(-1)
@@ -140,7 +140,7 @@ def _conjugate_rows(q, out):
         out[a], out[a + 1], out[a + 2], out[a + 3] = q[a], -q[a + 1], -q[a + 2], -q[a + 3]
 
 
-@row_twins
+@row_twins(scale=32)
 def conjugate(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
@@ -160,7 +160,7 @@ def _normalize_rows(q, out):
     return zeros
 
 
-@row_twins
+@row_twins(scale=16)
 def normalize(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
@@ -183,7 +183,7 @@ def _inverse_rows(q, out):
     return zeros
 
 
-@row_twins
+@row_twins(scale=16)
 def inverse(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)
@@ -207,7 +207,7 @@ def _canonicalize_rows(q, out):
         out[a + 3] = (zero - z) if flip else z
 
 
-@row_twins
+@row_twins(scale=32)
 def canonicalize(q, out):
     n = out.shape[0]
     qf, of = q.reshape(-1), out.reshape(-1)

@@ -41,7 +41,7 @@ def _to_matrix_rows(q, out):
     return zeros
 
 
-@row_twins
+@row_twins(scale=16)
 def to_matrix(q, out):
     """Row blocks around a vectorized row loop, as in kernels/algebra.py.
 
@@ -56,7 +56,7 @@ def to_matrix(q, out):
     return zeros
 
 
-@row_twins
+@row_twins(scale=4)
 def from_matrix(m, out):
     """Quaternion of each matrix after dividing it by its RMS column length.
 
@@ -101,7 +101,7 @@ def first_nonpositive_det(m):
     return -1
 
 
-@row_twins
+@row_twins(scale=4)
 def to_axis_angle(q, axis, angle):
     zeros = 0
     for i in prange(q.shape[0]):
@@ -126,7 +126,7 @@ def to_axis_angle(q, axis, angle):
     return zeros
 
 
-@row_twins
+@row_twins(scale=4)
 def from_axis_angle(axis, angle, out):
     sa = 1 if axis.shape[0] > 1 else 0
     st = 1 if angle.shape[0] > 1 else 0

@@ -27,7 +27,7 @@ def _nearest(x, ref, full):
     return x + full * np.floor((ref - x) / full + 0.5)
 
 
-@row_twins(tasks=True)
+@row_twins(tasks=True, scale=2)
 def unwrap_euler(a, full, half, symmetric, out, lo, hi):
     """Euler filter along axis 1 of ``a`` (shape ``(before, frames, after, 3)``).
 

@@ -19,7 +19,7 @@ from .._jit import row_twins
 from . import scalar
 
 
-@row_twins(tasks=True)
+@row_twins(tasks=True, scale=8)
 def cumprod(q, out, lo, hi):
     """Running Hamilton product along axis 1 of ``(A, K, B, 4)``, accumulated in float64.
 
@@ -45,7 +45,7 @@ def cumprod(q, out, lo, hi):
             out[a, k, b, 0], out[a, k, b, 1], out[a, k, b, 2], out[a, k, b, 3] = w, x, y, z
 
 
-@row_twins(tasks=True)
+@row_twins(tasks=True, scale=8)
 def unflip(q, out, lo, hi):
     """Sign continuity along axis 1 of ``(A, K, B, 4)``.
 
@@ -73,7 +73,7 @@ def unflip(q, out, lo, hi):
                 rw, rx, ry, rz = w, x, y, z
 
 
-@row_twins(tasks=True)
+@row_twins(tasks=True, scale=4)
 def mean(q, weights, chunks, mats, wsum, lo, hi):
     """Partial sums of ``w q^ q^T`` (q^ = q / |q|) along axis 1 of ``(A, K, B, 4)``.
 
