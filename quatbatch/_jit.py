@@ -1,8 +1,10 @@
 """The one place that decides how quatbatch compiles its kernels.
 
 Every kernel module imports ``jit`` (per-row helpers and serial kernels) and
-``twins`` (a serial kernel plus a ``parallel=True`` copy) from here, so the
-cache switch, the GIL release and the absence of blanket fastmath are set once.
+``row_twins`` (a serial kernel plus a parallel twin that runs it on blocks in
+threads, :class:`RowBlocks`) from here, so the cache switch, the GIL release
+and the absence of blanket fastmath are set once. No kernel is compiled with
+``parallel=True``: each is compiled once, serially.
 
 Nothing is compiled here or at import time: Numba compiles lazily on the first
 call for each dtype and then reuses the on-disk cache (``cache=True``) in later
@@ -17,7 +19,6 @@ from __future__ import annotations
 import itertools
 import os
 import threading
-import types
 import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -75,13 +76,14 @@ CACHE = _cache_enabled()
 #: division by zero give inf/NaN like NumPy instead of raising inside a kernel.
 OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"}
 
-#: Rows at which a batch goes to the ``prange`` twin. Measured with
-#: ``python -m benchmarks.threshold`` on the 2-core development machine (2
-#: threads, float64): the prange twin wins from about 1,250 rows for the
-#: cheapest kernel (multiply; 0.62x the serial time at 5,600 rows, 0.51x at
-#: 30,000) and from under 100 rows for the trigonometric ones (slerp,
-#: from_euler). 4,096 keeps the cheapest kernel clearly ahead and makes a late
-#: thread wake-up on a busy machine a small part of the call.
+#: Rows at which a batch goes to the parallel twin (:class:`RowBlocks`), times the
+#: kernel's ``scale``. Handing a block to a pool thread costs 45-100 µs on the
+#: 2-core development machine (a ``prange`` launch cost about 10), so a kernel
+#: pays from about 200 µs of serial work: 4,096 rows for the trigonometric ones
+#: (slerp, from_euler: 0.98-1.01x the old prange twin's time there), a ``scale``
+#: of 2-4 for the conversions and scans (25-90 ns a row) and 16-32 for the
+#: cheapest algebra (2-10 ns a row): the serial twin and the row blocks timed
+#: interleaved, on a loaded machine, from 4,096 to 1e6 rows.
 PARALLEL_THRESHOLD = 4_096
 
 
@@ -109,8 +111,8 @@ _local = threading.local()
 def serial_only():
     """Within this block, in this thread, every kernel runs its serial twin.
 
-    For callers that are already parallel (Dask's threads and workers): Numba's
-    threads on top of theirs would oversubscribe the cores.
+    For callers that are already parallel (Dask's threads and workers): the
+    row-block threads on top of theirs would oversubscribe the cores.
     """
     before = getattr(_local, "serial", False)
     _local.serial = True
@@ -121,31 +123,26 @@ def serial_only():
 
 
 class Twins:
-    """A kernel compiled twice: a serial loop and a parallel one.
+    """A serial kernel and its parallel twin (:class:`RowBlocks`, or the serial kernel itself).
 
     ``entries`` holds, per key, the serial twin's compiled entry point for one
-    fixed set of argument types (see :meth:`__call__`). ``shared_layer`` says
-    that the parallel twin launches on Numba's threading layer (a ``prange``
-    copy, not :class:`RowBlocks`), which may not take concurrent launches.
-    (A plain class with slots, not a NamedTuple: its attributes are read on
-    every call.)
+    fixed set of argument types (see :meth:`__call__`). (A plain class with
+    slots, not a NamedTuple: its attributes are read on every call.)
     """
 
-    __slots__ = ("entries", "parallel", "serial", "shared_layer")
+    __slots__ = ("entries", "parallel", "scale", "serial")
 
-    def __init__(
-        self,
-        serial: Callable[..., Any],
-        parallel: Callable[..., Any],
-        shared_layer: bool = False,
-    ):
+    def __init__(self, serial: Callable[..., Any], parallel: Callable[..., Any], scale: int = 1):
         self.serial = serial
         self.parallel = parallel
-        self.shared_layer = shared_layer
+        self.scale = scale
         self.entries: dict[Any, Callable[..., Any]] = {}
 
     def __call__(self, n: int, key: Any = None) -> Callable[..., Any]:
         """Return the twin suited to a batch of ``n`` rows.
+
+        The parallel twin from ``scale * PARALLEL_THRESHOLD`` rows: a cheap
+        kernel's rows must be more to pay for the threads' hand-off.
 
         With a ``key`` (the small-call paths pass the dtype) the serial twin
         is returned as the compiled entry point of the overload that the key's
@@ -155,14 +152,13 @@ class Twins:
         same Numba types (same dtype and ndim, C-contiguous, aligned and
         writeable arrays: :func:`quatbatch._validate.ready_rows` checks them).
         """
-        if n < PARALLEL_THRESHOLD or getattr(_local, "serial", False):
-            # (the threshold first: small calls skip the thread-local)
+        if (n < PARALLEL_THRESHOLD or n < PARALLEL_THRESHOLD * self.scale
+                or getattr(_local, "serial", False)):  # fmt: skip
+            # (the threshold first: small calls skip the rest)
             if key is None:
                 return self.serial
             entry = self.entries.get(key)
             return entry if entry is not None else partial(_first_call, self, key)
-        if self.shared_layer and not _layer_is_threadsafe():
-            return partial(_one_launch_at_a_time, self)
         return self.parallel
 
 
@@ -178,77 +174,39 @@ def _first_call(kernel: Twins, key: Any, *args: Any) -> Any:
     return result
 
 
-_layer_threadsafe: bool | None = None
-_launch_lock = threading.Lock()
+def serial_kernel(func: Callable[..., Any]) -> Twins:
+    """A kernel with no parallel twin (its threads would not pay), called like the others."""
+    serial = jit(func)
+    return Twins(serial, serial)
 
 
-def _layer_is_threadsafe() -> bool:
-    """Whether Numba's threading layer takes parallel launches from several threads at once.
-
-    TBB and OpenMP do; ``workqueue``, which Numba falls back to when neither
-    loads (a slim container), aborts the process on a concurrent launch
-    ("Concurrent access has been detected"). The layer is only known once
-    Numba has started its threads, so this starts them (once per process).
-    """
-    global _layer_threadsafe
-    if _layer_threadsafe is None:
-        try:
-            from numba.np.ufunc import parallel
-
-            parallel._launch_threads()
-            _layer_threadsafe = numba.threading_layer() != "workqueue"
-        except Exception:  # an unknown layer or an internal change: assume the worst
-            _layer_threadsafe = False
-    return _layer_threadsafe
-
-
-def _one_launch_at_a_time(kernel: Twins, *args: Any) -> Any:
-    """Call the parallel twin if no other thread is launching one, else the serial twin.
-
-    Under a layer that is not thread-safe, a second concurrent caller runs in
-    its own thread instead of waiting: the first launch already has the cores.
-    """
-    if not _launch_lock.acquire(blocking=False):
-        return kernel.serial(*args)
-    try:
-        return kernel.parallel(*args)
-    finally:
-        _launch_lock.release()
-
-
-def twins(func: Callable[..., Any]) -> Twins:
-    """Compile ``func`` (written with ``numba.prange``) serially and in parallel.
-
-    ``prange`` is a plain ``range`` without ``parallel=True``, so one source
-    serves both. The parallel copy gets its own ``__qualname__`` so that the two
-    never share an entry in Numba's on-disk cache.
-    """
-    clone = types.FunctionType(
-        func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__
-    )
-    clone.__qualname__ = func.__qualname__ + "_parallel"
-    clone.__module__ = func.__module__
-    clone.__doc__ = func.__doc__
-    return Twins(jit(func), jit(parallel=True)(clone), shared_layer=True)
+#: Blocks per thread in :class:`RowBlocks`: the threads take them in turn, so a
+#: thread slowed by other work on its core does fewer (as ``prange``'s dynamic
+#: schedule did; two fixed halves ran sample 1.3x slower on the busy 2-core machine).
+SHARES = 4
 
 
 class RowBlocks:
-    """A parallel twin that runs the serial kernel on row blocks, one per thread.
+    """The parallel twin of every kernel: the serial kernel on row blocks, in threads.
 
-    For row kernels whose serial loop vectorizes (the branch-free trigonometric
-    ones): Numba's ``prange`` outlining kept their loops scalar, about 2x slower
+    Nothing is compiled beyond the serial kernel: a ``parallel=True`` copy cost
+    1 to 2.6 s of compilation each on a cold cache (30 % of the demo's compile
+    time). And the serial loops that vectorize stay vectorized: Numba's
+    ``prange`` outlining kept the trigonometric ones scalar, about 2x slower
     than the serial kernel alone, while the serial kernel on halves of the rows
     in two threads (kernels release the GIL) ran 2x faster than it (slerp,
-    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). And
-    nothing is compiled beyond the serial kernel: a ``parallel=True`` copy
-    costs seconds of compilation on a cold cache (tracks.sample: 7.6 s of the
-    demo's 43).
+    1e6 rows, 2 cores: 73 ns/row prange, 39 serial, 20 in two row blocks). The
+    threads are quatbatch's own (:func:`_pool`), not Numba's threading layer,
+    so concurrent calls from several threads need no guard under any layer.
 
     The rows are counted on the argument at position ``count`` (default: the
     last, the output). The arguments at positions ``split`` (default: every
     array) that have that many rows are cut into the blocks; the others (1-row
-    broadcast operands, per-joint tables, scalars) pass whole. The counts the
-    blocks return are added.
+    broadcast operands, per-joint tables, scalars) pass whole. With ``tasks``
+    the kernel's last two arguments are instead a range ``lo, hi`` of
+    independent tasks (the columns of a scan along a later axis, which no cut
+    of the first axis reaches without a strided copy): the blocks cut that range
+    and every array passes whole. The counts the blocks return are added.
     """
 
     def __init__(
@@ -256,24 +214,46 @@ class RowBlocks:
         serial: Callable[..., Any],
         split: tuple[int, ...] | None = None,
         count: int = -1,
+        tasks: bool = False,
     ):
         self.serial = serial
         self.split = split
         self.count = count
+        self.tasks = tasks
 
     def __call__(self, *args: Any) -> Any:
-        rows = args[self.count].shape[0]
-        blocks = _threads()
-        edges = [rows * b // blocks for b in range(blocks + 1)]
-        split = range(len(args)) if self.split is None else self.split
-        cut = [i in split and getattr(a, "ndim", 0) > 0 and a.shape[0] == rows
-               for i, a in enumerate(args)]  # fmt: skip
-        jobs = [
-            [a[lo:hi] if c else a for a, c in zip(args, cut)]
-            for lo, hi in itertools.pairwise(edges)
-            if hi > lo
-        ]
-        results = list(_pool().map(lambda block: self.serial(*block), jobs))
+        parts = threads()
+        blocks = parts * SHARES
+        if self.tasks:
+            start, stop = args[-2], args[-1]
+            edges = [start + (stop - start) * b // blocks for b in range(blocks + 1)]
+            jobs = [(*args[:-2], lo, hi) for lo, hi in itertools.pairwise(edges) if hi > lo]
+        else:
+            rows = args[self.count].shape[0]
+            edges = [rows * b // blocks for b in range(blocks + 1)]
+            split = range(len(args)) if self.split is None else self.split
+            cut = [i in split and getattr(a, "ndim", 0) > 0 and a.shape[0] == rows
+                   for i, a in enumerate(args)]  # fmt: skip
+            jobs = [
+                [a[lo:hi] if c else a for a, c in zip(args, cut)]
+                for lo, hi in itertools.pairwise(edges)
+                if hi > lo
+            ]
+        if len(jobs) < 2:  # nothing to share out (an empty batch, one task)
+            return self.serial(*(jobs[0] if jobs else args))
+        results: list[Any] = [None] * len(jobs)
+        claim = itertools.count()  # (its next() is atomic under the GIL)
+
+        def run() -> None:  # take the next block until none is left
+            while (i := next(claim)) < len(jobs):
+                results[i] = self.serial(*jobs[i])
+
+        # the calling thread takes blocks too: a helper that starts late (a busy core)
+        # leaves its share to the others instead of holding the call up
+        helpers = [_pool().submit(run) for _ in range(min(parts, len(jobs)) - 1)]
+        run()
+        for h in helpers:
+            h.result()
         first = results[0]
         if first is None:
             return None
@@ -282,7 +262,8 @@ class RowBlocks:
         return sum(results)
 
 
-def _threads() -> int:
+def threads() -> int:
+    """The threads :class:`RowBlocks` shares a batch among (``NUMBA_NUM_THREADS``)."""
     return max(1, numba.config.NUMBA_NUM_THREADS)
 
 
@@ -303,7 +284,7 @@ def _pool() -> Any:
             if _executor is None or _executor_pid != os.getpid():
                 from concurrent.futures import ThreadPoolExecutor
 
-                _executor = ThreadPoolExecutor(_threads(), thread_name_prefix="quatbatch")
+                _executor = ThreadPoolExecutor(threads(), thread_name_prefix="quatbatch")
                 _executor_pid = os.getpid()
     return _executor
 
@@ -313,14 +294,18 @@ def row_twins(
     *,
     split: tuple[int, ...] | None = None,
     count: int = -1,
+    tasks: bool = False,
+    scale: int = 1,
 ) -> Any:
     """A serial kernel and its :class:`RowBlocks` parallel twin (no ``parallel=True`` copy).
 
     ``@row_twins`` splits every array with the output's rows;
     ``@row_twins(split=..., count=...)`` names the split arguments and the one
-    whose first axis counts the rows (see :class:`RowBlocks`).
+    whose first axis counts the rows; ``@row_twins(tasks=True)`` splits the
+    range of tasks given by the kernel's last two arguments (see :class:`RowBlocks`).
+    ``scale`` sends batches to the threads from ``scale * PARALLEL_THRESHOLD`` rows.
     """
     if func is None:
-        return partial(row_twins, split=split, count=count)
+        return partial(row_twins, split=split, count=count, tasks=tasks, scale=scale)
     serial = jit(func)
-    return Twins(serial, RowBlocks(serial, split, count))
+    return Twins(serial, RowBlocks(serial, split, count, tasks), scale)
