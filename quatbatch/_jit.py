@@ -91,7 +91,7 @@ PARALLEL_THRESHOLD = 4_096
 def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
     """``numba.njit`` with :data:`OPTIONS`; its cache looks in the shipped kernels first.
 
-    ``@jit`` or ``@jit(parallel=True)``. The wheel's precompiled kernels
+    ``@jit`` or ``@jit(option=value)``. The wheel's precompiled kernels
     (:mod:`quatbatch._shipped`) are used where they match this machine.
     """
     if func is None:

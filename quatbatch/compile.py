@@ -8,7 +8,8 @@ that on every start. :func:`compile_all` (``quatbatch compile`` or
 ``python -m quatbatch.compile``) pays it once, in an image build step or on a
 shared ``NUMBA_CACHE_DIR``: it calls every public array function for float32
 and float64, on one row (the serial kernel) and on
-:data:`quatbatch._jit.PARALLEL_THRESHOLD` rows (the parallel path), with every
+:data:`quatbatch._jit.PARALLEL_THRESHOLD` rows (the paths only large batches take:
+the sampler's bucket index, row blocks on threads), with every
 interpolation mode and Euler sequence, and runs every command (``demo``,
 ``info``, ``resample``, ``reduce``, ``convert``, ``compress``) on BVH and glTF
 files, so that each kernel a later call can reach is compiled and written to
@@ -125,7 +126,7 @@ def _tracks(rows: int, dtype: np.dtype) -> None:
 def _kinematics(rows: int, dtype: np.dtype) -> None:
     import quatbatch as qb
 
-    frames = max(rows, 2)  # the per-frame kernels reach their parallel twin at `rows` frames
+    frames = max(rows, 2)  # the per-frame kernels take their large-batch path at `rows` frames
     local = _unit(frames * 4, dtype).reshape(frames, 4, 4)
     parents = np.array([-1, 0, 1, 1])
     offsets = np.ones((4, 3), dtype)
@@ -269,7 +270,7 @@ def _cache_bytes(folders: Iterable[Path]) -> int:
 def compile_all(
     *, jobs: int = 1, progress: Callable[[int, int, str], None] | None = None
 ) -> CompileReport:
-    """Compile every kernel for float32 and float64, serial and parallel, into the cache.
+    """Compile every kernel for float32 and float64, small and large batches, into the cache.
 
     Parameters
     ----------
@@ -286,7 +287,7 @@ def compile_all(
     Examples
     --------
     >>> from quatbatch.compile import warm_ups
-    >>> len(warm_ups())   # 5 groups x 2 dtypes x (serial, parallel), and the commands
+    >>> len(warm_ups())   # 5 groups x 2 dtypes x (1 row, a large batch), and the commands
     21
     """
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
@@ -356,8 +357,8 @@ def run(args: argparse.Namespace) -> int:
     kernels = len({c.split("(")[0] for c in report.compiled})
     print(
         f"compiled {len(report.compiled)} specializations of {kernels} kernels in "
-        f"{len(report.steps)} steps (every public function for float32 and float64, serial "
-        f"and parallel, and every command) in {report.seconds:.1f} s; cache: {folders}, "
+        f"{len(report.steps)} steps (every public function for float32 and float64, small "
+        f"and large batches, and every command) in {report.seconds:.1f} s; cache: {folders}, "
         f"{report.cache_bytes / 1e6:.1f} MB"
     )
     shipped = _shipped_note()
