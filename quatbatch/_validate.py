@@ -23,16 +23,20 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
 
     ``dtype`` forces a result dtype (used to bring operands to a common one).
     The input is never modified: a copy is made whenever it is not already a
-    C-contiguous native-endian array of the right dtype, and kernels only read
-    their inputs. A ready array is returned as it is after a few attribute
-    checks: this is most of the per-call overhead at N = 1.
+    C-contiguous, aligned, native-endian array of the right dtype, and kernels
+    only read their inputs. A ready array is returned as it is after a few
+    attribute checks: this is most of the per-call overhead at N = 1. A
+    read-only one (``np.broadcast_to``, a memory map opened ``"r"``, a BVH
+    ``Motion``'s fields) comes back as a writeable view of the same memory
+    (:func:`kernel_view`, no copy), so kernels see the type they are compiled
+    for instead of compiling a read-only specialization of their own.
     """
     if type(x) is float and not core:  # a scalar parameter (t, angle): skip np.asarray's probing
         return np.array(x, dtype=_FLOAT64 if dtype is None else dtype)
     if type(x) is np.ndarray:
         dt = x.dtype
         if (dt is dtype if dtype is not None else (dt is _FLOAT64 or dt is _FLOAT32)) and (
-            x.flags.c_contiguous
+            x.flags.carray  # C-contiguous, aligned and writeable: one attribute
         ):
             shape = x.shape
             if len(shape) >= len(core) and shape[len(shape) - len(core) :] == core:
@@ -57,7 +61,38 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
         raise ValueError(f"Expected `{name}` to have shape {shape_name(core)}, got {shape}.")
     # not ascontiguousarray: it turns a 0-d scalar into shape (1,); a native dtype, so a
     # big-endian file's array is byte-swapped here (Numba kernels need native order)
-    return np.asarray(arr, dtype=np.dtype(dtype).newbyteorder("="), order="C")
+    arr = np.asarray(arr, dtype=np.dtype(dtype).newbyteorder("="), order="C")
+    return arr if arr.flags.carray else kernel_view(arr)
+
+
+def kernel_view(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous ``a`` as the kind of array kernels are compiled for: aligned, writeable.
+
+    Numba types a read-only array (and an unaligned one) apart from a writeable
+    one, so each would compile every kernel it reaches a second time (seconds
+    each, cold). An unaligned ``a`` (rare: bytes viewed at an odd offset) is
+    copied. A read-only one is viewed writeable over the same memory (no copy,
+    whatever its size; its flag, and ``a`` itself, stay as they are): only as
+    an *input*, which kernels never write (an ``out`` must be writeable
+    itself, :func:`output`). Never hand the view to a caller.
+    """
+    if not a.flags.aligned:
+        return a.copy()
+    if a.flags.writeable:
+        return a
+    return np.asarray(_WriteableFace(a))
+
+
+class _WriteableFace:
+    """``a``'s array interface with the read-only bit cleared; holds ``a`` (and its memory)."""
+
+    __slots__ = ("__array_interface__", "_owner")
+
+    def __init__(self, a: np.ndarray) -> None:
+        face = dict(a.__array_interface__)
+        face["data"] = (face["data"][0], False)
+        self.__array_interface__ = face
+        self._owner = a
 
 
 _FLOAT32 = np.dtype(np.float32)

@@ -450,7 +450,7 @@ def resample(
             raise ValueError(f"Expected `fps` to be positive and finite, got {fps!r}.")
         new_times = frame_times(float(knots[0]), float(knots[-1]), rate)
     else:
-        new_times = key_times(t, "t")
+        new_times = key_times(t, "t").copy()  # a new array, never a view of the caller's `t`
     new_values = sample(
         knots,
         values,
