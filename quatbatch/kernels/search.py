@@ -11,6 +11,7 @@ componentwise channels (``quatbatch.compress.search``) alike.
 
 from __future__ import annotations
 
+import numpy as np
 from llvmlite import ir
 from numba import prange, types
 from numba.core import cgutils
@@ -201,7 +202,7 @@ def greedy_segments(fits, n, keep, data):
     """
     keep[0] = 0
     m = 1
-    a = 0
+    a = np.int64(0)  # not the literal 0: typed first, it would compile each `fits` twice
     while a < n - 1:
         good = a + 1
         bad = n

@@ -279,9 +279,10 @@ def sample_components(times, t, mode, values, into, out_of, out):
     width = values.shape[1]
     no_buckets = np.empty(0, np.int64)
     no_hint = np.int64(-1)
+    first = np.int64(0)  # not the literal 0: that would compile locate (and segment_u) twice
     f = np.float64
     for i in prange(n):
-        k, u = locate(times, 0, times.shape[0], t[i], no_hint, no_buckets)
+        k, u = locate(times, first, times.shape[0], t[i], no_hint, no_buckets)
         if k < 0:
             for c in range(width):
                 out[i, c] = np.nan
