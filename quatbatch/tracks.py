@@ -116,22 +116,29 @@ def _run(
     out_tangents: np.ndarray | None,
     t: np.ndarray,
 ) -> np.ndarray:
-    """Sample ``keys`` (rows, J, 4) grouped by ``offsets`` at ``t`` (n,): shape (n, G, J, 4)."""
+    """Sample ``keys`` (rows, J, 4) grouped by ``offsets`` at ``t`` (n,): shape (n, G, J, 4).
+
+    The kernels compute in float64 whatever the keys' dtype, so they run on
+    float64 keys only (:func:`_float64_keys`) and a float32 result is the
+    float64 one rounded once, as the kernels' own float32 stores would round
+    it: the same bits, and one compiled specialization per kernel for both.
+    """
     n = t.shape[0]
     groups = offsets.shape[0] - 1
     tracks = keys.shape[1]
-    out = np.empty((n, groups, tracks, 4), dtype=keys.dtype)
-    if out.size == 0:
-        return out
+    dtype = keys.dtype
+    if n * groups * tracks == 0:
+        return np.empty((n, groups, tracks, 4), dtype=dtype)
+    out = np.empty((n, groups, tracks, 4))
     if mode == k.LINEAR:
         segments = np.empty((*keys.shape[:2], 10))  # per-segment slerp set-up, float64
-        k.linear_segments(keys.shape[0] * tracks)(offsets, keys, segments)
+        k.linear_segments(keys.shape[0] * tracks)(offsets, _float64_keys(keys), segments)
         k.sample_linear(n * groups * tracks)(
             times, offsets, _buckets(times, offsets, n), t, segments, out
         )
-        return out
+        return out.astype(dtype, copy=False)
     into = out_of = keys  # the controls of CUBIC (tangents) and SQUAD (control points)
-    if mode == k.SQUAD:
+    if mode == k.SQUAD:  # the controls in the keys' dtype (float32 keys: rounded as stored)
         cont = np.empty_like(keys)
         into = np.empty_like(keys)
         out_of = np.empty_like(keys)
@@ -139,6 +146,9 @@ def _run(
         keys = cont
     elif mode == k.CUBIC and in_tangents is not None and out_tangents is not None:
         into, out_of = in_tangents, out_tangents
+    wide = _float64_keys(keys)
+    into, out_of = (wide if a is keys else _float64_keys(a) for a in (into, out_of))
+    keys = wide
     zeros = k.sample(n * groups * tracks)(
         times, offsets, _buckets(times, offsets, n), t, mode, keys, into, out_of, out
     )
@@ -147,7 +157,16 @@ def _run(
             f"The cubic spline of `values` and the tangents is the zero quaternion at {zeros} "
             "query time(s), which is no rotation (glTF asks exporters to avoid this)."
         )
-    return out
+    return out.astype(dtype, copy=False)
+
+
+def _float64_keys(keys: np.ndarray) -> np.ndarray:
+    """Keys (or tangents) for the sampling kernels: float64, as their ``load`` reads them anyway.
+
+    float32 to float64 is exact, so a float32 file's keys give the same
+    samples; the copy is of the keys, not of the (usually many more) samples.
+    """
+    return keys if keys.dtype == np.float64 else keys.astype(np.float64)
 
 
 # --------------------------------------------------------------------------- public API
@@ -514,9 +533,11 @@ def sample_components(
         )
     a, b = _tangents(mode, in_tangents, out_tangents, vals, ("in_tangents", "out_tangents"), ())
     tt = _float64(t, "t")
-    out = np.empty((tt.size, vals.shape[1]), dtype=vals.dtype)
-    if out.size:
-        into = vals if a is None else a
-        out_of = vals if b is None else b
-        k.sample_components(out.size)(times, tt.reshape(-1), mode, vals, into, out_of, out)
-    return out.reshape((*tt.shape, vals.shape[1]))
+    if tt.size * vals.shape[1] == 0:
+        return np.empty((*tt.shape, vals.shape[1]), dtype=vals.dtype)
+    out = np.empty((tt.size, vals.shape[1]))  # float64, rounded once: see _run
+    keys = _float64_keys(vals)
+    into = keys if a is None else _float64_keys(a)
+    out_of = keys if b is None else _float64_keys(b)
+    k.sample_components(out.size)(times, tt.reshape(-1), mode, keys, into, out_of, out)
+    return out.astype(vals.dtype, copy=False).reshape((*tt.shape, vals.shape[1]))
