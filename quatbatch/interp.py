@@ -174,16 +174,54 @@ def _slerp(
     out = np.empty((*shape, 4), dtype=q0.dtype)
     flat = out.reshape(-1, 4)
     n = flat.shape[0]
-    args = f0, f1, ft, 0.0, bool(shortest), flat
     if f0.shape[0] == n and f1.shape[0] == n:
+        args = f0, f1, ft, 0.0, bool(shortest), flat
         z0, z1, big = k.slerp(n)(*args)
         if big:  # rows beyond the fast range: redone with libm (rare)
             k.slerp_rows(n)(*args, True)
-    else:  # an endpoint reused for every row: the kernel with run-time strides
-        z0, z1 = k.slerp_rows(n)(*args, False)
+    else:
+        z0, z1 = _slerp_broadcast(f0, f1, ft, bool(shortest), flat)
     if z0 or z1:
         _slerp_zero(q0, q1, z0)
     return out
+
+
+#: Rows per block of :func:`_slerp_broadcast` (2 MB per float64 endpoint, 16 parallel tasks).
+_BROADCAST_BLOCK = 1 << 16
+
+
+def _slerp_broadcast(
+    f0: np.ndarray, f1: np.ndarray, ft: np.ndarray, shortest: bool, flat: np.ndarray
+) -> tuple[bool, bool]:
+    """Slerp into ``flat`` when an endpoint is one row reused for every row (README quick start).
+
+    That row is repeated into a block and the main kernel runs block by block:
+    the same answers as for the endpoint given on every row, at the main
+    kernel's vectorized speed (2-5x :func:`kernels.interp.slerp_rows`'
+    run-time strides, measured), in bounded memory, and without compiling
+    ``slerp_rows`` (a second kernel, seconds cold) except for the rare rows
+    beyond the fast range. Returns the zero-endpoint flags ``(z0, z1)``.
+    """
+    n = flat.shape[0]
+    step = max(1, min(n, _BROADCAST_BLOCK))
+    rows0 = None if f0.shape[0] == n else np.repeat(f0, step, axis=0)
+    rows1 = None if f1.shape[0] == n else np.repeat(f1, step, axis=0)
+    full_t = ft.shape[0] > 1
+    z0 = z1 = False
+    for i in range(0, n, step):
+        j = min(i + step, n)
+        args = (
+            f0[i:j] if rows0 is None else rows0[: j - i],
+            f1[i:j] if rows1 is None else rows1[: j - i],
+            ft[i:j] if full_t else ft,
+            0.0, shortest, flat[i:j],
+        )  # fmt: skip
+        c0, c1, big = k.slerp(j - i)(*args)
+        if big:  # rows beyond the fast range: redone with libm (rare)
+            k.slerp_rows(j - i)(*args, True)
+        z0 |= c0
+        z1 |= c1
+    return z0, z1
 
 
 def _slerp_zero(q0: np.ndarray, q1: np.ndarray, z0: bool) -> None:
