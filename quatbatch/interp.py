@@ -203,9 +203,16 @@ def _slerp_broadcast(
     beyond the fast range. Returns the zero-endpoint flags ``(z0, z1)``.
     """
     n = flat.shape[0]
-    step = max(1, min(n, _BROADCAST_BLOCK))
-    rows0 = None if f0.shape[0] == n else np.repeat(f0, step, axis=0)
-    rows1 = None if f1.shape[0] == n else np.repeat(f1, step, axis=0)
+    if n <= _BROADCAST_BLOCK:  # one block (the common case), without the loop's slicing
+        a = f0 if f0.shape[0] == n else f0.repeat(n, axis=0)
+        b = f1 if f1.shape[0] == n else f1.repeat(n, axis=0)
+        z0, z1, big = k.slerp(n)(a, b, ft, 0.0, shortest, flat)
+        if big:  # rows beyond the fast range: redone with libm (rare)
+            k.slerp_rows(n)(a, b, ft, 0.0, shortest, flat, True)
+        return z0, z1
+    step = _BROADCAST_BLOCK
+    rows0 = None if f0.shape[0] == n else f0.repeat(step, axis=0)
+    rows1 = None if f1.shape[0] == n else f1.repeat(step, axis=0)
     full_t = ft.shape[0] > 1
     z0 = z1 = False
     for i in range(0, n, step):
