@@ -35,12 +35,13 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
         return np.array(x, dtype=_FLOAT64 if dtype is None else dtype)
     if type(x) is np.ndarray:
         dt = x.dtype
+        flags = x.flags
         if (dt is dtype if dtype is not None else (dt is _FLOAT64 or dt is _FLOAT32)) and (
-            x.flags.carray  # C-contiguous, aligned and writeable: one attribute
+            flags.c_contiguous
         ):
             shape = x.shape
             if len(shape) >= len(core) and shape[len(shape) - len(core) :] == core:
-                return x
+                return x if flags.carray else kernel_view(x)  # (carray: aligned, writeable)
         arr = x
     else:
         arr = asarray(x, name)
@@ -62,7 +63,7 @@ def float_array(x: Any, name: str, core: tuple[int, ...] = (4,), dtype: Any = No
     # not ascontiguousarray: it turns a 0-d scalar into shape (1,); a native dtype, so a
     # big-endian file's array is byte-swapped here (Numba kernels need native order)
     arr = np.asarray(arr, dtype=np.dtype(dtype).newbyteorder("="), order="C")
-    return arr if arr.flags.carray else kernel_view(arr)
+    return arr if arr.flags.carray else kernel_view(arr)  # (read-only or unaligned)
 
 
 def kernel_view(a: np.ndarray) -> np.ndarray:
@@ -71,16 +72,20 @@ def kernel_view(a: np.ndarray) -> np.ndarray:
     Numba types a read-only array (and an unaligned one) apart from a writeable
     one, so each would compile every kernel it reaches a second time (seconds
     each, cold). An unaligned ``a`` (rare: bytes viewed at an odd offset) is
-    copied. A read-only one is viewed writeable over the same memory (no copy,
-    whatever its size; its flag, and ``a`` itself, stay as they are): only as
-    an *input*, which kernels never write (an ``out`` must be writeable
-    itself, :func:`output`). Never hand the view to a caller.
+    copied, and so is a small read-only one (up to :data:`_COPY_BYTES`: a
+    copy is cheaper than a view). A larger read-only one is viewed writeable
+    over the same memory (no copy; its flag, and ``a`` itself, stay as they
+    are): only as an *input*, which kernels never write (an ``out`` must be
+    writeable itself, :func:`output`). Never hand the view to a caller.
     """
-    if not a.flags.aligned:
+    if not a.flags.aligned or a.nbytes <= _COPY_BYTES:
         return a.copy()
-    if a.flags.writeable:
-        return a
     return np.asarray(_WriteableFace(a))
+
+
+#: Up to this size a read-only input is copied: NumPy's array-interface view costs ~7 us,
+#: the time of copying ~64 KiB (measured), against seconds for compiling a specialization.
+_COPY_BYTES = 1 << 16
 
 
 class _WriteableFace:
