@@ -71,8 +71,11 @@ SCENARIOS = textwrap.dedent(
     qb.from_euler(np.ones((5, 3)), "ZXY", degrees=True)
     qb.angle_between(rot[:-1], rot[1:])
     qb.angle_between(np.ones((5, 4)), np.ones((5, 4)))
-    np.save(sys.argv[2], np.ones((5, 3)))
+    np.save(sys.argv[2], np.ones((3000, 3)))  # 72 KB: viewed, not copied
     qb.from_euler(np.load(sys.argv[2], mmap_mode="r"), "xyz")
+    big = np.ones((3000, 4))
+    big.flags.writeable = False
+    qb.angle_between(big, big)
     qb.angle_between(np.broadcast_to(rot[:1], (5, 4)), np.ones((5, 4)))
 
     # float32 keys next to float64 ones
@@ -163,20 +166,20 @@ def test_one_endpoint_slerp_needs_only_the_main_kernel(compiled):
 
 
 def test_read_only_inputs_give_the_writeable_answers_and_stay_read_only(tmp_path):
-    angles = np.random.default_rng(3).uniform(-3, 3, (50, 3))
+    angles = np.random.default_rng(3).uniform(-3, 3, (3000, 3))  # 72 KB: viewed, not copied
     want = qb.from_euler(angles, "ZXY")
     np.save(tmp_path / "a.npy", angles)
     mapped = np.load(tmp_path / "a.npy", mmap_mode="r")
     frozen = angles.copy()
     frozen.flags.writeable = False
-    for x in (mapped, frozen):
-        np.testing.assert_array_equal(qb.from_euler(x, "ZXY"), want)
+    for x in (mapped, frozen, frozen[:5]):  # (five rows: copied)
+        np.testing.assert_array_equal(qb.from_euler(x, "ZXY"), want[: len(x)])
         assert not x.flags.writeable  # the caller's array keeps its flag
     np.testing.assert_array_equal(frozen, angles)
     q = qb.from_euler(angles, "xyz")
     one = np.broadcast_to(q[0], q.shape)  # read-only, stride 0
     got = qb.angle_between(one, q)
-    np.testing.assert_array_equal(got, qb.angle_between(np.tile(q[0], (50, 1)), q))
+    np.testing.assert_array_equal(got, qb.angle_between(np.tile(q[0], (3000, 1)), q))
     rq = R.from_quat(q, scalar_first=True)
     np.testing.assert_allclose(got, (rq.inv() * rq[0]).magnitude(), atol=1e-14)
 
