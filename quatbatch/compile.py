@@ -88,7 +88,8 @@ def _interp(rows: int, dtype: np.dtype) -> None:
     for shortest in (True, False):
         qb.slerp(p, q, t, shortest=shortest)
         qb.slerp(p, q, 0.5, shortest=shortest)
-        qb.slerp(p[:1], q, t, shortest=shortest)  # a broadcast endpoint: slerp_rows
+        qb.slerp(p[:1], q, t, shortest=shortest)  # one endpoint: repeated into the main kernel
+        qb.slerp(p[:1], q, t * 1e9, shortest=shortest)  # rows beyond the fast range: slerp_rows
         qb.nlerp(p, q, t, shortest=shortest)
     qb.power(q, t)
     qb.power(q[:1], t)  # one quaternion for every row: power_rows
