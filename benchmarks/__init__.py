@@ -8,7 +8,7 @@
   ``BENCHMARKS.md`` and ``benchmarks/bench.png``.
 * :mod:`benchmarks.startup` - import time, first-call and compile times,
   read-only installs.
-* :mod:`benchmarks.threshold` - the serial-versus-``prange`` crossover.
+* :mod:`benchmarks.threshold` - the serial-versus-threads crossover.
 * :mod:`benchmarks.memory` - peak extra memory of a call.
 * ``pytest benchmarks/`` - the same comparisons under pytest-benchmark
   (``bench_*.py`` files; not part of the default test run).

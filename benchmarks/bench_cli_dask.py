@@ -19,7 +19,7 @@ processes, as ``--dask`` starts them), with the ratio:
     end to end (interpreter start, cluster start, the workers' imports, the
     work, the cluster closed); best of ``--repeat``.
 ``context``
-    The same files without Dask: ``--jobs 1`` in this process (prange twins on
+    The same files without Dask: ``--jobs 1`` in this process (row blocks in threads on
     every core) and ``--jobs 2`` (a process pool), best of ``--repeat``.
 
 Inside a Dask worker every kernel runs its serial twin, so one worker uses one

@@ -11,7 +11,7 @@ Three figures (``python benchmarks/bench_dask.py [--n 1e7] [--chunk 1e6]``):
     cost of a bare Python call on the same machine.
 ``overhead``
     In-memory batches of ``--n`` rows: the plain NumPy call (Numba's
-    ``prange`` twin on every core) against the same function on a Dask array
+    row blocks on every core) against the same function on a Dask array
     of ``--chunk`` rows per chunk, computed with the threaded scheduler on
     every core (serial twins inside the blocks), graph construction and the
     final concatenation included. Results are checked bit for bit first.
@@ -115,7 +115,7 @@ def overhead(n: int, chunk: int, repeat: int) -> dict[str, dict[str, float]]:
 
 
 def threads(n: int, chunk: int, repeat: int) -> dict[str, dict[str, float]]:
-    """Dask on 1 and 2 threads; as a control, the NumPy path's serial against its prange twin.
+    """Dask on 1 and 2 threads; as a control, the NumPy path's serial kernel against its threads.
 
     The control tells how much of a second core the machine gives at the time:
     on a machine shared with other jobs neither ratio can reach 2.

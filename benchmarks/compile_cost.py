@@ -13,7 +13,9 @@ compress`` (ACL's defaults) of ``cmu_01_01.bvh`` from ``../shared/data``, and
 
 ``python -m benchmarks.compile_cost [--demo] [--top N] [--json FILE]`` prints a
 Markdown table per scenario (the top kernels, then the total) and, with
-``--json``, every event.
+``--json``, every event. ``--before FILE`` (an earlier run's ``--json``, from
+another commit) sets its figures beside this run's, kernel by kernel, and
+``--write`` puts that comparison into BENCHMARKS.md's compile-cost section.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -136,21 +139,91 @@ def markdown(name: str, seconds: dict[tuple[str, str], float], top: int) -> str:
     return "\n".join(lines)
 
 
+SECTION = "## Compile cost (a fresh process, empty cache)"
+
+Found = dict[str, dict[tuple[str, str], float]]
+
+
+def load(path: Path) -> Found:
+    """An earlier ``--json`` file: scenario -> {(function, signature): seconds}."""
+    raw = json.loads(path.read_text())
+    return {name: {(f, sig): s for f, sig, s in rows} for name, rows in raw.items()}
+
+
+def comparison(name: str, before: dict[tuple[str, str], float],
+               after: dict[tuple[str, str], float], top: int) -> str:
+    """One scenario before and after, the kernels that cost most in either first."""
+    b = {fn: (n, s) for fn, n, s in per_function(before)}
+    a = {fn: (n, s) for fn, n, s in per_function(after)}
+    names = sorted(set(a) | set(b), key=lambda fn: -max(a.get(fn, (0, 0.0))[1],
+                                                         b.get(fn, (0, 0.0))[1]))
+    tb, ta = sum(before.values()), sum(after.values())
+    lines = [f"**{name}**: {len(b)} → {len(a)} functions, {len(before)} → {len(after)} "
+             f"specializations, {tb:.1f} → {ta:.1f} s compiling ({ta / tb:.2f}×)", "",
+             "| kernel | specializations before → after | compile s before → after |",
+             "|---|---|---|"]  # fmt: skip
+
+    def cell(fn: str) -> tuple[str, str]:
+        nb, sb = b.get(fn, (0, 0.0))
+        na, sa = a.get(fn, (0, 0.0))
+        return f"{nb} → {na}", f"{sb:.2f} → {sa:.2f}"
+
+    for fn in names[:top]:
+        n, sec = cell(fn)
+        lines.append(f"| `{fn.removeprefix('quatbatch.')}` | {n} | {sec} |")
+    rest = names[top:]
+    if rest:
+        nb = sum(b.get(fn, (0, 0.0))[0] for fn in rest)
+        na = sum(a.get(fn, (0, 0.0))[0] for fn in rest)
+        sb = sum(b.get(fn, (0, 0.0))[1] for fn in rest)
+        sa = sum(a.get(fn, (0, 0.0))[1] for fn in rest)
+        lines.append(f"| {len(rest)} others | {nb} → {na} | {sb:.2f} → {sa:.2f} |")
+    return "\n".join(lines)
+
+
+def write_section(text: str, report: Path = REPO / "BENCHMARKS.md") -> None:
+    """Replace the compile-cost section of ``report`` (up to the next ``## ``), or append it."""
+    old = report.read_text(encoding="utf-8") if report.exists() else ""
+    head, found, tail = old.partition(SECTION)
+    rest = tail[tail.find("\n## ") + 1:] if found and "\n## " in tail else ""
+    new = head.rstrip("\n") + "\n\n" + text.rstrip("\n") + "\n" + ("\n" + rest if rest else "")
+    report.write_text(new.lstrip("\n"), encoding="utf-8")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_cost",
                                      description=__doc__.splitlines()[0])  # fmt: skip
     parser.add_argument("--demo", action="store_true", help="also the demo (slow)")
     parser.add_argument("--top", type=int, default=8, help="kernels listed per scenario")
     parser.add_argument("--json", type=Path, help="write every scenario's events here")
+    parser.add_argument("--before", type=Path, help="an earlier --json to compare against")
+    parser.add_argument("--label", default="before", help="what --before was (a commit)")
+    parser.add_argument("--write", action="store_true",
+                        help="with --before: the comparison into BENCHMARKS.md")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.write and not args.before:
+        parser.error("--write needs --before")
+    before = load(args.before) if args.before else None
     found: dict[str, Any] = {}
+    parts = []
     with tempfile.TemporaryDirectory(prefix="quatbatch-compile-cost-") as tmp:
         for i, (name, code) in enumerate(scenarios(Path(tmp), args.demo).items()):
             seconds = measure(code, Path(tmp) / f"cache{i}", Path(tmp))
             found[name] = [[k[0], k[1], s] for k, s in seconds.items()]
-            print(markdown(name, seconds, args.top), end="\n\n", flush=True)
+            if before is not None and name in before:
+                parts.append(comparison(name, before[name], seconds, args.top))
+            else:
+                parts.append(markdown(name, seconds, args.top))
+            print(parts[-1], end="\n\n", flush=True)
     if args.json:
         args.json.write_text(json.dumps(found, indent=1))
+    if args.write:
+        command = shlex.join(["python", "-m", "benchmarks.compile_cost", *(argv or sys.argv[1:])])
+        write_section("\n\n".join([
+            SECTION, f"Exclusive compile seconds per kernel (Numba's compile events), before = "
+            f"{args.label}, after = this tree; each scenario a new process with an empty "
+            f"`NUMBA_CACHE_DIR` and no shipped kernels (an editable tree). `{command}`.",
+            *parts]))
     return 0
 
 

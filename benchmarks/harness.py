@@ -22,7 +22,7 @@ Two extra rows are timed for every case:
     ``quatbatch kernel`` is allocation and first-touch page faults, the gap to
     ``quatbatch`` is validation and Python overhead.
 ``quatbatch kernel (serial)``
-    Where the wrapper chose the ``prange`` twin: the serial twin on the same
+    Where the wrapper chose the threaded twin: the serial twin on the same
     arguments, to show what the threads bring.
 """
 
@@ -35,7 +35,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -153,6 +153,9 @@ def capture_kernels(call: Callable[[], Any]) -> list[tuple[str, Any, int, tuple]
     seen: list[tuple[str, Any, int, tuple]] = []
 
     class Recorder:
+        #: no compiled entry points, so that small calls come through __call__ too
+        entries: ClassVar[dict] = {}
+
         def __init__(self, twins: Twins, label: str):
             self.twins, self.label = twins, label
 

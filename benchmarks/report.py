@@ -390,7 +390,7 @@ def markdown(res: Results) -> str:
     if res.threshold:
         from .threshold import format_table
 
-        L += ["## Serial vs prange crossover (`benchmarks/threshold.py`)", "",
+        L += ["## Serial vs threads crossover (`benchmarks/threshold.py`)", "",
               format_table(res.threshold), ""]
     L += ["## Operations", ""]
     for name in peers.operations():
@@ -453,7 +453,7 @@ def startup_section(st: dict[str, Any]) -> list[str]:
     if "compile_all" in st:
         ca = st["compile_all"]
         L += [f"One-time compile of every benchmarked kernel (cold cache, float64 and float32, "
-              f"serial and prange twins): **{ca['total_s']:.1f} s** in total, "
+              f"small and large batches): **{ca['total_s']:.1f} s** in total, "
               f"{ca['signatures']} signatures.", "",
               "| operation | " + " | ".join(next(iter(ca["per_op"].values())).keys()) + " |",
               "|---|" + "---|" * len(next(iter(ca["per_op"].values())))]

@@ -364,11 +364,17 @@ def markdown(res: dict[str, Any], command: str) -> str:
 
 
 def write(res: dict[str, Any], command: str, report: Path = REPO / "BENCHMARKS.md") -> None:
-    """Save the raw figures and replace the report's small-call section (appended if absent)."""
+    """Save the raw figures and replace the report's small-call section (appended if absent).
+
+    The sections after it (the compile cost) are kept.
+    """
     (REPO / "benchmarks" / "small_calls.json").write_text(json.dumps(res, indent=2) + "\n")
     text = report.read_text() if report.exists() else ""
-    head = text.split(SECTION)[0].rstrip("\n")
-    report.write_text((head + "\n\n" if head else "") + markdown(res, command))
+    head, found, tail = text.partition(SECTION)
+    rest = tail[tail.find("\n## ") + 1:] if found and "\n## " in tail else ""  # later sections
+    head = head.rstrip("\n")
+    report.write_text((head + "\n\n" if head else "") + markdown(res, command)
+                      + ("\n" + rest if rest else ""))
 
 
 def main() -> None:

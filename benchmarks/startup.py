@@ -6,7 +6,7 @@
   package's own ``__pycache__``, populated first) and with a cold one
   (``NUMBA_CACHE_DIR`` pointed at a new temporary directory).
 * The one-time compile of every kernel (cold cache; every benchmarked
-  operation in float64 and float32, serial and ``prange`` twins).
+  operation in float64 and float32, small and large batches).
 * Numba's own share of that: ``import numba`` plus the first call of a
   trivial cached ``@njit`` function, cache warm.
 * A read-only install: the package copied (byte-compiled) into a temporary

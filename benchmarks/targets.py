@@ -49,7 +49,7 @@ def _memory_diagnosis(res: Results, op: str, n: int = BIG, dtype: str = "float64
         text.append(f"kernel into a fresh np.empty {x[harness.KERNEL_FRESH]:.2f}×")
     why = []
     if x.get(harness.KERNEL_SERIAL, 9e9) < x[harness.KERNEL]:
-        why.append("the prange twin is slower than the serial one (thread wake-up on a busy "
+        why.append("the threaded twin is slower than the serial one (thread wake-up on a busy "
                    "2-core machine)")
     if min(x[harness.KERNEL], x.get(harness.KERNEL_SERIAL, 9e9)) > 1.0:
         why.append("the kernel itself streams slower than np.add")

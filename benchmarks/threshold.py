@@ -1,12 +1,13 @@
-"""The serial-versus-``prange`` crossover, for setting ``quatbatch._jit.PARALLEL_THRESHOLD``.
+"""The serial-versus-threads crossover, for setting ``quatbatch._jit.PARALLEL_THRESHOLD``.
 
 For a few kernels (multiply, slerp, from_euler) the wrapper is run once to
 capture the exact arguments it passes to its ``Twins`` kernel, then
-``kernel.serial(*args)`` and ``kernel.parallel(*args)`` are timed directly
-(single calls, interleaved, best and median kept) at batch sizes from 1e2 to 1e6.
-The crossover is the
-smallest size from which the parallel twin is faster at every larger size
-measured, interpolated geometrically between the two sizes around it.
+``kernel.serial(*args)`` (one thread) and ``kernel.parallel(*args)`` (the same
+kernel on row blocks in quatbatch's threads, ``_jit.RowBlocks``) are timed
+directly (single calls, interleaved, best and median kept) at batch sizes from
+1e2 to 1e6. The crossover is the smallest size from which the threads are
+faster at every larger size measured, interpolated geometrically between the
+two sizes around it; a kernel's ``scale`` is its crossover over the threshold.
 
 ``python -m benchmarks.threshold`` prints a table and the crossover per
 kernel, and the threshold it suggests (the largest crossover, so that no
@@ -89,7 +90,7 @@ def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] =
 
     The best is the figure for a quiet machine (the other cores free to take
     a share at once); the median shows this machine as it is. On a machine
-    whose cores are busy with other work a ``prange`` launch waits for a
+    whose cores are busy with other work handing a block to a thread waits for a
     scheduler tick (milliseconds), which the median shows and the best hides.
     """
     import numba
@@ -130,9 +131,9 @@ def _loadavg() -> tuple[float, ...] | None:
 
 
 def format_table(res: dict[str, Any]) -> str:
-    lines = [f"serial vs prange ({res['threads']} threads, {res['dtype']}, load average "
-             f"{res.get('loadavg')}): best single call in µs (median in brackets), and "
-             "parallel/serial of the best", ""]
+    lines = [f"serial vs row blocks in threads ({res['threads']} threads, {res['dtype']}, "
+             f"load average {res.get('loadavg')}): best single call in µs (median in "
+             "brackets), and parallel/serial of the best", ""]
     head = "| N | " + " | ".join(f"{k} serial | {k} parallel | ratio" for k in res["kernels"])
     lines += [head + " |", "|" + "---|" * (1 + 3 * len(res["kernels"]))]
     for i, n in enumerate(res["sizes"]):

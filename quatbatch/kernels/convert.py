@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from math import cos, sin, sqrt
 
-from numba import prange
-
 from .._jit import inline, jit, row_twins
 from . import scalar
 from . import vmath as vm
@@ -68,7 +66,7 @@ def from_matrix(m, out):
     (NaN rows are not: they give NaN).
     """
     bad = 0
-    for i in prange(m.shape[0]):
+    for i in range(m.shape[0]):
         m00, m01, m02 = m[i, 0, 0], m[i, 0, 1], m[i, 0, 2]
         m10, m11, m12 = m[i, 1, 0], m[i, 1, 1], m[i, 1, 2]
         m20, m21, m22 = m[i, 2, 0], m[i, 2, 1], m[i, 2, 2]
@@ -104,7 +102,7 @@ def first_nonpositive_det(m):
 @row_twins(scale=4)
 def to_axis_angle(q, axis, angle):
     zeros = 0
-    for i in prange(q.shape[0]):
+    for i in range(q.shape[0]):
         w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
         s, half = scalar.half_angle(w, x, y, z)
         if s == 0.0:
@@ -130,7 +128,7 @@ def to_axis_angle(q, axis, angle):
 def from_axis_angle(axis, angle, out):
     sa = 1 if axis.shape[0] > 1 else 0
     st = 1 if angle.shape[0] > 1 else 0
-    for i in prange(out.shape[0]):
+    for i in range(out.shape[0]):
         a = i * sa
         ax, ay, az = axis[a, 0], axis[a, 1], axis[a, 2]
         h = 0.5 * angle[i * st]
@@ -152,7 +150,7 @@ def to_rotvec(q, scale, out):
     f = vm.elem(q, scale)
     zero = vm.elem(q, 0.0)
     zeros = False  # a bool, not an int64 count: see the module docstring
-    for i in prange(n):
+    for i in range(n):
         w, x, y, z = qf[4 * i], qf[4 * i + 1], qf[4 * i + 2], qf[4 * i + 3]
         zeros |= scalar.norm2(w, x, y, z) == zero
         rx, ry, rz = scalar.to_rotvec(w, x, y, z)
@@ -175,7 +173,7 @@ def from_rotvec(r, scale, out):
     of = out.reshape(-1)
     f = vm.elem(r, scale)
     big = False
-    for i in prange(n):
+    for i in range(n):
         rx, ry, rz = f * rf[3 * i], f * rf[3 * i + 1], f * rf[3 * i + 2]
         of[4 * i], of[4 * i + 1], of[4 * i + 2], of[4 * i + 3] = scalar.from_rotvec(rx, ry, rz)
         big |= scalar.rotvec_needs_libm(rx, ry, rz)

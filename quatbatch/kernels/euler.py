@@ -22,7 +22,6 @@ vectorization table).
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
 
 from .._jit import inline, jit, row_twins
 from . import scalar
@@ -213,7 +212,7 @@ def from_euler(angles, i0, i1, i2, extrinsic, scale, out):
     of = out.reshape(-1)
     f_hi, f_lo = _factor(angles, scale)
     big = False  # a boolean OR: an integer count keeps float32 loops at 4 lanes
-    for r in prange(n):
+    for r in range(n):
         a0, a1, a2, libm = _radians(af[3 * r], af[3 * r + 1], af[3 * r + 2], f_hi, f_lo)
         of[4 * r], of[4 * r + 1], of[4 * r + 2], of[4 * r + 3] = from_angles(
             a0, a1, a2, i0, i1, i2, extrinsic
@@ -245,7 +244,7 @@ def to_euler(q, i, j, k, sign, symmetric, extrinsic, scale, out):
     f_hi = vm.elem(q, scale)
     f_lo = vm.elem(q, scale - np.float64(f_hi))
     zeros = False  # a boolean OR, as in from_euler
-    for r in prange(n):
+    for r in range(n):
         w = qf[4 * r]
         x = qf[4 * r + 1]
         y = qf[4 * r + 2]

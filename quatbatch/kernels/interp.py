@@ -13,8 +13,6 @@ int64 counter would be the loop's widest type and hold float32 to 4 lanes of
 
 from __future__ import annotations
 
-from numba import prange
-
 from .._jit import inline, jit, row_twins
 from . import scalar
 from . import vmath as vm
@@ -65,7 +63,7 @@ def slerp(q0, q1, t, t0, shortest, out):
     z0 = False
     z1 = False
     big = False
-    for i in prange(n):
+    for i in range(n):
         a = 4 * i
         w, x, y, z, c0, c1, c2 = _slerp_row(
             f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
@@ -99,7 +97,7 @@ def slerp_rows(q0, q1, t, t0, shortest, out, redo):
     big = redo
     libm = n < 0  # False, but not a literal: one compiled _slerp_row_call for both loops
     if not redo:
-        for i in prange(n):
+        for i in range(n):
             a = i * s0
             b = i * s1
             w, x, y, z, c0, c1, c2 = _slerp_row_call(
@@ -152,7 +150,7 @@ def nlerp(q0, q1, t, shortest, out):
     z1 = False
     blends = False
     if s0 == 4 and s1 == 4 and st == 1:
-        for i in prange(n):
+        for i in range(n):
             a = 4 * i
             w, x, y, z, c0, c1, c2 = _nlerp_row(
                 f0[a], f0[a + 1], f0[a + 2], f0[a + 3],
@@ -163,7 +161,7 @@ def nlerp(q0, q1, t, shortest, out):
             z1 |= c1
             blends |= c2
     else:
-        for i in prange(n):
+        for i in range(n):
             a = i * s0
             b = i * s1
             w, x, y, z, c0, c1, c2 = _nlerp_row(
@@ -206,7 +204,7 @@ def power(q, t, out):
     tc = t[0] if t.shape[0] == 1 else vm.elem(out, 0.0)  # every row's t, when not full_t
     zeros = False
     big = False
-    for i in prange(n):
+    for i in range(n):
         a = 4 * i
         w, x, y, z, c0, c1 = _power_row(
             qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i] if full_t else tc
@@ -234,7 +232,7 @@ def power_rows(q, t, out, redo):
     big = redo
     libm = n < 0  # False, but not a literal: one compiled _power_row_call for both loops
     if not redo:
-        for i in prange(n):
+        for i in range(n):
             a = i * sq
             w, x, y, z, c0, c1 = _power_row_call(
                 qf[a], qf[a + 1], qf[a + 2], qf[a + 3], t[i * st], libm
@@ -271,7 +269,7 @@ def angle_between(p, q, out):
     zp = False
     zq = False
     if sp == 4 and sq == 4:
-        for i in prange(n):
+        for i in range(n):
             a = 4 * i
             out[i], c0, c1 = _angle_row(
                 pf[a], pf[a + 1], pf[a + 2], pf[a + 3], qf[a], qf[a + 1], qf[a + 2], qf[a + 3]
@@ -279,7 +277,7 @@ def angle_between(p, q, out):
             zp |= c0
             zq |= c1
     else:
-        for i in prange(n):
+        for i in range(n):
             a = i * sp
             b = i * sq
             out[i], c0, c1 = _angle_row(

@@ -15,7 +15,6 @@ many; the wrapper names the first one.
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
 
 from .._jit import jit, row_twins
 from . import scalar
@@ -89,7 +88,7 @@ def forward_kinematics(rot, order, parents, off, root, out_rot, out_pos):
     so = 1 if off.shape[0] > 1 else 0
     sp = 1 if root.shape[0] > 1 else 0
     zeros = 0
-    for f in prange(nf):
+    for f in range(nf):
         a = f * sr
         b = f * so
         c = f * sp

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from llvmlite import ir
-from numba import prange, types
+from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -123,7 +123,7 @@ def bucket_index(times, offsets, buckets):
     cover the largest bucket's candidates (0 for one candidate each): the fixed
     length of :func:`bucket_find`'s branch-free search.
     """
-    for g in prange(offsets.shape[0] - 1):
+    for g in range(offsets.shape[0] - 1):
         lo = offsets[g]
         last = offsets[g + 1] - 1
         n = last - lo

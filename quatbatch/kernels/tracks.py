@@ -23,7 +23,6 @@ from __future__ import annotations
 from math import atan2, sqrt
 
 import numpy as np
-from numba import prange
 
 from .._jit import jit, row_twins, serial_kernel
 from . import scalar
@@ -213,7 +212,7 @@ def sample_linear(times, offsets, buckets, t, segments, out):
     tracks = segments.shape[1]
     rows = n * groups
     pairs = max(BLOCK, tracks)  # (row, track) pairs per evaluation block
-    for c in prange((rows + CHUNK - 1) // CHUNK):
+    for c in range((rows + CHUNK - 1) // CHUNK):
         r = c * CHUNK
         stop = min(rows, r + CHUNK)
         ks = np.empty(pairs, np.int64)
@@ -244,7 +243,7 @@ def sample(times, offsets, buckets, t, mode, keys, into, out_of, out):
     tracks = keys.shape[1]
     rows = n * groups
     zeros = 0
-    for c in prange((rows + CHUNK - 1) // CHUNK):
+    for c in range((rows + CHUNK - 1) // CHUNK):
         hint = np.int64(-1)  # (not a literal: one compiled locate for both call sites)
         found = 0
         for r in range(c * CHUNK, min(rows, (c + 1) * CHUNK)):
@@ -281,7 +280,7 @@ def sample_components(times, t, mode, values, into, out_of, out):
     no_hint = np.int64(-1)
     first = np.int64(0)  # not the literal 0: that would compile locate (and segment_u) twice
     f = np.float64
-    for i in prange(n):
+    for i in range(n):
         k, u = locate(times, first, times.shape[0], t[i], no_hint, no_buckets)
         if k < 0:
             for c in range(width):
@@ -326,7 +325,7 @@ def linear_segments(offsets, values, seg):
     """
     groups = offsets.shape[0] - 1
     tracks = values.shape[1]
-    for r in prange(groups * tracks):
+    for r in range(groups * tracks):
         g = r // tracks
         j = r - g * tracks
         last = offsets[g + 1] - 1
@@ -359,7 +358,7 @@ def squad_controls(times, offsets, values, keys, into, out_of):
     """
     groups = offsets.shape[0] - 1
     tracks = values.shape[1]
-    for r in prange(groups * tracks):
+    for r in range(groups * tracks):
         g = r // tracks
         j = r - g * tracks
         lo = offsets[g]
