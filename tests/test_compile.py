@@ -159,16 +159,15 @@ def test_after_compile_a_new_process_compiles_nothing(tmp_path):
     assert set(result["called"]) == set(qb.__all__)  # every public function was called
     assert result["commands"] == ["compress", "convert", "info", "reduce", "resample"]
     assert result["compiled"] == []  # and none of them compiled anything
-
-
-def test_the_command_line_runs_it(capsys):
-    from quatbatch import cli
-
-    assert cli.main(["compile", "--quiet", "--verbose"]) == 0  # everything is cached by now
-    lines = capsys.readouterr().out.splitlines()
+    # the command line's `quatbatch compile` on that cache: all 21 steps, nothing left to compile
+    again = subprocess.run(
+        [sys.executable, "-m", "quatbatch", "compile", "--quiet", "--verbose"],
+        capture_output=True, text=True, env=_env(cache), timeout=900, check=True,
+    )  # fmt: skip
+    lines = again.stdout.splitlines()
     summary = [line for line in lines if line.startswith("compiled ")]
     assert len(summary) == 1 and " in 21 steps " in summary[0] and "cache: " in summary[0]
-    assert summary[0].startswith("compiled 0 specializations of 0 kernels")  # all cached
+    assert summary[0].startswith("compiled 0 specializations of 0 kernels"), summary[0]
     assert sum(line.startswith("  ") for line in lines) == 21
 
 

@@ -6,7 +6,8 @@ relative ones resolved; ``from package import name`` depends on the
 submodule ``package.name`` when there is one, else on the package. A module
 loaded by name at run time (the dispatcher's plug-in load of the Dask wing,
 ``importlib.import_module(WING)``) is not an import: the core uses no name
-of the wing, the wing registers itself.
+of the wing, the wing registers itself. The same holds for the CLI's load of
+``quatbatch.compile``, whose plan runs every command and so sits above the CLI.
 """
 
 from __future__ import annotations

@@ -211,5 +211,10 @@ def test_the_rare_kernels_run_exactly_when_a_row_needs_them(monkeypatch):
     qb.power(q, t * 1e9), qb.slerp(q, q[::-1], t * 1e9)
     assert calls == ["from_euler_libm", "from_rotvec_libm", "power_rows", "slerp_rows"]
     calls.clear()
-    qb.power(q[0], t), qb.slerp(q[0], q[1], t)  # a reused operand: the run-time-stride kernels
-    assert calls == ["power_rows", "slerp_rows"]
+    qb.power(q[0], t)  # a reused operand: power takes it with run-time strides
+    assert calls == ["power_rows"]
+    calls.clear()
+    qb.slerp(q[0], q[1], t)  # slerp repeats one-row endpoints into its main kernel's blocks
+    assert calls == []
+    qb.slerp(q[0], q[1], t * 1e9)  # and reaches its libm pass only for such rows
+    assert calls == ["slerp_rows"]

@@ -218,6 +218,7 @@ def test_loops_that_use_the_layer_vectorize(kernel):
     else:
         fresh(x, x, np.empty(8))
     asm = fresh.inspect_asm(fresh.signatures[0])
-    # packed arithmetic on 256-bit registers, and no call into libm
-    assert re.search(r"\bv(fn?madd\w*|mul|add|div)p[sd]\s.*%ymm", asm)
+    # packed arithmetic on 256-bit registers or wider (zmm where the host has AVX-512, as
+    # Zen 4/5 do), and no call into libm
+    assert re.search(r"\bv(fn?madd\w*|mul|add|div)p[sd]\s.*%[yz]mm", asm)
     assert not re.search(r"call\w*\s.*(sin|cos|atan)", asm)

@@ -50,6 +50,7 @@ imported only when one of these options is given.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import traceback
@@ -93,10 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from quatbatch.cli import demo
 
             return demo.run(args)
-        if args.command == "compile":
-            from quatbatch import compile as compile_command
-
-            return compile_command.run(args)
+        if args.command == "compile":  # (by name, as in build_parser)
+            return importlib.import_module("quatbatch.compile").run(args)
         if args.command == "info":
             outside = {"allow_outside_paths": args.allow_outside_paths}
             items: list[Task | Result] = [

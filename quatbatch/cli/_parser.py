@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 from collections.abc import Callable
 from typing import NoReturn
 
@@ -55,8 +56,10 @@ _nonnegative = _number(positive=False)
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``quatbatch`` command (one sub-parser per command)."""
     from quatbatch import __version__
-    from quatbatch import compile as compile_command
     from quatbatch.cli import demo
+
+    # loaded by name: quatbatch.compile runs every command, so it sits above the CLI
+    compile_command = importlib.import_module("quatbatch.compile")
 
     parser = _Parser(
         prog=PROG,
