@@ -35,7 +35,9 @@ class BuildWithKernels(build_py):
             "tag = _shipped.build(Path(sys.argv[1]) / 'quatbatch')\n"
             "print('quatbatch: shipped kernels:', json.dumps(tag))\n"
         )
-        env = dict(os.environ, PYTHONPATH=str(built))
+        # (pip's isolated build environment reaches its packages through PYTHONPATH: keep it)
+        paths = [str(built), *filter(None, [os.environ.get("PYTHONPATH")])]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
         subprocess.run([sys.executable, "-c", code, str(built)], env=env, check=True)
 
 

@@ -144,12 +144,19 @@ def _kinematics(rows: int, dtype: np.dtype) -> None:
 
 
 def _commands(rows: int, dtype: np.dtype) -> None:
-    """Every command on the files the demo writes: the loaders' arrays, ``compress``'s kernels."""
+    """Every command on the files the demo writes: the loaders' arrays, ``compress``'s kernels.
+
+    Without pygltflib (the ``[gltf]`` extra) nothing can write glTF: the runs that would
+    (and those that read the demo's ``.glb``) are left out.
+    """
     import contextlib
+    import importlib.util
     import io
     import tempfile
 
     from .cli import main
+
+    gltf = importlib.util.find_spec("pygltflib") is not None
 
     with tempfile.TemporaryDirectory(prefix="quatbatch-compile-") as folder:
         d = Path(folder)
@@ -166,6 +173,8 @@ def _commands(rows: int, dtype: np.dtype) -> None:
         runs += [["convert", str(d / "walk.bvh"), str(d / "c.glb")],
                  ["convert", str(d / "walk.glb"), str(d / "c.bvh")],
                  ["convert", str(d / "walk.bvh"), str(d / "c.gltf")]]  # fmt: skip
+        if not gltf:
+            runs = [a for a in runs if not any(x.endswith((".glb", ".gltf")) for x in a)]
         sink = io.StringIO()
         for argv in runs:
             with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):

@@ -178,3 +178,21 @@ def test_compile_options_are_checked():
         qc.compile_all(jobs=1.5)  # type: ignore[arg-type]
     assert len(qc.warm_ups()) == 21
     assert {g for g, _, _ in qc.warm_ups()} == set(qc.GROUPS)
+
+
+def test_the_command_step_runs_without_pygltflib():
+    # without the [gltf] extra nothing can write glTF: compile leaves those runs out and
+    # still warms every command that can run (the BVH ones)
+    code = textwrap.dedent(
+        """
+        import sys
+        sys.modules["pygltflib"] = None  # as in an install without the [gltf] extra
+        import numpy as np
+        from quatbatch import compile as qc
+        qc._commands(1, np.dtype(np.float64))
+        print("ok")
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=_env(), timeout=900)  # fmt: skip
+    assert done.returncode == 0 and done.stdout.split()[-1] == "ok", done.stderr[-3000:]
