@@ -194,8 +194,8 @@ def normalize(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
 def conjugate(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArray[np.floating]:
     """Conjugate ``(w, -x, -y, -z)``: the inverse rotation of a unit quaternion.
 
-    (The lecture says negating ``w`` gives "a 180 degree rotation"; it gives
-    ``-conjugate(q)``, which is the same inverse rotation.)
+    Negating ``w`` alone gives ``(-w, x, y, z) = -conjugate(q)``: the same
+    inverse rotation, not a 180-degree turn.
 
     Parameters
     ----------

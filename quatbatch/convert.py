@@ -124,10 +124,10 @@ def from_matrix(m: ArrayLike) -> NDArray[np.floating]:
     from a sum (it is then at least 1/2 in size) and the other three come from
     sums and differences of off-diagonal terms. No square root of a near-zero
     number is taken, so every rotation, 180° turns included, keeps full
-    accuracy and its signs. (The lecture's recipe, ``w = sqrt(1 + trace) / 2``
-    and ``x = sqrt((M00 + 1 - 2w²) / 2)`` and so on, cannot recover the signs
-    of ``x, y, z`` and divides rounding errors by a vanishing ``w`` near 180°:
-    it fails there.)
+    accuracy and its signs. (Square roots of diagonal terms alone,
+    ``w = sqrt(1 + trace) / 2`` and ``x = sqrt((M00 + 1 - 2w²) / 2)`` and so
+    on, cannot recover the signs of ``x, y, z`` and divide rounding errors by
+    a vanishing ``w`` near 180°: they fail there.)
 
     The input is assumed orthogonal to rounding. It is first divided by its
     RMS column length ``|m|_F / sqrt(3)``, so a uniformly scaled rotation
@@ -191,11 +191,11 @@ def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floati
     """Unit rotation axes and angles in [0, π].
 
     The angle is ``2 atan2(|v|, |w|)`` with ``v = (x, y, z)``: it has full
-    relative accuracy at every angle, where the lecture's ``2 acos(w)`` loses
-    half the digits near 0 and near 180° (and needs ``|q| = 1`` exactly). The
-    axis is ``v / |v|``, negated when ``w < 0`` so that the angle stays in
-    [0, π]; the lecture's "scale" that divides ``v`` must be the norm
-    ``sqrt(x² + y² + z²)``, not ``x² + y² + z²``. Both are scale invariant, so
+    relative accuracy at every angle, where ``2 acos(w)`` loses half the
+    digits near 0 and near 180° (and needs ``|q| = 1`` exactly). The axis is
+    ``v / |v|``, negated when ``w < 0`` so that the angle stays in [0, π]: the
+    scale that divides ``v`` is its norm ``sqrt(x² + y² + z²)``, not
+    ``x² + y² + z²``. Both are scale invariant, so
     ``q`` need not be unit. The identity (``v = 0``) has no axis: it gives the
     axis ``(1, 0, 0)`` and the angle 0. A turn of exactly 180° (``w == 0``)
     has two axes, ``±n``: the one whose first non-zero component is positive
@@ -241,7 +241,7 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> NDArray[np.floating]:
     """Unit quaternions ``(cos(θ/2), sin(θ/2) a)`` of rotations by ``angle`` about ``axis``.
 
     Axes need not be unit: ``a = axis / |axis|``. A zero axis gives the
-    identity (the lecture's rule: no axis, no rotation). Any real angle
+    identity (no axis, no rotation). Any real angle
     works, negative ones turning the other way; angles take the dtype of
     ``axis``. The leading shapes of ``axis`` and ``angle`` broadcast.
 

@@ -88,13 +88,12 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
 
     Both mean exactly what they mean in :meth:`scipy.spatial.transform.Rotation.from_euler`.
 
-    The lecture's formula "the final quaternion is obtained by Qx * Qy * Qz" is
-    the intrinsic sequence ``"XYZ"``: for angles (90°, 0, 90°) it gives
-    ``(0.5, 0.5, -0.5, 0.5)``. The lecture's interpolation slide lists
-    ``(0.5, 0.5, 0.5, 0.5)`` for the same angles, which is the extrinsic
-    ``"xyz"`` (``Qz * Qy * Qx``). The two agree when only one angle is non-zero:
-    (0, 90°, 0) is ``(0.7071, 0, 0.7071, 0)`` in both (the slide prints
-    ``(0.5, 0.0, 1.0, 0.0)``, which is not a unit quaternion).
+    The product ``Qx * Qy * Qz`` is thus the intrinsic sequence ``"XYZ"``: for
+    angles (90°, 0, 90°) it gives ``(0.5, 0.5, -0.5, 0.5)``, while the
+    extrinsic ``"xyz"`` (``Qz * Qy * Qx``) gives ``(0.5, 0.5, 0.5, 0.5)`` for
+    the same angles: the case of ``seq`` says which is meant. The two agree when
+    only one angle is non-zero: (0, 90°, 0) is ``(0.7071, 0, 0.7071, 0)`` in
+    both.
 
     The result is unit to rounding by construction and is not renormalized:
     against 40-digit references (4000 random rows for each of three
@@ -140,7 +139,7 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     >>> qb.from_euler([0, 90, 0], "XYZ", degrees=True).round(4)
     array([0.7071, 0.    , 0.7071, 0.    ])
 
-    The lecture's Qx·Qy·Qz (intrinsic) against its interpolation slide (extrinsic):
+    The same angles, intrinsic (``Qx·Qy·Qz``) and extrinsic (``Qz·Qy·Qx``):
 
     >>> qb.from_euler([90, 0, 90], "XYZ", degrees=True).round(12)
     array([ 0.5,  0.5, -0.5,  0.5])

@@ -64,17 +64,17 @@ def slerp(
 ) -> NDArray[np.floating]:
     """Spherical linear interpolation from ``q0`` (at ``t = 0``) to ``q1`` (at ``t = 1``).
 
-    The lecture's formula ``SLERP(q1, q2, t) = (sin((1-t)θ) q1 + sin(tθ) q2) / sin θ``
-    with ``cos θ = q1·q2``: the point a fraction ``t`` of the way along the great
+    ``slerp(q0, q1, t) = (sin((1-t)θ) q0 + sin(tθ) q1) / sin θ`` with
+    ``cos θ = q0·q1``: the point a fraction ``t`` of the way along the great
     arc joining the two unit quaternions, so equal steps in ``t`` are equal
-    increments of rotation angle (plain linear interpolation is not). Here the
-    arc angle is computed as ``θ = 2 atan2(|q1 - q2|, |q1 + q2|)``, which keeps
+    increments of rotation angle (plain linear interpolation is not). The
+    arc angle is computed as ``θ = 2 atan2(|q0 - q1|, |q0 + q1|)``, which keeps
     full accuracy for nearly equal and nearly opposite endpoints.
 
-    ``q`` and ``-q`` are the same rotation, and "the closer of the two
-    representations is the better choice": with ``shortest=True`` (default)
-    ``q1`` is replaced by ``-q1`` whenever ``q0·q1 < 0``, which gives the
-    shorter of the two rotation paths (angle at most 180 degrees).
+    ``q`` and ``-q`` are the same rotation, and the closer of the two
+    representations is the one to interpolate to: with ``shortest=True``
+    (default) ``q1`` is replaced by ``-q1`` whenever ``q0·q1 < 0``, which gives
+    the shorter of the two rotation paths (angle at most 180 degrees).
     ``shortest=False`` interpolates the quaternions as given: the path may be
     the long way round (rotation angle ``2π`` minus the short one).
 
@@ -112,8 +112,8 @@ def slerp(
 
     Examples
     --------
-    The lecture's example: from fixed angles (0, 90, 0) to (90, 0, 90) (extrinsic
-    "xyz"), i.e. from ``(0.7071, 0, 0.7071, 0)`` to ``(0.5, 0.5, 0.5, 0.5)``;
+    From fixed angles (0, 90°, 0) to (90°, 0, 90°) (extrinsic ``"xyz"``),
+    i.e. from ``(0.7071, 0, 0.7071, 0)`` to ``(0.5, 0.5, 0.5, 0.5)``;
     consecutive samples are equal angles apart.
 
     >>> import numpy as np, quatbatch as qb
@@ -246,14 +246,13 @@ def nlerp(
 
     The chord between the two unit quaternions, projected back onto the
     sphere. It follows the same path as :func:`slerp` but not at a constant
-    rate: the lecture's point that "equally spaced linear interpolation of the
-    straight-line path ... generate[s] unequal spacing of points after
-    projecting onto a circle" (the middle goes fastest). Cheaper than slerp
+    rate: equally spaced points on the straight chord are unequally spaced
+    once projected onto the arc (the middle goes fastest). Cheaper than slerp
     and often good enough for small steps.
 
     With ``shortest=True`` (default) ``q1`` is replaced by ``-q1`` whenever
-    ``q0·q1 < 0`` ("the closer of the two representations is the better
-    choice"); ``shortest=False`` blends the quaternions as given.
+    ``q0·q1 < 0`` (the closer of the two representations of the same
+    rotation); ``shortest=False`` blends the quaternions as given.
 
     Parameters
     ----------

@@ -357,7 +357,7 @@ def integrate_angular_velocity(
 ) -> NDArray[np.floating]:
     """Integrate piecewise-constant angular velocity into a rotation track.
 
-    The incremental, gimbal-lock-free update of the lecture: each step's
+    The incremental update, free of gimbal lock: each step's
     rotation ``exp(ω_k dt_k)`` (the unit quaternion of the rotation vector
     ``ω_k dt_k``) is composed exactly,
 

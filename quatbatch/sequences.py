@@ -55,8 +55,8 @@ def _scan_rows(view: np.ndarray) -> int:
 def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
     """Running Hamilton product ``q[0] q[1] ... q[k]`` along a leading axis.
 
-    Each new factor multiplies on the right (post-multiplication), the
-    lecture's gimbal-lock-free incremental update: with ``q[0]`` the starting
+    Each new factor multiplies on the right (post-multiplication): the
+    incremental update, free of gimbal lock. With ``q[0]`` the starting
     orientation and ``q[1:]`` increments expressed in the moving (body) frame,
     ``cumprod(q)[k]`` is the orientation after ``k`` increments. (For
     increments in the fixed frame, reverse the order of the product:

@@ -1,6 +1,6 @@
-"""The package's layout: no import cycle among quatbatch's modules, no module over 600 lines.
+"""The package's layout: no import cycle, no module over 600 lines, no "lecture" in it.
 
-Both read the source only (``ast``, line counts): nothing is imported. The
+All read the source only (``ast``, lines, text): nothing is imported. The
 imports are those a reader sees, at module level and inside functions,
 relative ones resolved; ``from package import name`` depends on the
 submodule ``package.name`` when there is one, else on the package. A module
@@ -127,3 +127,26 @@ def test_no_module_over_600_lines():
         if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
     }
     assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def package_files() -> list[Path]:
+    """Every file under quatbatch/ that is not a build output (``__pycache__``: bytecode, Numba)."""
+    return sorted(
+        path
+        for path in PACKAGE.rglob("*")
+        if path.is_file() and "__pycache__" not in path.relative_to(PACKAGE).parts
+    )
+
+
+def test_no_lecture_in_the_package():
+    # The docstrings speak for the library; the README's "Where the lecture is wrong or
+    # ambiguous" is the one place for what quatbatch does differently from the lecture.
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{number}: {line.strip()}"
+        for path in package_files()
+        for number, line in enumerate(
+            path.read_bytes().decode("utf-8", errors="replace").splitlines(), 1
+        )
+        if "lecture" in line.lower()
+    ]
+    assert not found, "'lecture' in quatbatch/ (say what the library does):\n" + "\n".join(found)

@@ -94,7 +94,8 @@ def from_matrix(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     Branches on the largest of the trace and the three diagonal terms, so the
     component that is computed from a sum (not a difference) is the biggest one
     and no square root of a near-zero number is taken: robust at 180 degrees,
-    where the lecture's sqrt-of-diagonal recipe loses signs.
+    where taking every component as a square root of diagonal terms loses the
+    signs.
     """
     tr = m00 + m11 + m22
     if tr >= m00 and tr >= m11 and tr >= m22:
