@@ -718,6 +718,35 @@ def test_demo_alias_without_scipy_column(tmp_path):
     assert (tmp_path / "walk.glb").is_file() and (tmp_path / "walk.bvh").is_file()
 
 
+def test_demo_steps_run_on_their_own(tmp_path):
+    # A step is a function of the shared state: build the walk, then run the Euler step alone.
+    import scipy.spatial.transform
+
+    d = demo.Demo(tmp_path, 0.01, scipy.spatial.transform)
+    built = demo.BUILD.func(d)
+    assert (d.frames, d.joints) == (72, 30) and built.items == 72 * 30
+    [euler_step] = [s for s in demo.STEPS if s.name == "euler"]
+    row = euler_step.func(d)
+    ref = np.stack([rot_from_scipy(d.euler[:, k], "YXZ") for k in range(30)], axis=1)
+    assert_same_rotation(d.rot, ref, atol=1e-15)
+    assert row.items == 72 * 30 and row.first >= row.best > 0 and row.diff < 1e-15
+    assert len({s.name for s in demo.STEPS}) == len(demo.STEPS)
+    assert not list(tmp_path.iterdir())  # no step that writes a file has run
+
+
+def test_demo_without_the_gltf_extra_writes_the_bvh_and_says_why(capsys, tmp_path, monkeypatch):
+    def no_pygltflib(*args, **kwargs):
+        raise ImportError("Saving glTF needs pygltflib: pip install 'quatbatch[gltf]'.")
+
+    monkeypatch.setattr(gltf, "save_scene", no_pygltflib)
+    code, text, err = main(capsys, "demo", "--out", str(tmp_path), "--minutes", "0.01",
+                           "--no-scipy")  # fmt: skip
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bvh"]
+    assert "write walk.bvh" in text and "write walk.glb" not in text
+    assert "walk.glb skipped: Saving glTF needs pygltflib" in text
+
+
 # --------------------------------------------------------------------------- io helpers for the CLI
 
 

@@ -21,8 +21,9 @@ The benchmark report is not a command: it lives in a source checkout's
 The modules: ``_parser`` (the options), ``_files`` (inputs and outputs),
 ``_runner`` (the command table and the ways of running the per-file tasks),
 one module per command (``info``, ``bake``: resample and reduce, ``convert``,
-``demo``); the domain work is the library's (:mod:`quatbatch.io.skeleton`,
-:mod:`quatbatch.io.bvh`, :mod:`quatbatch.io.gltf`, :mod:`quatbatch.tracks`).
+``demo``, with ``demo_data`` for its walk); the domain work is the library's
+(:mod:`quatbatch.io.skeleton`, :mod:`quatbatch.io.bvh`, :mod:`quatbatch.io.gltf`,
+:mod:`quatbatch.tracks`).
 
 Inputs may be files, folders (searched recursively for ``*.gltf``, ``*.glb``,
 ``*.bvh``) and glob patterns. ``-o`` is a file for a single input file, a folder
