@@ -192,7 +192,7 @@ def to_axis_angle(q: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.floati
 
     The angle is ``2 atan2(|v|, |w|)`` with ``v = (x, y, z)``: it has full
     relative accuracy at every angle, where ``2 acos(w)`` loses half the
-    digits near 0 and near 180° (and needs ``|q| = 1`` exactly). The axis is
+    digits near 0 and 360° (``|w|`` near 1; and it needs ``|q| = 1`` exactly). The axis is
     ``v / |v|``, negated when ``w < 0`` so that the angle stays in [0, π]: the
     scale that divides ``v`` is its norm ``sqrt(x² + y² + z²)``, not
     ``x² + y² + z²``. Both are scale invariant, so
