@@ -325,7 +325,9 @@ def markdown(res: dict[str, Any], command: str) -> str:
         "",
         "First call in a new process, import included, median of the fresh processes (every cold "
         "one first, then the warm ones; each ratio the median over rounds of a process against "
-        "the trivial one of its round): cold (empty "
+        "the trivial one of its round). These run the source tree, which has no shipped "
+        "kernels (an installed wheel's cold first call loads them: README, \"Start-up\"): "
+        "cold (empty "
         f"`NUMBA_CACHE_DIR`) against a new process that compiles one trivial `@njit` function "
         f"({tc:.2f} s), warm (cache filled) against a new process that loads one trivial cached "
         f"function ({tw:.2f} s):",
@@ -342,7 +344,8 @@ def markdown(res: dict[str, Any], command: str) -> str:
     if "demo" in res:
         d = res["demo"]
         ratio = d["cold_s"] / d["warm_s"]
-        lines += ["", f"`quatbatch demo` (default size): {d['cold_s']:.1f} s with an empty cache, "
+        lines += ["", f"`quatbatch demo` (default size, the source tree: no shipped kernels): "
+                  f"{d['cold_s']:.1f} s with an empty cache, "
                   f"{d['warm_s']:.1f} s with a warm one ({ratio:.1f}×; target ≤ 2×: "
                   f"{_met(ratio, 2)})."]  # fmt: skip
     ct = res["compile_table"]
