@@ -4,7 +4,9 @@ Skeletons are parent-index arrays (``parents[j]`` is joint ``j``'s parent,
 ``-1`` for a root). :func:`parents_problem` finds the first way such an array
 breaks the rule and returns it as a :class:`ParentsProblem`; each caller
 (forward kinematics, the BVH model, the glTF node reader) turns it into its
-own error message, naming its own argument or file.
+own error message, naming its own argument or file. :func:`topological_order`
+walks an array that keeps the rule parents first (forward kinematics, the
+compression skeleton).
 """
 
 from __future__ import annotations
@@ -115,3 +117,45 @@ def _first_cycle(parents: np.ndarray) -> ParentsProblem | None:
             i = int(parents[i])
         reaches_root[path] = True
     return None
+
+
+def topological_order(parents: np.ndarray) -> np.ndarray:
+    """A joint order in which every parent precedes its children.
+
+    Already-sorted skeletons (``parents[j] < j``) keep their order; otherwise the
+    joints are sorted by depth, stably, which is a valid order.
+
+    Parameters
+    ----------
+    parents : ndarray of int, shape (J,)
+        Parent indices that form a forest (:func:`parents_problem` finds
+        nothing).
+
+    Returns
+    -------
+    ndarray of int64, shape (J,)
+        The joints, each after its parent.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quatbatch._parents import topological_order
+    >>> topological_order(np.array([-1, 0, 1])).tolist()
+    [0, 1, 2]
+    >>> topological_order(np.array([2, -1, 1])).tolist()    # 1 is the root, then 2, then 0
+    [1, 2, 0]
+    """
+    n = parents.shape[0]
+    if n == 0 or bool(np.all(parents < np.arange(n))):
+        return np.arange(n, dtype=np.int64)
+    depth = np.full(n, -1, dtype=np.int64)
+    for j in range(n):
+        path: list[int] = []
+        i = j
+        while i >= 0 and depth[i] < 0:
+            path.append(i)
+            i = int(parents[i])
+        base = -1 if i < 0 else int(depth[i])
+        for step, node in enumerate(reversed(path)):
+            depth[node] = base + 1 + step
+    return np.argsort(depth, kind="stable").astype(np.int64)

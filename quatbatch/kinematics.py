@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._parents import parents_problem
+from ._parents import parents_problem, topological_order
 from ._validate import (
     asarray,
     broadcast_rows,
@@ -40,30 +40,13 @@ def _check_frame(frame: Any) -> bool:
     return frame == "body"
 
 
-def _topological_order(parents: np.ndarray) -> np.ndarray:
-    """A joint order in which every parent precedes its children (``parents``: a forest).
+def checked_parents(parents: Any, n_joints: int) -> np.ndarray:
+    """``parents`` as int64, checked: in range, no joint its own parent, no cycle.
 
-    Already-sorted skeletons (``parents[j] < j``) keep their order; otherwise the
-    joints are sorted by depth, stably, which is a valid order.
+    The errors name the arguments of :func:`forward_kinematics` (``parents``,
+    one entry per joint of ``local_rotations``); the compression skeleton
+    checks its own ``parents`` with it too.
     """
-    n = parents.shape[0]
-    if n == 0 or bool(np.all(parents < np.arange(n))):
-        return np.arange(n, dtype=np.int64)
-    depth = np.full(n, -1, dtype=np.int64)
-    for j in range(n):
-        path: list[int] = []
-        i = j
-        while i >= 0 and depth[i] < 0:
-            path.append(i)
-            i = int(parents[i])
-        base = -1 if i < 0 else int(depth[i])
-        for step, node in enumerate(reversed(path)):
-            depth[node] = base + 1 + step
-    return np.argsort(depth, kind="stable").astype(np.int64)
-
-
-def _parents(parents: Any, n_joints: int) -> np.ndarray:
-    """``parents`` as int64, checked: in range, no joint its own parent, no cycle."""
     arr = asarray(parents, "parents")  # (ragged lists and masked values refused by name)
     if arr.dtype.kind not in "iu":
         raise TypeError(f"Expected `parents` to be an array of integers, got dtype {arr.dtype}.")
@@ -236,8 +219,8 @@ def forward_kinematics(
     if rot.ndim < 2:
         raise ValueError(f"Expected `local_rotations` to have shape (F, J, 4), got {rot.shape}.")
     nj = rot.shape[-2]
-    par = _parents(parents, nj)
-    order = _topological_order(par)
+    par = checked_parents(parents, nj)
+    order = topological_order(par)
     if offsets is None:
         if root_positions is not None:
             raise ValueError("`root_positions` needs `offsets`: positions are computed from them.")

@@ -140,7 +140,7 @@ def reduce_keys(
     margin = 8.0 * float(np.finfo(np.float32).eps) if keys.dtype == np.float32 else 0.0
     budget = tol * (1.0 - 1e-10) - margin
     if storage is not None:
-        own = float(np.max(_stored_error(vals, keys)))
+        own = float(np.max(sign_aligned_angle(vals, keys)))
         if not own <= max(budget, 0.0) and own > 0.0:
             raise ValueError(
                 f"Expected `tolerance` to exceed the error of storing the keys as {storage!r} "
@@ -161,8 +161,34 @@ def reduce_keys(
     return keep[:count].copy()
 
 
-def _stored_error(values: np.ndarray, stored: np.ndarray) -> np.ndarray:
-    """Rotation angle between each key and its stored version (``4 atan2(|p - q|, |p + q|)``)."""
+def sign_aligned_angle(values: np.ndarray, stored: np.ndarray) -> np.ndarray:
+    """Rotation angle between matching quaternions, by the formula of :func:`reduce_keys`'s bound.
+
+    ``4 atan2(|p - q|, |p + q|)`` of the unit ``p``, ``q``, ``q``'s sign turned
+    to ``p``'s. Here it measures the error of storing the keys; the compressor
+    (:mod:`quatbatch.compress`) measures with it its candidate keys against the
+    source and the span of each new segment, so that it checks the very
+    formula of the bound (not :func:`quatbatch.angle_between`'s).
+
+    Parameters
+    ----------
+    values, stored : ndarray, shape (..., 4)
+        Non-zero quaternions of the same shape.
+
+    Returns
+    -------
+    ndarray of float64, shape (...)
+        Angles in radians, in ``[0, pi]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quatbatch.reduction import sign_aligned_angle
+    >>> quarter = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]
+    >>> keys = np.array([[1.0, 0.0, 0.0, 0.0]] * 2)
+    >>> np.degrees(sign_aligned_angle(keys, np.array([quarter, [-2.0, 0.0, 0.0, 0.0]])))
+    array([90.,  0.])
+    """
     p = values / np.linalg.norm(values, axis=-1, keepdims=True)
     q = stored.astype(np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)

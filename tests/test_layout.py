@@ -1,12 +1,19 @@
-"""The package's layout: no import cycle among quatbatch's modules, no module over 600 lines.
+"""The package's layout: no import cycle among quatbatch's modules, no module over 600 lines,
+no private name taken from a module of another package.
 
-Both read the source only (``ast``, line counts): nothing is imported. The
+All read the source only (``ast``, line counts): nothing is imported. The
 imports are those a reader sees, at module level and inside functions,
 relative ones resolved; ``from package import name`` depends on the
 submodule ``package.name`` when there is one, else on the package. A module
 loaded by name at run time (the dispatcher's plug-in load of the Dask wing,
 ``importlib.import_module(WING)``) is not an import: the core uses no name
 of the wing, the wing registers itself.
+
+A package is a folder of ``quatbatch/`` (the top level, ``kernels``, ``io``,
+``io.gltf``, ``compress``...). A private name (``_check_seq``) is its
+module's and its package's own business; one another package needs is an
+interface and gets a public name. Private *modules* (``_jit``,
+``_validate``) are not private names: their public names serve every package.
 """
 
 from __future__ import annotations
@@ -127,3 +134,139 @@ def test_no_module_over_600_lines():
         if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
     }
     assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def package_of(name: str, path: Path) -> str:
+    """The package (folder) a module belongs to: a package's ``__init__`` is its own folder's."""
+    return name if path.name == "__init__.py" else name.rpartition(".")[0]
+
+
+def is_private(name: str) -> bool:
+    """A leading underscore, dunders aside (``__version__``, ``__all__`` are for everyone)."""
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_reaches(name: str, tree: ast.AST, mods: dict[str, Path]) -> list[tuple[int, str, str]]:
+    """Where module ``name`` takes a private name of a module in another package.
+
+    Two ways: ``from X import _name`` and ``X._name`` (or ``getattr(X, "_name")``)
+    on a local name bound to module ``X`` by an import. A private *module*
+    (``from .. import _jit``, ``quatbatch._jit``) is not a private name. Each
+    finding is ``(line, private name, module it belongs to)``.
+    """
+    own = package_of(name, mods[name])
+    package = own
+    bound: dict[str, str] = {}  # local name -> the quatbatch module it stands for
+    found = []
+
+    def crosses(provider: str) -> bool:
+        return package_of(provider, mods[provider]) != own
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.asname and alias.name in mods:
+                    bound[alias.asname] = alias.name
+                elif not alias.asname and alias.name.partition(".")[0] in mods:
+                    bound[alias.name.partition(".")[0]] = alias.name.partition(".")[0]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            else:
+                stem = node.module or ""
+            for alias in node.names:
+                sub = f"{stem}.{alias.name}"
+                if sub in mods:
+                    bound[alias.asname or alias.name] = sub
+                elif stem in mods and is_private(alias.name) and crosses(stem):
+                    found.append((node.lineno, alias.name, stem))
+
+    def module_of(node: ast.AST) -> str | None:
+        """The quatbatch module an expression names (``k``, ``quatbatch.io.gltf``), if any."""
+        if isinstance(node, ast.Name):
+            return bound.get(node.id)
+        if isinstance(node, ast.Attribute):
+            outer = module_of(node.value)
+            if outer and f"{outer}.{node.attr}" in mods:
+                return f"{outer}.{node.attr}"
+        return None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute):
+            target, attr = node.value, node.attr
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id == "getattr"
+            and len(node.args) >= 2
+            and isinstance(node.args[1], ast.Constant)
+            and isinstance(node.args[1].value, str)
+        ):
+            target, attr = node.args[0], node.args[1].value
+        else:
+            continue
+        provider = module_of(target)
+        if provider and f"{provider}.{attr}" not in mods and is_private(attr) and crosses(provider):
+            found.append((node.lineno, attr, provider))
+    return sorted(found)
+
+
+def test_the_private_name_finder_sees_both_ways_in():
+    mods = {
+        "quatbatch": Path("quatbatch/__init__.py"),
+        "quatbatch.kinematics": Path("quatbatch/kinematics.py"),
+        "quatbatch.euler": Path("quatbatch/euler.py"),
+        "quatbatch._jit": Path("quatbatch/_jit.py"),
+        "quatbatch.compress": Path("quatbatch/compress/__init__.py"),
+        "quatbatch.compress.skeleton": Path("quatbatch/compress/skeleton.py"),
+        "quatbatch.compress.error": Path("quatbatch/compress/error.py"),
+    }
+    source = """
+from ..kinematics import _parents, topological_order
+from .. import _jit, euler as e
+from .error import _positive
+import quatbatch.kinematics
+import quatbatch.euler as qe
+from quatbatch import __version__
+
+def f():
+    from .. import kinematics
+    return kinematics._tree, e._check_seq, qe.euler_to_quat, _jit._cached, e.__doc__
+
+quatbatch.kinematics._depth
+getattr(qe, "_step")
+"""
+    found = private_reaches("quatbatch.compress.skeleton", ast.parse(source), mods)
+    assert found == [
+        (2, "_parents", "quatbatch.kinematics"),
+        (11, "_cached", "quatbatch._jit"),
+        (11, "_check_seq", "quatbatch.euler"),
+        (11, "_tree", "quatbatch.kinematics"),
+        (13, "_depth", "quatbatch.kinematics"),
+        (14, "_step", "quatbatch.euler"),
+    ]
+    # the same names within one package are its own business
+    inside = ast.parse("from .euler import _check_seq")
+    assert private_reaches("quatbatch.kinematics", inside, mods) == []
+    # a package's __init__ is in its own folder: the top level reaching into compress crosses
+    across = ast.parse("from .compress.error import _positive")
+    assert private_reaches("quatbatch", across, mods) == [
+        (1, "_positive", "quatbatch.compress.error")
+    ]
+
+
+def test_no_private_name_taken_from_another_package():
+    mods = modules()
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {private} from {provider}"
+        for name, path in mods.items()
+        for line, private, provider in private_reaches(
+            name, ast.parse(path.read_text(encoding="utf-8"), str(path)), mods
+        )
+    ]
+    assert not found, (
+        "private names taken from a module in another package (give the name a public one "
+        "in the layer it belongs to, or move the code to its users):\n" + "\n".join(found)
+    )

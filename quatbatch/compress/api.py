@@ -15,6 +15,7 @@ from .._validate import is_real
 from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
+from ..reduction import sign_aligned_angle
 from .error import ShellEvaluator, _positive
 from .search import (
     SEGMENT_LIMIT,
@@ -325,15 +326,13 @@ def _check_weights(clip: _Clip, anim, wtol: float) -> None:
 
 def _check_segments(clip: _Clip, anim) -> None:
     """No written rotation segment that skips source frames spans 120 degrees or more."""
-    from ..reduction import _stored_error
-
     index = {float(np.float32(t)): i for i, t in enumerate(clip.frames)}
     for ch in anim.channels:
         if ch.path != "rotation" or ch.interpolation != "LINEAR" or len(ch.times) < 2:
             continue
         at = np.array([index.get(float(t), -1) for t in ch.times])
         v = ch.values.astype(np.float64)
-        angle = _stored_error(v[:-1], v[1:])
+        angle = sign_aligned_angle(v[:-1], v[1:])
         skips = np.diff(at) > 1
         if np.any(skips & ~(angle < SEGMENT_LIMIT)):
             raise ValueError(f"a new rotation segment of 120 degrees or more on node {ch.node}")

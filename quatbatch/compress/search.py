@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from .._jit import jit
 from ..io.gltf import Channel
 from ..kernels.search import greedy_segments
-from ..reduction import _stored_error, reduce_keys
+from ..reduction import reduce_keys, sign_aligned_angle
 from ..storage import as_stored
 from .error import ShellEvaluator
 from .skeleton import Pose, Skeleton
@@ -121,7 +121,7 @@ def _reduce_vectors(times, seg_times, ref, keys, tol, inf_norm, keep):
 def _distance(path: str, values: np.ndarray, stored: np.ndarray) -> np.ndarray:
     """Per-frame distance between source values and a stored value (angle for rotations)."""
     if path == "rotation":
-        return _stored_error(values, np.broadcast_to(stored, values.shape))
+        return sign_aligned_angle(values, np.broadcast_to(stored, values.shape))
     diff = values - np.asarray(stored, dtype=np.float64)
     if path == "weights":
         return np.max(np.abs(diff), axis=-1)
@@ -393,7 +393,7 @@ def split_long_segments(values: np.ndarray, keep: np.ndarray, storage: str) -> n
     while keep.size > 1:
         a, b = keep[:-1], keep[1:]
         stored = as_stored(values[keep], storage)
-        angle = _stored_error(stored[:-1].astype(np.float64), stored[1:])
+        angle = sign_aligned_angle(stored[:-1].astype(np.float64), stored[1:])
         long = (b > a + 1) & ~(angle < SEGMENT_LIMIT)
         if not long.any():
             break

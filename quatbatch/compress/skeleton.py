@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._parents import topological_order
 from ..io.gltf import Channel, Node
-from ..kinematics import _parents, _topological_order
+from ..kinematics import checked_parents
 
 __all__ = ["Pose", "Skeleton", "local_pose"]
 
@@ -72,8 +73,8 @@ class Skeleton:
         if arr.ndim != 1:
             raise ValueError(f"Expected `parents` to have shape (J,), got {arr.shape}.")
         n = arr.shape[0]
-        self.parents = _parents(arr, n)
-        self.order = _topological_order(self.parents)  # ValueError on a cycle
+        self.parents = checked_parents(arr, n)  # ValueError on a cycle
+        self.order = topological_order(self.parents)
         self.translation = _rest(self.translation, n, 3, [0.0, 0.0, 0.0], "translation")
         rot = _rest(self.rotation, n, 4, [1.0, 0.0, 0.0, 0.0], "rotation")
         norm = np.linalg.norm(rot, axis=1, keepdims=True)
