@@ -8,43 +8,32 @@ on-disk cache) on its first call.
 """
 
 import importlib
-from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:  # what type checkers and editors see; at run time see __getattr__
-    from .algebra import (
-        canonicalize,
-        conjugate,
-        identity,
-        inverse,
-        multiply,
-        norm,
-        normalize,
-        random,
-        rotate,
-    )
-    from .convert import (
-        from_axis_angle,
-        from_matrix,
-        from_rotvec,
-        from_scipy,
-        from_xyzw,
-        to_axis_angle,
-        to_matrix,
-        to_rotvec,
-        to_scipy,
-        to_xyzw,
-    )
-    from .euler import from_euler, to_euler
-    from .interp import angle_between, nlerp, power, slerp
-    from .kinematics import (
-        angular_velocity,
-        forward_kinematics,
-        integrate_angular_velocity,
-        unwrap_euler,
-    )
-    from .reduction import reduce_keys
-    from .sequences import cumprod, mean, unflip
-    from .tracks import resample, sample, sample_tracks
+
+def _declared_homes() -> dict[str, str]:
+    """The home module of each public name, as ``__init__.pyi`` declares it.
+
+    The stub's ``from .<home> import <name> as <name>`` lines are the one
+    list of public functions (what type checkers read); they are parsed here,
+    never imported. ``ast`` costs nothing more once NumPy is loaded (it imports
+    ``ast`` too).
+    """
+    import ast
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "__init__.pyi")
+    try:
+        with open(path, encoding="utf-8") as stub:
+            tree = ast.parse(stub.read(), path)
+    except FileNotFoundError:
+        raise ImportError(f"quatbatch is incomplete: {path} is missing") from None
+    return {
+        alias.name: node.module
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module
+        for alias in node.names
+    }
+
 
 #: The module of each public name. ``import quatbatch`` loads none of them: the
 #: first use of a name loads its module (PEP 562), so a process that only
@@ -52,64 +41,14 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time see __getat
 #: kinematics and the rest (each one checks its cache directory): a new process
 #: that imports and looks up ``multiply`` ran in 0.91 of the time of one that
 #: looks up every name (wall, median of 9 pairs).
-_HOME = {
-    **dict.fromkeys(["canonicalize", "conjugate", "identity", "inverse", "multiply", "norm",
-                     "normalize", "random", "rotate"], "algebra"),
-    **dict.fromkeys(["from_axis_angle", "from_matrix", "from_rotvec", "from_scipy",
-                     "from_xyzw", "to_axis_angle", "to_matrix", "to_rotvec", "to_scipy",
-                     "to_xyzw"], "convert"),
-    **dict.fromkeys(["from_euler", "to_euler"], "euler"),
-    **dict.fromkeys(["angle_between", "nlerp", "power", "slerp"], "interp"),
-    **dict.fromkeys(["cumprod", "mean", "unflip"], "sequences"),
-    **dict.fromkeys(["angular_velocity", "forward_kinematics", "integrate_angular_velocity",
-                     "unwrap_euler"], "kinematics"),
-    "reduce_keys": "reduction",
-    **dict.fromkeys(["resample", "sample", "sample_tracks"], "tracks"),
-}  # fmt: skip
+_HOME = _declared_homes()
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "angle_between",
-    "angular_velocity",
-    "canonicalize",
-    "conjugate",
-    "cumprod",
-    "forward_kinematics",
-    "from_axis_angle",
-    "from_euler",
-    "from_matrix",
-    "from_rotvec",
-    "from_scipy",
-    "from_xyzw",
-    "identity",
-    "integrate_angular_velocity",
-    "inverse",
-    "mean",
-    "multiply",
-    "nlerp",
-    "norm",
-    "normalize",
-    "power",
-    "random",
-    "reduce_keys",
-    "resample",
-    "rotate",
-    "sample",
-    "sample_tracks",
-    "slerp",
-    "to_axis_angle",
-    "to_euler",
-    "to_matrix",
-    "to_rotvec",
-    "to_scipy",
-    "to_xyzw",
-    "unflip",
-    "unwrap_euler",
-]
+__all__ = sorted(_HOME)
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     home = _HOME.get(name)
     if home is None:
         raise AttributeError(f"module 'quatbatch' has no attribute {name!r}")

@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 
 from numpy import ndarray
 
-__all__ = ["WING", "dask_dispatch", "register"]
+__all__ = ["WING", "dask_dispatch", "implemented", "register", "routed"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -43,6 +43,16 @@ def register(public: Callable[..., Any], implementation: Callable[..., Any]) -> 
     if public not in _routed:
         raise TypeError(f"`{public.__name__}` is not decorated with dask_dispatch.")
     _implementations[public] = implementation
+
+
+def routed() -> set[Callable[..., Any]]:
+    """The public functions decorated with ``dask_dispatch`` (of the modules loaded so far)."""
+    return set(_routed)
+
+
+def implemented() -> set[Callable[..., Any]]:
+    """The public functions with a registered Dask implementation (once the wing is loaded)."""
+    return set(_implementations)
 
 
 def dask_dispatch(func: F | None = None, *, public: Callable[..., Any] | None = None) -> Any:

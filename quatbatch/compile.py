@@ -13,7 +13,10 @@ the sampler's bucket index, row blocks on threads), with every
 interpolation mode and Euler sequence, and runs every command (``demo``,
 ``info``, ``resample``, ``reduce``, ``convert``, ``compress``) on BVH and glTF
 files, so that each kernel a later call can reach is compiled and written to
-the cache. It reports, per step, what it compiled and how long it took.
+the cache. It reports, per step, what it compiled and how long it took, and
+fails if the plan called no warm-up of a public function that ``quatbatch``
+declares (:func:`to_warm`: ``quatbatch/__init__.pyi``), so that a new function
+cannot be left cold.
 
 The cache is Numba's: ``__pycache__`` beside the installed package, or
 ``NUMBA_CACHE_DIR`` when set (Numba falls back to a user cache directory for a
@@ -31,10 +34,11 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["CompileReport", "cache_dirs", "compile_all", "main", "warm_ups"]
+__all__ = ["CompileReport", "cache_dirs", "compile_all", "main", "to_warm", "unwarmed", "warm_ups"]
 
 #: The 24 Euler sequences: extrinsic (lower case) and intrinsic (upper case).
 SEQUENCES = [
@@ -46,6 +50,44 @@ SEQUENCES = [
 ]
 SEQUENCES += [s.upper() for s in SEQUENCES]
 
+#: The public functions the plan leaves out: the scipy bridges run scipy's code, no kernel
+#: (and scipy is an optional dependency).
+NO_KERNEL = ("from_scipy", "to_scipy")
+
+
+def to_warm() -> list[str]:
+    """The public functions the plan must call: every one ``quatbatch`` declares, but NO_KERNEL."""
+    import quatbatch
+
+    return [name for name in quatbatch.__all__ if name not in NO_KERNEL]
+
+
+def unwarmed(called: Iterable[str]) -> list[str]:
+    """The functions of :func:`to_warm` that are not among the names ``called``."""
+    return sorted(set(to_warm()) - set(called))
+
+
+class _Recording:
+    """``quatbatch`` as the groups call it: each public function called is noted by its name."""
+
+    def __init__(self) -> None:
+        self.called: set[str] = set()
+
+    def __getattr__(self, name: str) -> Callable[..., Any]:
+        import quatbatch
+
+        function = getattr(quatbatch, name)
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            self.called.add(name)
+            return function(*args, **kwargs)
+
+        return call
+
+
+#: The name the groups call quatbatch by (its functions, each call noted for :func:`unwarmed`).
+qb = _Recording()
+
 
 def _unit(rows: int, dtype: np.dtype, seed: int = 0) -> np.ndarray:
     q = np.random.default_rng(seed).normal(size=(rows, 4))
@@ -53,8 +95,6 @@ def _unit(rows: int, dtype: np.dtype, seed: int = 0) -> np.ndarray:
 
 
 def _algebra(rows: int, dtype: np.dtype) -> None:
-    import quatbatch as qb
-
     p, q = _unit(rows, dtype), _unit(rows, dtype, 1)
     v = np.ones((rows, 3), dtype)
     for f in (qb.norm, qb.normalize, qb.conjugate, qb.inverse, qb.canonicalize, qb.to_matrix,
@@ -63,6 +103,7 @@ def _algebra(rows: int, dtype: np.dtype) -> None:
     qb.multiply(p, q)
     qb.rotate(q, v)
     qb.from_matrix(qb.to_matrix(q))
+    qb.from_xyzw(qb.to_xyzw(q))  # (NumPy only today: nothing to compile)
     qb.from_rotvec(v)
     qb.from_rotvec(np.full((rows, 3), 1e9, dtype))  # the libm pass's kernel
     qb.from_axis_angle(v, v[:, 0])
@@ -71,8 +112,6 @@ def _algebra(rows: int, dtype: np.dtype) -> None:
 
 
 def _euler(rows: int, dtype: np.dtype) -> None:
-    import quatbatch as qb
-
     q = _unit(rows, dtype)
     for seq in SEQUENCES:
         qb.from_euler(qb.to_euler(q, seq), seq)
@@ -81,8 +120,6 @@ def _euler(rows: int, dtype: np.dtype) -> None:
 
 
 def _interp(rows: int, dtype: np.dtype) -> None:
-    import quatbatch as qb
-
     p, q = _unit(rows, dtype), _unit(rows, dtype, 1)
     t = np.linspace(0.0, 1.0, rows).astype(dtype)
     for shortest in (True, False):
@@ -101,7 +138,6 @@ def _interp(rows: int, dtype: np.dtype) -> None:
 
 
 def _tracks(rows: int, dtype: np.dtype) -> None:
-    import quatbatch as qb
     from quatbatch.tracks import sample_components
 
     keys = max(rows // 8, 4)
@@ -125,8 +161,6 @@ def _tracks(rows: int, dtype: np.dtype) -> None:
 
 
 def _kinematics(rows: int, dtype: np.dtype) -> None:
-    import quatbatch as qb
-
     frames = max(rows, 2)  # the per-frame kernels take their large-batch path at `rows` frames
     local = _unit(frames * 4, dtype).reshape(frames, 4, 4)
     parents = np.array([-1, 0, 1, 1])
@@ -219,6 +253,7 @@ class Step:
     rows: int
     seconds: float
     compiled: list[str]
+    called: list[str]  # the public functions its group called
 
     def label(self) -> str:
         if self.group in _ONCE:
@@ -232,6 +267,7 @@ def _run_step(step: tuple[str, str, int]) -> Step:
     group, dtype, rows = step
     recorder = event.RecordingListener()
     start = time.perf_counter()
+    qb.called.clear()
     with event.install_listener("numba:compile", recorder):
         GROUPS[group](rows, np.dtype(dtype))
     compiled = [
@@ -240,7 +276,7 @@ def _run_step(step: tuple[str, str, int]) -> Step:
         for _, e in recorder.buffer
         if e.is_start
     ]
-    return Step(group, dtype, rows, time.perf_counter() - start, compiled)
+    return Step(group, dtype, rows, time.perf_counter() - start, compiled, sorted(qb.called))
 
 
 @dataclass
@@ -327,6 +363,12 @@ def compile_all(
     finally:
         if pool is not None:
             pool.shutdown()
+    cold = unwarmed(name for step in done for name in step.called)
+    if cold:
+        raise RuntimeError(
+            f"The compile plan calls no warm-up of {', '.join(cold)}: every public function "
+            "that quatbatch declares needs one (quatbatch/compile.py, GROUPS)."
+        )
     folders = cache_dirs()
     return CompileReport(done, time.perf_counter() - start, folders, _cache_bytes(folders))
 

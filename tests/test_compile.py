@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import re
@@ -178,6 +179,32 @@ def test_compile_options_are_checked():
         qc.compile_all(jobs=1.5)  # type: ignore[arg-type]
     assert len(qc.warm_ups()) == 21
     assert {g for g, _, _ in qc.warm_ups()} == set(qc.GROUPS)
+
+
+def test_the_plan_calls_every_declared_public_function():
+    # what the groups call, read from their source (the plan is not run here: minutes):
+    # every public function quatbatch declares but the scipy bridges, and nothing else
+    tree = ast.parse(Path(qc.__file__).read_text(encoding="utf-8"))
+    groups = {f.__name__ for f in qc.GROUPS.values()}
+    called = {
+        node.attr
+        for f in tree.body
+        if isinstance(f, ast.FunctionDef) and f.name in groups
+        for node in ast.walk(f)
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+        and node.value.id == "qb"
+    }  # fmt: skip
+    assert called == set(qc.to_warm()) == set(qb.__all__) - {"from_scipy", "to_scipy"}
+
+
+def test_a_plan_that_misses_a_declared_function_fails(monkeypatch):
+    assert qc.unwarmed(qb.__all__) == []
+    assert qc.unwarmed(set(qb.__all__) - {"slerp", "mean"}) == ["mean", "slerp"]
+    # compile_all itself: a plan of one group that calls `identity` only (no kernel)
+    monkeypatch.setattr(qc, "GROUPS", {"identity only": lambda rows, dtype: qc.qb.identity(rows)})
+    monkeypatch.setattr(qc, "warm_ups", lambda: [("identity only", "float64", 1)])
+    with pytest.raises(RuntimeError, match=r"calls no warm-up of angle_between, angular_veloc"):
+        qc.compile_all()
 
 
 def test_the_command_step_runs_without_pygltflib():

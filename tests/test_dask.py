@@ -11,6 +11,7 @@ regrouped at chunk boundaries) and ``mean`` (the 4x4 sums are regrouped). One
 from __future__ import annotations
 
 import concurrent.futures
+import importlib
 import inspect
 import multiprocessing
 import pickle
@@ -451,6 +452,19 @@ def test_every_dispatching_function_is_tested_here():
     dispatching = {n for n in qb.__all__ if getattr(getattr(qb, n), "__wrapped__", None)}
     tested = {f.__name__ for f, _, _ in ROWS.values()} | {"cumprod", "unflip", "mean"}
     assert dispatching == tested
+
+
+def test_the_wing_implements_every_declared_dask_function_and_no_other():
+    # the declaration: the public names of quatbatch/__init__.pyi (each module loaded, so every
+    # dask_dispatch decorator has run); the wing's tables (rows.CORES, scans.PHASES, mean)
+    # must register an implementation for each decorated one, and for nothing else
+    from quatbatch import _dispatch
+
+    declared = {getattr(qb, name) for name in qb.__all__}
+    importlib.import_module(_dispatch.WING)
+    routed, implemented = _dispatch.routed(), _dispatch.implemented()
+    assert sorted(f.__name__ for f in routed - declared) == []
+    assert sorted(f.__name__ for f in routed ^ implemented) == []
 
 
 def test_numpy_calls_leave_the_dask_wing_unimported():

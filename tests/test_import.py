@@ -1,31 +1,44 @@
 """``import quatbatch`` loads no module of the package; each public name loads its own on first use.
 
-The names, the modules they come from and what a type checker sees are held to
-one another here: ``__all__``, the ``TYPE_CHECKING`` imports of
-``quatbatch/__init__.py`` (read with ``ast``) and the ``__all__`` of each module.
+The one declaration of the public functions is ``quatbatch/__init__.pyi``
+(read here with ``ast``), what type checkers see; held to it here: its form
+(``from .<home> import <name> as <name>`` only, the form a stub re-exports),
+``__all__``, the lazy look-up, the ``__all__`` of each home module, and the
+package data that ships the stub.
 """
 
 from __future__ import annotations
 
 import ast
 import importlib
+import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 
 import quatbatch as qb
 
-INIT = Path(qb.__file__)
+STUB = Path(qb.__file__).with_suffix(".pyi")
+PYPROJECT = Path(__file__).resolve().parent.parent / "pyproject.toml"
 
 
-def _type_checking_imports() -> dict[str, str]:
-    tree = ast.parse(INIT.read_text(encoding="utf-8"))
-    block = next(
-        n for n in tree.body if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test)
-    )
-    return {a.name: node.module for node in block.body for a in node.names}
+def _stub_imports() -> dict[str, str]:
+    """Each name the stub imports, and its home module, checking every line's form on the way."""
+    seen = {}
+    tree = ast.parse(STUB.read_text(encoding="utf-8"))
+    for node in tree.body[1:]:  # (the first is its docstring)
+        if isinstance(node, ast.AnnAssign):
+            assert ast.unparse(node) == "__version__: str"
+            continue
+        assert isinstance(node, ast.ImportFrom) and node.level == 1, ast.unparse(node)
+        for alias in node.names:
+            assert alias.asname == alias.name, ast.unparse(node)  # else not re-exported
+            assert alias.name not in seen, f"{alias.name} is declared twice"
+            seen[alias.name] = node.module
+    return seen
 
 
 def _run(code: str) -> str:
@@ -34,7 +47,7 @@ def _run(code: str) -> str:
 
 
 def test_every_public_name_has_one_home_that_defines_it():
-    seen = _type_checking_imports()
+    seen = _stub_imports()
     assert sorted(seen) == sorted(qb.__all__) == sorted(qb._HOME)
     for name, module in seen.items():
         assert qb._HOME[name] == module
@@ -42,6 +55,25 @@ def test_every_public_name_has_one_home_that_defines_it():
         assert name in home.__all__
         assert getattr(qb, name) is getattr(home, name)
         assert getattr(qb, name).__module__ == f"quatbatch.{module}"
+    assert qb.__all__ == sorted(qb.__all__) and isinstance(qb.__version__, str)
+
+
+def test_the_stub_ships_with_the_package():
+    # without it the installed package has no public names (and type checkers see none)
+    data = tomllib.loads(PYPROJECT.read_text(encoding="utf-8"))["tool"]["setuptools"]
+    assert STUB.name in data["package-data"]["quatbatch"]
+    assert STUB.parent.name == "quatbatch" and STUB.is_file()
+
+
+def test_without_the_stub_the_import_says_what_is_missing(tmp_path):
+    (tmp_path / "quatbatch").mkdir()
+    shutil.copy(qb.__file__, tmp_path / "quatbatch" / "__init__.py")
+    done = subprocess.run([sys.executable, "-c", "import quatbatch"], cwd=tmp_path,
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 1
+    last = done.stderr.strip().splitlines()[-1]
+    stub = tmp_path / "quatbatch" / "__init__.pyi"
+    assert last == f"ImportError: quatbatch is incomplete: {stub} is missing"
 
 
 def test_import_loads_no_module_of_the_package():
