@@ -277,6 +277,23 @@ def _cache_bytes(folders: Iterable[Path]) -> int:
     )
 
 
+def check_jobs(jobs: int) -> int:
+    """`jobs` when :func:`compile_all` takes it (an integer >= 0), else the ValueError.
+
+    Examples
+    --------
+    >>> check_jobs(0)
+    0
+    >>> check_jobs(-1)
+    Traceback (most recent call last):
+    ...
+    ValueError: `jobs` must be an integer >= 0, got -1.
+    """
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise ValueError(f"`jobs` must be an integer >= 0, got {jobs!r}.")
+    return jobs
+
+
 def compile_all(
     *, jobs: int = 1, progress: Callable[[int, int, str], None] | None = None
 ) -> CompileReport:
@@ -300,8 +317,7 @@ def compile_all(
     >>> len(warm_ups())   # 5 groups x 2 dtypes x (1 row, a large batch), and the commands
     21
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
-        raise ValueError(f"`jobs` must be an integer >= 0, got {jobs!r}.")
+    check_jobs(jobs)
     from ._jit import CACHE
 
     if not CACHE:
@@ -353,7 +369,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compile with parsed options; print where the cache is and its size; the exit status."""
-    if args.jobs < 0:
+    try:
+        check_jobs(args.jobs)  # compile_all's rule, first: a usage error (2), not a failure (1)
+    except ValueError:
         print(f"quatbatch compile: --jobs must be >= 0, got {args.jobs}", file=sys.stderr)
         return 2
     show = not args.quiet and sys.stderr.isatty()

@@ -9,6 +9,7 @@ here in NumPy, and the facts about the real files in shared/data/SOURCES.md.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import struct
@@ -1118,3 +1119,185 @@ def test_save_scene_with_animations_and_quantize(tmp_path):
             doc, _ = raw_json_and_bin(path)
             assert [n.get("name") for n in doc["nodes"]] == ["a", "b"]
             assert doc["nodes"][1]["translation"] == [0.0, 2.0, 0.0]
+
+
+# --------------------------------------------------------------------------- the table of commands
+
+#: Arguments that make each command parse (its required options).
+PARSES = {
+    "info": ["x.bvh"],
+    "resample": ["x.bvh", "-o", "y.bvh", "--fps", "30"],
+    "reduce": ["x.bvh", "-o", "y.glb", "--tolerance", "1"],
+    "convert": ["x.bvh", "y.glb"],
+    "compress": ["x.bvh", "-o", "y.glb", "--precision", "1", "--shell", "1"],
+    "demo": [],
+    "compile": [],
+}
+
+
+def listed_commands(help_text: str) -> list[tuple[str, str]]:
+    """``(name, help line)`` of each command that ``quatbatch --help`` lists under COMMAND
+    (a help line argparse wrapped is joined again)."""
+    section = help_text.split("\n  COMMAND\n", 1)[1].split("\n\n", 1)[0]
+    listed: list[list[str]] = []
+    for line in section.splitlines():
+        if line.startswith("    ") and not line.startswith("     "):
+            listed.append(line.split(None, 1))
+        else:
+            listed[-1][-1] += " " + line.strip()
+    return [(name, " ".join(text.split())) for name, text in listed]
+
+
+def test_the_parser_the_help_and_the_dispatcher_read_the_one_table(capsys, monkeypatch):
+    from quatbatch.cli._commands import COMMANDS
+
+    assert set(COMMANDS) == set(PARSES)  # the commands this file knows how to call
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert listed_commands(capsys.readouterr().out) == [(n, m.HELP) for n, m in COMMANDS.items()]
+    parser = cli.build_parser()
+    [sub] = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert list(sub.choices) == list(COMMANDS)
+    for name, module in COMMANDS.items():
+        assert "\n" not in module.HELP and sub.choices[name].description == module.HELP
+        assert sub.choices[name].epilog == module.EPILOG
+        calls = []
+
+        def run(args, name=name, calls=calls):
+            calls.append(args.command)
+            return 7
+
+        monkeypatch.setattr(module, "run", run)
+        assert cli.main([name, *PARSES[name]]) == 7 and calls == [name]  # the entry's own run
+
+
+def test_a_command_is_one_module_and_one_table_line(capsys, monkeypatch):
+    """A module with the five declarations and its line: listed, parsed, dispatched."""
+    import types
+
+    from quatbatch.cli import _options
+    from quatbatch.cli._commands import COMMANDS
+
+    seen = []
+    echo = types.ModuleType("echo")
+    echo.HELP = "Print the files named."
+    echo.EPILOG = "examples:\n  quatbatch echo a.bvh"
+    echo.OPTIONS = (_options.common,)
+    echo.add_arguments = lambda p: p.add_argument("inputs", nargs="+")
+    echo.run = lambda args: seen.append((args.inputs, args.debug)) or 3
+    monkeypatch.setitem(COMMANDS, "echo", echo)
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert listed_commands(capsys.readouterr().out)[-1] == ("echo", echo.HELP)
+    with pytest.raises(SystemExit):
+        cli.main(["echo", "--help"])
+    out = capsys.readouterr().out
+    assert echo.HELP in out and "quatbatch echo a.bvh" in out and "--debug" in out
+    assert cli.main(["echo", "a.bvh", "b.bvh", "--debug"]) == 3
+    assert seen == [(["a.bvh", "b.bvh"], True)]
+
+
+# --------------------------------------------------------------------------- one rule per option
+
+
+@pytest.mark.parametrize("option", ["--precision", "--shell"])
+@pytest.mark.parametrize(
+    "text, message",
+    [("0", "is not a positive number"), ("-1", "is not a positive number"),
+     ("-0", "is not a positive number"), ("nan", "is not a positive number"),
+     ("inf", "is not a positive number"), ("1e400", "is not a positive number"),
+     ("abc", "is not a number"), ("", "is not a number")],
+)  # fmt: skip
+def test_compress_lengths_refused_in_one_line_as_the_library_refuses_them(
+    capsys, tmp_path, option, text, message
+):
+    from quatbatch.compress import compress
+
+    values = {"--precision": "1", "--shell": "1", option: text}
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["compress", "x.bvh", "-o", str(out), "--precision", values["--precision"],
+                  "--shell", values["--shell"]])  # fmt: skip
+    assert exc.value.code == 2 and not out.exists()
+    assert capsys.readouterr().err == (
+        f"quatbatch compress: error: argument {option}: {text!r} {message} "
+        "(see quatbatch compress --help)\n"
+    )
+    if message == "is not a positive number":  # the library's own refusal of the same number
+        lengths = {"precision": 1.0, "shell": 1.0, option[2:]: float(text)}
+        with pytest.raises(ValueError, match=f"Expected `{option[2:]}` to be finite and > 0"):
+            compress(tmp_path / "x.bvh", tmp_path / "y.glb", **lengths)
+
+
+def test_compress_lengths_are_read_with_the_librarys_rule(capsys, monkeypatch):
+    """The command line has no rule of its own for --precision and --shell: a stricter
+    library rule is the command's at once."""
+    from quatbatch.compress import error
+
+    real = error.check_positive
+
+    def strict(x, name):
+        if name == "shell" and x > 10:
+            raise ValueError(f"Expected `{name}` to be at most 10, got {x!r}.")
+        return real(x, name)
+
+    monkeypatch.setattr(error, "check_positive", strict)
+    args = cli.build_parser().parse_args(["compress", "x.bvh", "-o", "y", "--precision", "20",
+                                          "--shell", "1e-300"])  # fmt: skip
+    assert (args.precision, args.shell) == (20.0, 1e-300)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["compress", "x.bvh", "-o", "y", "--precision", "1", "--shell", "20"])
+    assert exc.value.code == 2
+    assert "argument --shell: '20' is not a positive number" in capsys.readouterr().err
+
+
+def test_compile_jobs_refused_in_one_line_by_compile_alls_rule(capsys, monkeypatch):
+    import quatbatch.compile as compile_module
+
+    def never(**kwargs):
+        raise AssertionError("compile_all ran")
+
+    real_compile_all = compile_module.compile_all
+    monkeypatch.setattr(compile_module, "compile_all", never)
+    assert cli.main(["compile", "--jobs", "-1"]) == 2
+    assert capsys.readouterr().err == "quatbatch compile: --jobs must be >= 0, got -1\n"
+    refused = []
+
+    def strict(jobs):
+        refused.append(jobs)
+        raise ValueError("`jobs` must be odd")
+
+    monkeypatch.setattr(compile_module, "check_jobs", strict)
+    assert cli.main(["compile", "--jobs", "2"]) == 2 and refused == [2]
+    assert capsys.readouterr().err == "quatbatch compile: --jobs must be >= 0, got 2\n"
+    with pytest.raises(ValueError, match="must be odd"):  # the library's call, the same rule
+        real_compile_all(jobs=2)
+    assert refused == [2, 2]
+
+
+@pytest.mark.parametrize(("jobs", "processes"), [(None, None), ("1", None), ("2", 2),
+                                                 ("0", 3), ("-2", 3), ("5", 3)])  # fmt: skip
+def test_batch_jobs_is_read_once_processes_or_one_per_cpu(
+    capsys, tmp_path, monkeypatch, jobs, processes
+):
+    """--jobs N: N processes (no more than the files), 0 (or less) one per CPU, left out one."""
+    import concurrent.futures
+
+    from conftest import write_morph_gltf
+
+    from quatbatch.cli import _runner
+
+    started = []
+
+    def pool(n, mp_context=None):
+        started.append(n)
+        return concurrent.futures.ThreadPoolExecutor(n)
+
+    monkeypatch.setattr(_runner.os, "cpu_count", lambda: 3)
+    monkeypatch.setattr(_runner.concurrent.futures, "ProcessPoolExecutor", pool)
+    files = [str(write_morph_gltf(tmp_path / f"{k}.gltf", [0.0, 1.0], [[0.0], [1.0]]))
+             for k in range(3)]  # fmt: skip
+    code, out, err = main(capsys, "info", *files, *(["--jobs", jobs] if jobs else []))
+    assert code == 0, err
+    assert started == ([] if processes is None else [processes])
+    assert [ln.split(":")[0] for ln in out.splitlines() if ln.endswith("channels")] == files

@@ -199,21 +199,22 @@ def test_a_worker_that_dies_fails_its_file_only(capsys, cluster, work):
     (work / "in" / "sub" / BAD).unlink()
 
     def patch() -> None:  # runs in the workers: dying on zdie.bvh
-        import quatbatch.cli._runner as c
+        import quatbatch.cli.resample as c  # a task names its per-file function: this one
 
-        real = c._COMMANDS["resample"]
+        real = c.resample_file
 
-        def resample(src, dst, opts):
+        def resample_file(src, dst, opts):
             if src.name == "zdie.bvh":
                 os._exit(1)
             return real(src, dst, opts)
 
-        c._COMMANDS["resample"] = resample
+        resample_file.real = real
+        c.resample_file = resample_file
 
     def unpatch() -> None:
-        import quatbatch.cli._runner as c
+        import quatbatch.cli.resample as c
 
-        c._COMMANDS["resample"] = c.resample
+        c.resample_file = getattr(c.resample_file, "real", c.resample_file)
 
     client.run(patch)
     try:

@@ -29,9 +29,9 @@ import quatbatch as qb
 from quatbatch import cli
 from quatbatch.cli import _runner, demo
 from quatbatch.cli._parser import build_parser
+from quatbatch.cli.compress import compress_file
 from quatbatch.compile import compile_all
 from quatbatch.compress import compress
-from quatbatch.compress.command import compress_file
 from quatbatch.io import gltf
 from quatbatch.io.skeleton import motion_to_scene, scene_to_motion
 

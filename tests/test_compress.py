@@ -611,7 +611,7 @@ def test_file_with_a_longer_segment_than_planned_is_refused(tmp_path, monkeypatc
 
 
 def test_compress_file_lines_and_report(tmp_path):
-    from quatbatch.compress.command import compress_file, report_path
+    from quatbatch.cli.compress import compress_file, report_path
 
     t = np.linspace(0.0, 1.0, 40)
     src = _scene(tmp_path, [Channel(1, "arm", "rotation", "LINEAR", t,
@@ -623,10 +623,14 @@ def test_compress_file_lines_and_report(tmp_path):
     assert report["max_error"] <= 1e-3
     assert report["raw_bytes"] == 40 * 40  # one animated joint, 40 frames
     assert "rotation 40 -> 2" in lines[0] and str(report_path(dst)) in lines[1]
-    for opts, match in (({"precision": -1, "shell": 1}, "--precision"),
-                        ({"precision": 1, "shell": 0}, "--shell"),
-                        ({"shell": 1}, "--precision is required")):  # fmt: skip
-        with pytest.raises(ValueError, match=match):
+    # the values are the library's to check (the command line reads them with its rule)
+    for opts, error, match in (({"precision": -1, "shell": 1}, ValueError, "`precision`"),
+                               ({"precision": 1, "shell": 0}, ValueError, "`shell`"),
+                               ({"shell": 1}, TypeError, "`precision` to be a real number"),
+                               ({"precision": 1, "shell": 1, "scale": -1}, ValueError, "`scale`"),
+                               ({"precision": 1, "shell": 1, "weights_tolerance": -1}, ValueError,
+                                "`weights_tolerance`")):  # fmt: skip
+        with pytest.raises(error, match=match):
             compress_file(src, tmp_path / "bad.glb", opts)
     assert not (tmp_path / "bad.glb").exists()
 

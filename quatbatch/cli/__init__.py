@@ -18,12 +18,18 @@ Commands (``quatbatch COMMAND --help`` explains each, with an example):
 The benchmark report is not a command: it lives in a source checkout's
 ``benchmarks/`` (``python -m benchmarks.report`` there).
 
-The modules: ``_parser`` (the options), ``_files`` (inputs and outputs),
-``_runner`` (the command table and the ways of running the per-file tasks),
-one module per command (``info``, ``bake``: resample and reduce, ``convert``,
-``demo``, with ``demo_data`` for its walk); the domain work is the library's
-(:mod:`quatbatch.io.skeleton`, :mod:`quatbatch.io.bvh`, :mod:`quatbatch.io.gltf`,
-:mod:`quatbatch.tracks`).
+The modules: one per command (``info``, ``resample``, ``reduce``,
+``convert``, ``compress``, ``demo`` with ``demo_data`` for its walk,
+``compile``), each declaring its help, its options and its ``run``;
+``_commands`` (the table of them, which the parser, the dispatcher below and
+the help read), ``_parser`` (the parser built from the table), ``_options``
+(the option groups several commands share, and the argparse types),
+``_batch`` (what the per-file commands do with their files), ``_files``
+(inputs and outputs), ``_runner`` (the ways of running the per-file tasks).
+The domain work is the library's (:mod:`quatbatch.io.skeleton`,
+:mod:`quatbatch.io.bvh`, :mod:`quatbatch.io.gltf`, :mod:`quatbatch.tracks`,
+:mod:`quatbatch.compress`), and so are the rules of the options that feed it
+(``--precision`` and ``--shell`` are read with ``compress``'s own check).
 
 Inputs may be files, folders (searched recursively for ``*.gltf``, ``*.glb``,
 ``*.bvh``) and glob patterns. ``-o`` is a file for a single input file, a folder
@@ -51,19 +57,18 @@ imported only when one of these options is given.
 
 from __future__ import annotations
 
-import importlib
 import os
 import sys
 import traceback
 from collections.abc import Sequence
-from typing import Any
 
+from quatbatch.cli._commands import COMMANDS
 from quatbatch.cli._common import GLTF_SUFFIXES, PROG, SUFFIXES, CliError
-from quatbatch.cli._files import expand, plan, suffix_convert, suffix_reduce, suffix_same
 from quatbatch.cli._parser import build_parser
-from quatbatch.cli._runner import Progress, Result, Task, dask_client, one_line, run
+from quatbatch.cli._runner import Progress, Result, Task, one_line
 
 __all__ = [
+    "COMMANDS",
     "GLTF_SUFFIXES",
     "PROG",
     "SUFFIXES",
@@ -76,13 +81,6 @@ __all__ = [
 ]
 
 
-#: The parsed options that reach the per-file functions.
-_OPTIONS = (
-    "fps", "tolerance", "order", "animation", "quantize", "scale", "bones", "allow_outside_paths",
-    "precision", "shell", "report", "weights_tolerance",
-)  # fmt: skip
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 1 a file failed, 2 usage)."""
     parser = build_parser()
@@ -91,41 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        if args.command == "demo":
-            from quatbatch.cli import demo
-
-            return demo.run(args)
-        if args.command == "compile":  # (by name, as in build_parser)
-            return importlib.import_module("quatbatch.compile").run(args)
-        if args.command == "info":
-            outside = {"allow_outside_paths": args.allow_outside_paths}
-            items: list[Task | Result] = [
-                x if isinstance(x, Result) else Task("info", str(x[0]), None, outside)
-                for x in expand(args.inputs)
-            ]
-            return run(items, args)
-        inputs = list(args.inputs)
-        output = args.output
-        if args.command == "convert" and output is None:
-            if len(inputs) < 2:
-                raise CliError("convert needs an output: convert IN OUT (or -o OUT)")
-            output = inputs.pop()
-        if args.scheduler is not None and args.jobs is not None:
-            print(
-                f"{PROG}: note: --jobs is ignored with --scheduler (the cluster's workers "
-                "set the parallelism)",
-                file=sys.stderr,
-            )
-        options: dict[str, Any] = {k: getattr(args, k, None) for k in _OPTIONS}
-        if args.command == "resample":
-            suffix = suffix_same
-        elif args.command in ("reduce", "compress"):
-            suffix = suffix_reduce
-        else:
-            suffix = suffix_convert(args.to, args.order)
-        with dask_client(args) as dask:
-            items = plan(args.command, expand(inputs), output, suffix, options, args.force)
-            return run(items, args, dask)
+        return COMMANDS[args.command].run(args)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

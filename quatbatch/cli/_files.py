@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from quatbatch.cli._common import SUFFIXES, CliError, kind
-from quatbatch.cli._runner import Result, Task, one_line
+from quatbatch.cli._runner import PerFile, Result, Task, one_line
 
 
 def expand(patterns: Sequence[str]) -> list[tuple[Path, Path | None] | Result]:
@@ -57,13 +57,15 @@ def expand(patterns: Sequence[str]) -> list[tuple[Path, Path | None] | Result]:
 
 def plan(
     command: str,
+    work: PerFile,
     inputs: list[tuple[Path, Path | None] | Result],
     output: str,
     suffix_for: Callable[[Path, str | None], str],
     options: dict,
     force: bool,
 ) -> list[Task | Result]:
-    """Pair each input with its output path; per-file problems become failed Results."""
+    """Pair each input with its output path (a Task of `work`); per-file problems become failed
+    Results."""
     files = [x for x in inputs if not isinstance(x, Result)]
     out = Path(output)
     if not files:  # nothing to write: only the failures to report
@@ -101,7 +103,7 @@ def plan(
                 raise CliError(f"{dst} exists (use --force to replace it)")
             targets[key] = str(src)
             dst.parent.mkdir(parents=True, exist_ok=True)
-            items.append(Task(command, str(src), str(dst), options))
+            items.append(Task(command, str(src), str(dst), options, work))
         except CliError as exc:
             items.append(Result(str(src), error=str(exc)))
         except OSError as exc:

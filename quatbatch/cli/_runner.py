@@ -17,33 +17,30 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from quatbatch.cli._common import PROG, CliError
-from quatbatch.cli.bake import reduce, resample
-from quatbatch.cli.compress import compress
-from quatbatch.cli.convert import convert
-from quatbatch.cli.info import info
 
 #: Worker processes of the ``--dask`` cluster when ``--jobs`` is not given.
 _DASK_WORKERS = 2
 #: Seconds to wait for the ``--scheduler`` to answer.
 _CONNECT_TIMEOUT = 10
 
-#: The per-file function of each command: ``(src, dst, options) -> report lines``
-#: (``dst`` is None for ``info``, which writes nothing).
-_COMMANDS: dict[str, Callable[..., list[str]]] = {
-    "info": info,
-    "resample": resample,
-    "reduce": reduce,
-    "convert": convert,
-    "compress": compress,
-}
+#: A command's per-file function: ``(src, dst, options) -> report lines``.
+PerFile = Callable[[Path, Path | None, dict], list[str]]
 
 
 @dataclass
 class Task:
+    """One file of a command: ``work(src, dst, options)`` gives its report lines.
+
+    ``work`` is the command's per-file function (``dst`` is None for ``info``,
+    which writes nothing); a module-level function, so that the task pickles
+    for the ``--jobs`` processes and the Dask workers.
+    """
+
     command: str
     src: str
     dst: str | None
     options: dict
+    work: PerFile
 
 
 @dataclass
@@ -53,6 +50,18 @@ class Result:
     warnings: list[str] = field(default_factory=list)
     error: str | None = None
     trace: str | None = None
+
+
+def process_count(jobs: int | None, default: int) -> int:
+    """The processes ``--jobs`` asks for: `default` without it, one per CPU for 0 (or less).
+
+    Examples
+    --------
+    >>> process_count(None, 2), process_count(3, 2), process_count(0, 1) >= 1
+    (2, 3, True)
+    """
+    n = default if jobs is None else jobs
+    return n if n > 0 else (os.cpu_count() or 1)
 
 
 def one_line(exc: BaseException, src: str) -> str:
@@ -82,7 +91,7 @@ def _execute(task: Task) -> Result:
             warnings.simplefilter("always")
             dst = None if task.dst is None else Path(task.dst)
             t0 = time.perf_counter()
-            res.lines = _COMMANDS[task.command](src, dst, task.options)
+            res.lines = task.work(src, dst, task.options)
             if res.lines and dst is not None:  # the time a written file took
                 res.lines[0] += f" ({time.perf_counter() - t0:.2f} s)"
         res.warnings = [" ".join(str(w.message).split()) for w in caught]
@@ -171,8 +180,7 @@ def dask_client(args: argparse.Namespace) -> Iterator[Callable[[int], Any] | Non
 
         def local(n_files: int) -> Any:
             if not started:
-                jobs = _DASK_WORKERS if args.jobs is None else args.jobs
-                n = min(jobs if jobs > 0 else (os.cpu_count() or 1), max(n_files, 1))
+                n = min(process_count(args.jobs, _DASK_WORKERS), max(n_files, 1))
                 cluster = stack.enter_context(
                     distributed.LocalCluster(
                         n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0"
@@ -198,7 +206,7 @@ def _absolute(task: Task, cwd: str) -> tuple[Task, list[tuple[str, str]]]:
         back.append((full, p))
         paths.append(full)
     back.sort(key=lambda pair: -len(pair[0]))  # a path that contains another goes first
-    return Task(task.command, paths[0], paths[1], task.options), back
+    return Task(task.command, paths[0], paths[1], task.options, task.work), back
 
 
 def _relabel(res: Result, src: str, back: list[tuple[str, str]]) -> Result:
@@ -303,8 +311,7 @@ def run(
 
     The results are printed in input order; returns the exit status.
     """
-    jobs = 1 if args.jobs is None else args.jobs
-    jobs = jobs if jobs > 0 else (os.cpu_count() or 1)
+    jobs = process_count(args.jobs, 1)
     tasks = [(i, it) for i, it in enumerate(items) if isinstance(it, Task)]
     results: dict[int, Result] = {i: it for i, it in enumerate(items) if isinstance(it, Result)}
     progress = Progress(len(items), force=args.progress)

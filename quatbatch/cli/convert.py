@@ -2,14 +2,68 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
 
-from quatbatch.cli._common import fmt_int, fmt_num, kind
+from quatbatch.cli import _options
+from quatbatch.cli._batch import write_each
+from quatbatch.cli._common import CliError, fmt_int, fmt_num, kind
+from quatbatch.cli._files import suffix_convert
+
+HELP = "Convert BVH to glTF/GLB, glTF to BVH, or BVH to BVH in another rotation order."
+EPILOG = (
+    "BVH -> glTF: one node per joint (translation = OFFSET), a LINEAR rotation\n"
+    "channel per joint and a translation channel for the root, bone meshes so any\n"
+    "viewer shows the skeleton. glTF -> BVH: the animated nodes (with the joints of\n"
+    "their skins) and their ancestors up to a common root, whose own ancestors'\n"
+    "transforms are baked into it, sampled at a uniform rate (--fps, or the key rate\n"
+    "of the file), rotation order --order (default ZYX). BVH -> BVH needs --order.\n\n"
+    "examples:\n  quatbatch convert walk.bvh walk.glb\n"
+    "  quatbatch convert CesiumMan.glb cesium.bvh --order ZXY\n"
+    "  quatbatch convert walk.bvh walk_zxy.bvh --order ZXY\n"
+    "  quatbatch convert mocap/ -o gltf/ --to glb --jobs 2\n"
+    "  quatbatch convert mocap/ -o gltf/ --scheduler tcp://10.0.0.5:8786"
+)
+OPTIONS = (_options.batch, _options.gltf_out, _options.scene, _options.cluster)
 
 
-def convert(src: Path, dst: Path, opts: dict) -> list[str]:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``quatbatch convert`` besides :data:`OPTIONS` (``-o`` is optional here)."""
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="IN",
+        help="input files (folders, globs); the last is OUT (file or folder, created when "
+        "missing) unless -o is given",
+    )
+    parser.add_argument("-o", "--output", metavar="OUT",
+                        help="output file or folder; missing folders are created")  # fmt: skip
+    parser.add_argument("--force", "-f", action="store_true", help=_options.FORCE_HELP)
+    parser.add_argument("--to", choices=["glb", "gltf", "bvh"], help="output format for a folder")
+    parser.add_argument("--order", type=_options.rotation_order,
+                        help="BVH rotation order to write, e.g. ZXY")  # fmt: skip
+    parser.add_argument("--fps", type=_options.positive,
+                        help="glTF -> BVH: frame rate (default: the keys')")  # fmt: skip
+    parser.add_argument(
+        "--animation",
+        metavar="N|NAME",
+        help="glTF -> BVH: which animation (index or name; default 0)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Convert every input (the last one is the output without ``-o``); the exit status."""
+    inputs, output = list(args.inputs), args.output
+    if output is None:
+        if len(inputs) < 2:
+            raise CliError("convert needs an output: convert IN OUT (or -o OUT)")
+        output = inputs.pop()
+    return write_each(args, convert_file, suffix_convert(args.to, args.order), inputs, output)
+
+
+def convert_file(src: Path, dst: Path, opts: dict) -> list[str]:
     """Convert one file; the report lines."""
     from quatbatch.io import bvh, gltf, skeleton
 

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 import quatbatch as qb
+from quatbatch.cli import _options
 from quatbatch.cli.demo_data import FPS, SEQ, camera_keys, skeleton, walk
 from quatbatch.tracks import frame_count
 
@@ -451,8 +452,13 @@ FINDINGS = [reduction_found, camera_found, walker_found, bvh_read_back, glb_read
 # --------------------------------------------------------------------------- the job
 
 
+HELP = "The main job: a procedural walk, converted, resampled, reduced, written."
+EPILOG = "examples:\n  quatbatch demo\n  quatbatch demo --out /tmp/demo --minutes 0.5"
+OPTIONS = (_options.common,)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``quatbatch demo``."""
+    """The options of ``quatbatch demo`` besides :data:`OPTIONS`."""
     parser.add_argument(
         "--out",
         default="demo-out",

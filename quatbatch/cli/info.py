@@ -2,14 +2,31 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
 
+from quatbatch.cli import _options
+from quatbatch.cli._batch import describe_each
 from quatbatch.cli._common import fmt_int, fmt_num, fmt_seconds, kind, table
 
+HELP = "Describe animation files: channels or joints, keys, duration, fps, orders."
+EPILOG = "examples:\n  quatbatch info walk.bvh\n  quatbatch info scenes/ 'more/*.glb'"
+OPTIONS = (_options.batch,)
 
-def info(src: Path, dst: Path | None, opts: dict) -> list[str]:
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``quatbatch info`` besides :data:`OPTIONS`."""
+    parser.add_argument("inputs", nargs="+", metavar="FILE", help=_options.INPUTS_HELP)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Describe every input; the exit status."""
+    return describe_each(args, describe_file)
+
+
+def describe_file(src: Path, dst: Path | None, opts: dict) -> list[str]:
     """The report lines for one file (``dst`` is unused: info writes nothing)."""
     if kind(src) == "bvh":
         return _info_bvh(src)

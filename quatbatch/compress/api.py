@@ -16,7 +16,7 @@ from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
 from ..reduction import sign_aligned_angle
-from .error import ShellEvaluator, _positive
+from .error import ShellEvaluator, check_positive
 from .search import (
     SEGMENT_LIMIT,
     candidate_pose,
@@ -216,9 +216,9 @@ def compress(
     True
     """
     src_path, dst_path = Path(src), Path(dst)
-    prec = _positive(precision, "precision")
-    d = _positive(shell, "shell")
-    _positive(scale, "scale")
+    prec = check_positive(precision, "precision")
+    d = check_positive(shell, "shell")
+    check_positive(scale, "scale")
     if not is_real(weights_tolerance):
         raise TypeError("Expected `weights_tolerance` to be a real number.")
     wtol = float(weights_tolerance)

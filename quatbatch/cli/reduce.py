@@ -1,42 +1,49 @@
-"""``quatbatch resample`` and ``quatbatch reduce``: baking and keyframe reduction."""
+"""``quatbatch reduce``: keyframe reduction of the rotation channels within a tolerance."""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
-from quatbatch.cli._common import CliError, check_fps, fmt_int, fmt_num, fmt_seconds, kind
+from quatbatch.cli import _options
+from quatbatch.cli._batch import write_each
+from quatbatch.cli._common import CliError, fmt_int, fmt_num, kind
+from quatbatch.cli._files import suffix_reduce
+
+HELP = "Keyframe reduction of rotation channels within an angle tolerance."
+EPILOG = (
+    "glTF: each LINEAR rotation channel keeps the fewest keys (greedy) such that\n"
+    "slerp through them stays within the tolerance at every original key; other\n"
+    "channels are copied. BVH stores every frame at a fixed rate, so a reduced BVH is\n"
+    "written as glTF (.glb by default; -o x.bvh is an error). The report gives the keys\n"
+    "before and after and the max error measured by resampling the kept keys at\n"
+    "every original key time.\n\n"
+    "examples:\n  quatbatch reduce walk.glb --tolerance 0.5 -o walk-reduced.glb\n"
+    "  quatbatch reduce walk.bvh --tolerance 0.25 -o walk.glb\n"
+    "  quatbatch reduce mocap/ --tolerance 0.5 -o reduced/ --dask"
+)
+OPTIONS = (_options.writes, _options.gltf_out, _options.scene, _options.cluster)
 
 
-def resample(src: Path, dst: Path, opts: dict) -> list[str]:
-    """Resample one file; the report lines."""
-    from quatbatch.io import animation, bvh, gltf
-
-    fps = check_fps(opts.get("fps"))
-    if kind(src) == "bvh":
-        m = bvh.load(src)
-        out = animation.resample_motion(m, fps)
-        bvh.save(dst, out)
-        return [
-            f"{src} -> {dst}: {fmt_int(m.n_frames)} frames at {fmt_num(m.fps)} fps -> "
-            f"{fmt_int(out.n_frames)} frames at {fmt_num(fps)} fps (rotations by slerp, positions "
-            f"linearly), {fmt_seconds((out.n_frames - 1) / fps)} of "
-            f"{fmt_seconds((m.n_frames - 1) * m.frame_time)}"
-        ]
-    outside = opts.get("allow_outside_paths", False)
-    anims = gltf.load_animations(src, allow_outside_paths=outside)
-    if not anims:
-        raise CliError(f"{src}: the file has no animations to resample")
-    baked, st = animation.resample_animations(anims, fps)
-    gltf.save_animations(src, dst, baked, quantize=opts.get("quantize"),
-                         allow_outside_paths=outside)  # fmt: skip
-    note = "".join(f", {v} {k} sampled and now LINEAR" for k, v in st.kinds.items())
-    return [
-        f"{src} -> {dst}: resampled to {fmt_num(fps)} fps: {len(baked)} animation(s), "
-        f"{st.changed} channels, keys {fmt_int(st.keys_before)} -> {fmt_int(st.keys_after)}{note}"
-    ]
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``quatbatch reduce`` besides :data:`OPTIONS`."""
+    parser.add_argument("inputs", nargs="+", metavar="FILE", help=_options.INPUTS_HELP)
+    parser.add_argument(
+        "--tolerance",
+        "-t",
+        type=_options.nonnegative,
+        required=True,
+        metavar="DEG",
+        help="largest rotation error allowed, in degrees",
+    )
 
 
-def reduce(src: Path, dst: Path, opts: dict) -> list[str]:
+def run(args: argparse.Namespace) -> int:
+    """Reduce every input into ``-o``; the exit status."""
+    return write_each(args, reduce_file, suffix_reduce, args.inputs, args.output)
+
+
+def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
     """Reduce the rotation keys of one file; the report lines."""
     from quatbatch.io import animation, bvh, gltf, skeleton
 
