@@ -294,3 +294,127 @@ def test_no_private_name_taken_from_another_package():
         "private names taken from a module in another package (give the name a public one "
         "in the layer it belongs to, or move the code to its users):\n" + "\n".join(found)
     )
+
+
+#: Where Numba compiling is allowed: the kernels layer, and the module that defines the decorators.
+COMPILING = ("quatbatch.kernels", "quatbatch._jit")
+#: The modules whose names compile a function: Numba's, and quatbatch's decorators over them.
+COMPILERS = ("numba", "quatbatch._jit")
+#: Names of those modules that compile what they are applied to (decorators, their factories).
+NUMBA_DECORATORS = frozenset(
+    {
+        "jit", "njit", "row_twins", "serial_kernel", "inline", "vectorize", "guvectorize",
+        "cfunc", "stencil", "generated_jit", "jitclass", "intrinsic", "overload",
+        "overload_method", "overload_attribute", "register_jitable",
+    }
+)  # fmt: skip
+
+
+def is_compiler(module: str) -> bool:
+    return any(module == c or module.startswith(c + ".") for c in COMPILERS)
+
+
+def numba_uses(name: str, tree: ast.AST, mods: dict[str, Path]) -> list[tuple[int, str]]:
+    """Where module ``name`` uses a Numba decorator: ``@jit``, ``row_twins(...)``, ``numba.njit``.
+
+    Any use counts (a decorator, a call, ``partial(numba.njit, ...)``): the
+    names ``from numba... import`` or ``from quatbatch._jit import`` binds, and
+    attributes of a local name bound to one of those modules. Each finding is
+    ``(line, the name as written)``.
+    """
+    package = package_of(name, mods[name])
+    names: dict[str, str] = {}  # local name -> the compiling module it comes from
+    modules_bound: set[str] = set()  # local names bound to a compiling module
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if is_compiler(alias.name):
+                    modules_bound.add(alias.asname or alias.name.partition(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            else:
+                stem = node.module or ""
+            for alias in node.names:
+                local = alias.asname or alias.name
+                if is_compiler(f"{stem}.{alias.name}") and f"{stem}.{alias.name}" in mods:
+                    modules_bound.add(local)  # `from .. import _jit`
+                elif is_compiler(stem) and alias.name in NUMBA_DECORATORS:
+                    names[local] = stem
+
+    def written(node: ast.AST) -> str | None:
+        """``jit``, ``numba.njit``, ``_jit.row_twins``: a compiling name, as written; else None."""
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load) and node.id in names:
+            return node.id
+        if isinstance(node, ast.Attribute) and node.attr in NUMBA_DECORATORS:
+            root = node.value
+            while isinstance(root, ast.Attribute):
+                root = root.value
+            if isinstance(root, ast.Name) and root.id in modules_bound:
+                return ast.unparse(node)
+        return None
+
+    return sorted({(node.lineno, w) for node in ast.walk(tree) if (w := written(node))})
+
+
+def test_the_numba_finder_sees_every_way_to_compile():
+    mods = {
+        "quatbatch": Path("quatbatch/__init__.py"),
+        "quatbatch._jit": Path("quatbatch/_jit.py"),
+        "quatbatch.compress": Path("quatbatch/compress/__init__.py"),
+        "quatbatch.compress.error": Path("quatbatch/compress/error.py"),
+    }
+    source = """
+from functools import partial
+from .._jit import jit, row_twins as twins, serial_only, PARALLEL_THRESHOLD
+from .. import _jit
+import numba
+import numba as nb
+from numba import njit, vectorize as vec, types
+
+@jit
+def a(x): return x
+
+@twins(split=(0, 1))
+def b(x): return x
+
+with serial_only():
+    c = _jit.serial_kernel(a)
+
+d = partial(numba.njit, cache=True)
+e = nb.core.decorators.jit(a)
+
+@njit
+@vec(["f8(f8)"])
+def f(x): return types.float64(x)
+
+def inline(x): return x  # a local function of that name is no compiler
+n = PARALLEL_THRESHOLD + _jit.threads() + inline(1) + numba.config.NUMBA_NUM_THREADS
+"""
+    found = numba_uses("quatbatch.compress.error", ast.parse(source), mods)
+    assert found == [
+        (9, "jit"),
+        (12, "twins"),
+        (16, "_jit.serial_kernel"),
+        (18, "numba.njit"),
+        (19, "nb.core.decorators.jit"),
+        (21, "njit"),
+        (22, "vec"),
+    ]
+
+
+def test_no_numba_decorator_outside_the_kernels():
+    # The kernels layer holds every compiled function; the layers above validate and call them.
+    mods = modules()
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {what}"
+        for name, path in mods.items()
+        if not any(name == c or name.startswith(c + ".") for c in COMPILING)
+        for line, what in numba_uses(name, ast.parse(path.read_text(encoding="utf-8")), mods)
+    ]
+    assert not found, (
+        "Numba decorators outside quatbatch/kernels/ (move the function into the kernels "
+        "layer, under a public name, and call it from here):\n" + "\n".join(found)
+    )

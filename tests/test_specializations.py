@@ -63,7 +63,7 @@ SCENARIOS = textwrap.dedent(
     import quatbatch as qb
     from quatbatch.io import bvh
     from quatbatch.tracks import sample_components
-    from quatbatch.compress.search import _reduce_vectors
+    from quatbatch.kernels.tracks import reduce_vectors
 
     # read-only inputs: a BVH Motion's fields, a memory map opened "r", np.broadcast_to
     m = bvh.loads(sys.argv[1])
@@ -89,7 +89,7 @@ SCENARIOS = textwrap.dedent(
     # constants inside the kernels: the key searches and sample_components' locate
     qb.reduce_keys(times, keys, 0.01, storage="float32")
     ref = np.ones((6, 3))
-    _reduce_vectors(times, times, ref, ref.astype(np.float32), 0.1, False,
+    reduce_vectors(times, times, ref, ref.astype(np.float32), 0.1, False,
                     np.empty(6, np.intp))
 
     # the README quick start's slerp: one pair of endpoints, many t; one endpoint, many rows
@@ -144,7 +144,7 @@ def test_float32_and_float64_keys_share_one_specialization(compiled):
 def test_constant_arguments_compile_no_literal_copy(compiled):
     for name in (
         "kernels.tracks._fits",
-        "compress.search._vec_fits",
+        "kernels.tracks._vector_fits",
         "kernels.tracks.load",
         "kernels.search.segment_u",
         "kernels.search.locate",
@@ -153,7 +153,7 @@ def test_constant_arguments_compile_no_literal_copy(compiled):
         assert sigs, f"{name} was not reached"
         assert not [s for s in sigs if "Literal" in s], (name, sigs)
     assert len(signatures(compiled, "kernels.tracks._fits")) == 1
-    assert len(signatures(compiled, "compress.search._vec_fits")) == 1
+    assert len(signatures(compiled, "kernels.tracks._vector_fits")) == 1
 
 
 def test_one_endpoint_slerp_needs_only_the_main_kernel(compiled):

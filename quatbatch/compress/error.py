@@ -9,76 +9,28 @@ the original and under the candidate. Through the hierarchy, an error at a
 parent moves every descendant's vertices.
 
 Two Numba kernels do the work, a loop over frames (in threads on blocks of
-frames for a large animation): one composes the
-world transforms (3x4 affine, so non-uniform scale composes exactly), one
-measures the vertex displacements. :class:`ShellEvaluator` keeps the
-original's transforms, so that a search can score many candidates cheaply.
+frames for a large animation): :func:`quatbatch.kernels.kinematics.world_transforms`
+composes the world transforms (3x4 affine, so non-uniform scale composes
+exactly), :func:`quatbatch.kernels.shell.shell_errors` measures the vertex
+displacements. :class:`ShellEvaluator` keeps the original's transforms, so
+that a search can score many candidates cheaply.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from math import sqrt
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import row_twins
 from .._validate import is_real
 from ..io.gltf import Channel
-from ..kernels import scalar
+from ..kernels import kinematics as k
+from ..kernels.shell import shell_errors
 from .skeleton import Pose, Skeleton, local_pose
 
 __all__ = ["ShellError", "ShellEvaluator", "shell_error", "world_transforms"]
-
-
-@row_twins(split=(2, 3, 4, 5), count=5, scale=2)  # row blocks of frames: t, r, s and out
-def _world(order, parents, t, r, s, out):
-    """``out[f, j]``: joint ``j``'s object-space 3x4 affine ``W_parent · T R S`` (row-major)."""
-    nf = t.shape[0]
-    for f in range(nf):
-        for i in range(order.shape[0]):
-            j = order[i]
-            m = scalar.to_matrix(r[f, j, 0], r[f, j, 1], r[f, j, 2], r[f, j, 3])
-            sx, sy, sz = s[f, j, 0], s[f, j, 1], s[f, j, 2]
-            p = parents[j]
-            if p < 0:
-                for row in range(3):
-                    out[f, j, 4 * row] = m[3 * row] * sx
-                    out[f, j, 4 * row + 1] = m[3 * row + 1] * sy
-                    out[f, j, 4 * row + 2] = m[3 * row + 2] * sz
-                    out[f, j, 4 * row + 3] = t[f, j, row]
-                continue
-            for row in range(3):
-                a0 = out[f, p, 4 * row]
-                a1 = out[f, p, 4 * row + 1]
-                a2 = out[f, p, 4 * row + 2]
-                out[f, j, 4 * row] = (a0 * m[0] + a1 * m[3] + a2 * m[6]) * sx
-                out[f, j, 4 * row + 1] = (a0 * m[1] + a1 * m[4] + a2 * m[7]) * sy
-                out[f, j, 4 * row + 2] = (a0 * m[2] + a1 * m[5] + a2 * m[8]) * sz
-                out[f, j, 4 * row + 3] = (
-                    a0 * t[f, j, 0] + a1 * t[f, j, 1] + a2 * t[f, j, 2] + out[f, p, 4 * row + 3]
-                )
-
-
-@row_twins(split=(0, 1, 3), count=3, scale=2)  # row blocks of frames: a, b and out
-def _shell(a, b, d, out):
-    """``out[f, j]``: the largest of the three vertex displacements between ``a`` and ``b``."""
-    nf = a.shape[0]
-    nj = a.shape[1]
-    for f in range(nf):
-        for j in range(nj):
-            worst = 0.0
-            for k in range(3):  # the vertex on axis k: d * column k + translation
-                e2 = 0.0
-                for row in range(3):
-                    e = d * (a[f, j, 4 * row + k] - b[f, j, 4 * row + k]) + (
-                        a[f, j, 4 * row + 3] - b[f, j, 4 * row + 3]
-                    )
-                    e2 += e * e
-                worst = max(worst, sqrt(e2))
-            out[f, j] = worst
 
 
 def world_transforms(skeleton: Skeleton, pose: Pose) -> NDArray[np.float64]:
@@ -96,7 +48,7 @@ def world_transforms(skeleton: Skeleton, pose: Pose) -> NDArray[np.float64]:
     out = np.empty((nf, nj, 12))
     if out.size:
         args = [np.ascontiguousarray(x, dtype=np.float64) for x in (pose.t, pose.r, pose.s)]
-        _world(nf * nj)(skeleton.order, skeleton.parents, *args, out)
+        k.world_transforms(nf * nj)(skeleton.order, skeleton.parents, *args, out)
     return out.reshape(nf, nj, 3, 4)
 
 
@@ -152,7 +104,7 @@ class ShellEvaluator:
         w = world_transforms(self.skeleton, candidate).reshape(self.world.shape)
         out = np.empty(w.shape[:2])
         if out.size:
-            _shell(out.size)(self.world, w, self.shell, out)
+            shell_errors(out.size)(self.world, w, self.shell, out)
         return out
 
     def summary(self, errors: NDArray[np.float64]) -> ShellError:

@@ -11,7 +11,7 @@ The search in three steps, all on the values as a reader decodes them:
    between its animated kinds) and each channel is reduced to that local
    tolerance: rotations by :func:`quatbatch.reduce_keys` (which never makes a
    new segment of 120 degrees or more), translations, scales and morph weights
-   by a componentwise twin of it (:func:`_reduce_vectors`).
+   by a componentwise twin of it (:func:`quatbatch.kernels.tracks.reduce_vectors`).
 2. **Repair.** The shell error of the whole candidate is measured at every
    frame (:class:`~quatbatch.compress.ShellEvaluator`); at each frame where a
    joint exceeds the precision, that frame becomes a key of every channel of
@@ -28,9 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import jit
 from ..io.gltf import Channel
-from ..kernels.search import greedy_segments
+from ..kernels.tracks import reduce_vectors
 from ..reduction import reduce_keys, sign_aligned_angle
 from ..storage import as_stored
 from .error import ShellEvaluator
@@ -81,43 +80,6 @@ class Plan:
         return Channel(self.node, None, self.path, self.interpolation, times, values)
 
 
-@jit
-def _vec_fits(a, b, data):
-    """Whether the line from key ``a`` to ``b`` stays within ``tol`` of every key between.
-
-    ``data`` is ``(times, seg_times, ref, keys, tol, inf_norm)``. The
-    interpolant is computed as ``sample_components`` does it (float64 from the
-    stored keys, rounded to their dtype); the error is the Euclidean norm of the
-    difference, or its largest component with ``inf_norm``.
-    """
-    times, seg_times, ref, keys, tol, inf_norm = data
-    width = ref.shape[1]
-    ta = seg_times[a]
-    tb = seg_times[b]
-    for m in range(a + 1, b):
-        u = (times[m] - ta) / (tb - ta)
-        e = 0.0
-        for c in range(width):
-            v = (1.0 - u) * np.float64(keys[a, c]) + u * np.float64(keys[b, c])
-            d = np.float64(np.float32(v)) - ref[m, c]
-            if inf_norm:
-                e = max(e, abs(d))
-            else:
-                e += d * d
-        if not inf_norm:
-            e = np.sqrt(e)
-        if not e <= tol:
-            return False
-    return True
-
-
-@jit
-def _reduce_vectors(times, seg_times, ref, keys, tol, inf_norm, keep):
-    """Greedy maximal segments for componentwise tracks, as ``reduce_keys`` does for rotations."""
-    data = (times, seg_times, ref, keys, tol, inf_norm)
-    return greedy_segments(_vec_fits, times.shape[0], keep, data)
-
-
 def _distance(path: str, values: np.ndarray, stored: np.ndarray) -> np.ndarray:
     """Per-frame distance between source values and a stored value (angle for rotations)."""
     if path == "rotation":
@@ -150,7 +112,7 @@ def _reduce(plan: Plan, frames: np.ndarray, storage: str) -> np.ndarray:
     keys = as_stored(plan.values, storage)
     keep = np.empty(n, dtype=np.intp)
     tol = plan.tolerance * (1.0 - 1e-9)
-    count = _reduce_vectors(frames, seg, plan.values, keys, tol, plan.path == "weights", keep)
+    count = reduce_vectors(frames, seg, plan.values, keys, tol, plan.path == "weights", keep)
     return keep[:count].copy()
 
 

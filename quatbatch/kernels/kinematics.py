@@ -2,7 +2,10 @@
 
 Every kernel is a scan (along frames, or down a joint tree) inside a loop over
 independent rows: tracks for the Euler filter and for integration, frames for
-forward kinematics, output samples for angular velocity. The parallel twins
+forward kinematics, output samples for angular velocity. Forward kinematics has
+two kernels: :func:`forward_kinematics` on quaternions and offsets (the public
+function's) and :func:`world_transforms` on 3x4 affines with scale, in float64
+(the shell error's; why not one, see its docstring). The parallel twins
 run the serial kernel in threads (``_jit.RowBlocks``): on blocks of frames for
 forward kinematics, on ranges ``lo .. hi`` of the independent rows (the
 kernels' last two arguments) for the others. The per-row
@@ -122,6 +125,45 @@ def forward_kinematics(rot, order, parents, off, root, out_rot, out_pos):
                     out_pos[f, j, 1] = out_pos[f, p, 1] + vy
                     out_pos[f, j, 2] = out_pos[f, p, 2] + vz
     return zeros
+
+
+@row_twins(split=(2, 3, 4, 5), count=5, scale=2)  # row blocks of frames: t, r, s and out
+def world_transforms(order, parents, t, r, s, out):
+    """``out[f, j]``: joint ``j``'s object-space 3x4 affine ``W_parent · T R S`` (row-major).
+
+    ``order`` a topological order of the joints (parents first); ``t``, ``r``
+    and ``s`` ``(F, J, 3 / 4 / 3)`` float64 local translations, unit rotations
+    and scales; ``out`` ``(F, J, 12)`` float64. The shell error's forward
+    kinematics (``quatbatch.compress``), beside :func:`forward_kinematics`
+    rather than merged with it: non-uniform scale under a rotation shears, which
+    no quaternion and offset represent, and with unit scale the quaternion chain
+    then ``to_matrix`` rounds differently from this matrix chain, whose bits the
+    written files' error bound and the tests' figures are.
+    """
+    nf = t.shape[0]
+    for f in range(nf):
+        for i in range(order.shape[0]):
+            j = order[i]
+            m = scalar.to_matrix(r[f, j, 0], r[f, j, 1], r[f, j, 2], r[f, j, 3])
+            sx, sy, sz = s[f, j, 0], s[f, j, 1], s[f, j, 2]
+            p = parents[j]
+            if p < 0:
+                for row in range(3):
+                    out[f, j, 4 * row] = m[3 * row] * sx
+                    out[f, j, 4 * row + 1] = m[3 * row + 1] * sy
+                    out[f, j, 4 * row + 2] = m[3 * row + 2] * sz
+                    out[f, j, 4 * row + 3] = t[f, j, row]
+                continue
+            for row in range(3):
+                a0 = out[f, p, 4 * row]
+                a1 = out[f, p, 4 * row + 1]
+                a2 = out[f, p, 4 * row + 2]
+                out[f, j, 4 * row] = (a0 * m[0] + a1 * m[3] + a2 * m[6]) * sx
+                out[f, j, 4 * row + 1] = (a0 * m[1] + a1 * m[4] + a2 * m[7]) * sy
+                out[f, j, 4 * row + 2] = (a0 * m[2] + a1 * m[5] + a2 * m[8]) * sz
+                out[f, j, 4 * row + 3] = (
+                    a0 * t[f, j, 0] + a1 * t[f, j, 1] + a2 * t[f, j, 2] + out[f, p, 4 * row + 3]
+                )
 
 
 @row_twins(tasks=True)

@@ -6,7 +6,7 @@ is the general search (hint, then bucket, then a binary search);
 :func:`.tracks.linear_run` uses for linear sampling. Both give the same
 ``(k, u)`` whatever the hint or the index. :func:`greedy_segments` is the key
 reduction's search, for rotations (:func:`.tracks.reduce_keys`) and for
-componentwise channels (``quatbatch.compress.search``) alike.
+componentwise channels (:func:`.tracks.reduce_vectors`) alike.
 """
 
 from __future__ import annotations

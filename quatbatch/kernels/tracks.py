@@ -15,7 +15,9 @@ vectorized over blocks of gathered segments (:func:`linear_run`); key reduction 
 candidate segments with the same two halves
 (``scalar.slerp_setup`` then ``scalar.slerp_eval``), so a reduced track sampled
 by ``quatbatch.sample`` reproduces bit for bit the error that
-:func:`reduce_keys` measured.
+:func:`reduce_keys` measured. Its componentwise twin, :func:`reduce_vectors`
+(translations, scales and morph weights for ``quatbatch.compress``), checks
+its segments as :func:`sample_components` interpolates.
 """
 
 from __future__ import annotations
@@ -481,3 +483,47 @@ def reduce_keys(times, seg_times, ref, keys, tol, limit, scratch, keep):
     """
     data = (times, seg_times, ref, keys, tol, limit, scratch)
     return greedy_segments(_fits, times.shape[0], keep, data)
+
+
+@jit
+def _vector_fits(a, b, data):
+    """Whether the line from key ``a`` to ``b`` stays within ``tol`` of every key between.
+
+    ``data`` is ``(times, seg_times, ref, keys, tol, inf_norm)``. The
+    interpolant is computed as ``sample_components`` does it (float64 from the
+    stored keys, rounded to their dtype); the error is the Euclidean norm of the
+    difference, or its largest component with ``inf_norm``.
+    """
+    times, seg_times, ref, keys, tol, inf_norm = data
+    width = ref.shape[1]
+    ta = seg_times[a]
+    tb = seg_times[b]
+    for m in range(a + 1, b):
+        u = (times[m] - ta) / (tb - ta)
+        e = 0.0
+        for c in range(width):
+            v = (1.0 - u) * np.float64(keys[a, c]) + u * np.float64(keys[b, c])
+            d = np.float64(np.float32(v)) - ref[m, c]
+            if inf_norm:
+                e = max(e, abs(d))
+            else:
+                e += d * d
+        if not inf_norm:
+            e = np.sqrt(e)
+        if not e <= tol:
+            return False
+    return True
+
+
+@jit
+def reduce_vectors(times, seg_times, ref, keys, tol, inf_norm, keep):
+    """Greedy maximal segments of componentwise keys, as :func:`reduce_keys` for rotations.
+
+    ``ref`` ``(F, C)`` float64 the values at ``times``, ``keys`` the same as
+    stored (float32), ``seg_times`` the key times as stored; each segment is
+    checked by :func:`_vector_fits` (the Euclidean norm of the error, or its
+    largest component with ``inf_norm``, within ``tol``). Writes the kept
+    indices to ``keep`` and returns how many there are.
+    """
+    data = (times, seg_times, ref, keys, tol, inf_norm)
+    return greedy_segments(_vector_fits, times.shape[0], keep, data)
