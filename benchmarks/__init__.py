@@ -4,6 +4,8 @@
   implementation (quatbatch, scipy's ``Rotation``, numpy-quaternion,
   quaternionic, plain vectorized NumPy).
 * :mod:`benchmarks.harness` - agreement checks, the floor, the timer.
+* :mod:`benchmarks.suite` - the report's run: configurations, results, timing plan.
+* :mod:`benchmarks.targets` - the issue's targets, read from a run's results.
 * :mod:`benchmarks.report` - ``python -m benchmarks.report [--full]`` writes
   ``BENCHMARKS.md`` and ``benchmarks/bench.png``.
 * :mod:`benchmarks.startup` - import time, first-call and compile times,

@@ -1,24 +1,15 @@
 """The issue targets, each measured from a report run: :func:`targets` gives the table's rows.
 
-Split from :mod:`benchmarks.report` (which runs the cases and writes the
-report); a target reads the run's timings through ``Results.t``.
+A target reads the run's timings through ``Results.t`` (:mod:`benchmarks.suite`);
+:mod:`benchmarks.report` writes the table.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from . import harness, peers
-
-if TYPE_CHECKING:
-    from .report import Results
-
-#: The largest batch of the quick run: where the throughput targets are read.
-BIG = 1_000_000
-#: The compute-bound operations with a float32 target (and timed in float32).
-F32_COMPUTE = ("slerp", *(f"from_euler[{s}]" for s in peers.EULER_SEQS),
-               *(f"to_euler[{s}]" for s in peers.EULER_SEQS))  # fmt: skip
+from .suite import BIG, F32_COMPUTE, Results
 
 
 @dataclass

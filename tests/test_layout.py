@@ -1,5 +1,7 @@
 """The package's layout: no import cycle among quatbatch's modules, no module over 600 lines,
-no private name taken from a module of another package, no "lecture" in it.
+no private name taken from a module of another package, no "lecture" in it. The first two
+rules hold for ``benchmarks/`` too (its own modules; what it imports of quatbatch is the
+package's business).
 
 All read the source only (``ast``, lines, text): nothing is imported. The
 imports are those a reader sees, at module level and inside functions,
@@ -22,15 +24,19 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parent.parent / "quatbatch"
+BENCHMARKS = PACKAGE.parent / "benchmarks"
 MAX_LINES = 600
 
 
-def modules() -> dict[str, Path]:
-    """Every module of the package by dotted name (a package by its ``__init__``)."""
+def modules(root: Path = PACKAGE) -> dict[str, Path]:
+    """Every module under ``root`` (a package folder) by dotted name (a package by its
+    ``__init__``)."""
     found = {}
-    for path in sorted(PACKAGE.rglob("*.py")):
-        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(root.parent).with_suffix("").parts
         if parts[-1] == "__init__":
             parts = parts[:-1]
         found[".".join(parts)] = path
@@ -38,7 +44,7 @@ def modules() -> dict[str, Path]:
 
 
 def imports(name: str, path: Path, known: set[str]) -> set[str]:
-    """The quatbatch modules that module ``name`` imports, anywhere in its source."""
+    """The modules of ``known`` that module ``name`` imports, anywhere in its source."""
     is_package = path.name == "__init__.py"
     package = name if is_package else name.rpartition(".")[0]
     found = set()
@@ -101,8 +107,9 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return sorted(found)
 
 
-def import_graph() -> dict[str, set[str]]:
-    mods = modules()
+def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
+    """Module -> the modules under the same ``root`` it imports."""
+    mods = modules(root)
     return {name: imports(name, path, set(mods)) for name, path in mods.items()}
 
 
@@ -121,17 +128,31 @@ def test_the_import_walker_sees_what_a_reader_sees():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-def test_no_import_cycle():
-    found = cycles(import_graph())
-    assert not found, "import cycles among quatbatch modules:\n" + "\n".join(
+def test_the_import_walker_sees_the_benchmarks():
+    graph = import_graph(BENCHMARKS)
+    # `from . import harness, peers` and `from benchmarks import harness, peers`
+    assert {"benchmarks.harness", "benchmarks.peers"} <= graph["benchmarks.threshold"]
+    assert {"benchmarks.harness", "benchmarks.peers"} <= graph["benchmarks.bench_core"]
+    # the package is not the benchmarks' business here: only their own modules are nodes
+    assert all(m.startswith("benchmarks") for targets in graph.values() for m in targets)
+
+
+ROOTS = pytest.mark.parametrize("root", [PACKAGE, BENCHMARKS], ids=lambda p: p.name)
+
+
+@ROOTS
+def test_no_import_cycle(root):
+    found = cycles(import_graph(root))
+    assert not found, f"import cycles among {root.name} modules:\n" + "\n".join(
         " <-> ".join(c) for c in found
     )
 
 
-def test_no_module_over_600_lines():
+@ROOTS
+def test_no_module_over_600_lines(root):
     long = {
-        str(path.relative_to(PACKAGE.parent)): n
-        for path in modules().values()
+        str(path.relative_to(root.parent)): n
+        for path in modules(root).values()
         if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
     }
     assert not long, f"modules over {MAX_LINES} lines: {long}"
