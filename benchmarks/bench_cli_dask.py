@@ -36,7 +36,6 @@ import io
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -47,6 +46,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a plain script from anywhere
     sys.path.insert(0, str(REPO))
 
+from benchmarks import harness  # noqa: E402
 from quatbatch import cli  # noqa: E402
 
 REAL = REPO.parent / "shared" / "data" / "bvh" / "cmu_01_03.bvh"
@@ -82,15 +82,15 @@ def _quiet_main(args: list[str]) -> int:
 
 
 def _best(run: Callable[[Path], None], scratch: Path, repeat: int) -> tuple[float, Path]:
-    """Best wall time of ``run(out)`` over ``repeat`` runs, each into a new folder."""
-    best = float("inf")
-    out = scratch
-    for k in range(repeat):
-        out = scratch / f"run{time.monotonic_ns()}_{k}"
-        t0 = time.perf_counter()
-        run(out)
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+    """Best wall time of ``run(out)`` over ``repeat`` runs, each into a new folder (the last one
+    returned)."""
+    outs: list[Path] = []
+
+    def once() -> float:
+        outs.append(scratch / f"run{time.monotonic_ns()}_{len(outs)}")
+        return harness.per_call(lambda: run(outs[-1]))()
+
+    return min(harness.interleaved({"run": once}, repeat, warm=False)["run"]), outs[-1]
 
 
 def main() -> None:
@@ -152,15 +152,11 @@ def main() -> None:
             finally:
                 cluster.close()
 
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
         for workers in () if args.no_cold else (1, 2):
 
             def cold(out: Path, workers: int = workers) -> None:
-                cmd = [sys.executable, "-m", "quatbatch", *base, str(out), "--dask", "--jobs",
-                       str(workers)]  # fmt: skip
-                res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-                assert res.returncode == 0, res.stderr
+                harness.run_python("-m", "quatbatch", *base, str(out), "--dask", "--jobs",
+                                   str(workers), timeout=600)  # fmt: skip
 
             t, out = _best(cold, root, args.repeat)
             assert _tree(out) == reference

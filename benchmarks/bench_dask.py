@@ -29,14 +29,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
-import timeit
+from pathlib import Path
 
 import numpy as np
 
-import quatbatch as qb
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run as a plain script from anywhere
+    sys.path.insert(0, str(REPO))
+
+import quatbatch as qb  # noqa: E402
+from benchmarks import harness  # noqa: E402
 
 _CHECK_CODE = """
 import timeit, numpy as np
@@ -55,11 +59,9 @@ result = (min(wrapped) - min(bare), min(bare))
 
 def check_cost() -> dict[str, float]:
     """Seconds the wrapper adds to a NumPy call of a no-op, without and with Dask imported."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    env = harness.child_env({"PYTHONPATH": os.pathsep.join(sys.path)})
     code = _CHECK_CODE + "import sys; print(*result); assert 'dask' not in sys.modules"
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
-    )
+    out = harness.run_python("-c", code, env=env)
     fresh, bare = (float(s) for s in out.stdout.split())
     import dask.array  # noqa: F401  (now the wrapper has a class to test against)
 
@@ -74,7 +76,7 @@ def check_cost() -> dict[str, float]:
 
 
 def _best(fn, repeat: int) -> float:
-    return min(timeit.repeat(fn, number=1, repeat=repeat))
+    return min(harness.interleaved({"fn": harness.per_call(fn)}, repeat, warm=False)["fn"])
 
 
 def _cases(n: int, chunk: int, seed: int = 0):

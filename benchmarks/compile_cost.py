@@ -22,16 +22,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
-import subprocess
 import sys
 import tempfile
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness
+
+REPO = harness.REPO
 BVH = REPO.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
 
 QUICK_START = """
@@ -104,10 +104,8 @@ def exclusive_seconds(events: list[list[Any]]) -> dict[tuple[str, str], float]:
 
 def measure(code: str, cache: Path, cwd: Path) -> dict[tuple[str, str], float]:
     """Run ``code`` in a fresh process with the empty cache ``cache``; its compile seconds."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(REPO))
-    env.pop("QUATBATCH_DISABLE_CACHE", None)
-    done = subprocess.run([sys.executable, "-c", _RECORDER + code], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=1800)  # fmt: skip
+    env = harness.child_env({"NUMBA_CACHE_DIR": str(cache)}, drop=["QUATBATCH_DISABLE_CACHE"])
+    done = harness.run_python("-c", _RECORDER + code, env=env, cwd=cwd, timeout=1800, check=False)
     line = next((s for s in done.stderr.splitlines() if s.startswith("COMPILE-EVENTS ")), None)
     if done.returncode != 0 or line is None:
         raise RuntimeError(f"the scenario failed:\n{done.stderr[-3000:]}")
@@ -181,15 +179,6 @@ def comparison(name: str, before: dict[tuple[str, str], float],
     return "\n".join(lines)
 
 
-def write_section(text: str, report: Path = REPO / "BENCHMARKS.md") -> None:
-    """Replace the compile-cost section of ``report`` (up to the next ``## ``), or append it."""
-    old = report.read_text(encoding="utf-8") if report.exists() else ""
-    head, found, tail = old.partition(SECTION)
-    rest = tail[tail.find("\n## ") + 1:] if found and "\n## " in tail else ""
-    new = head.rstrip("\n") + "\n\n" + text.rstrip("\n") + "\n" + ("\n" + rest if rest else "")
-    report.write_text(new.lstrip("\n"), encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_cost",
                                      description=__doc__.splitlines()[0])  # fmt: skip
@@ -219,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(found, indent=1))
     if args.write:
         command = shlex.join(["python", "-m", "benchmarks.compile_cost", *(argv or sys.argv[1:])])
-        write_section("\n\n".join([
+        harness.write_section("\n\n".join([
             SECTION, f"Exclusive compile seconds per kernel (Numba's compile events), before = "
             f"{args.label}, after = this tree; each scenario a new process with an empty "
             f"`NUMBA_CACHE_DIR` and no shipped kernels (an editable tree). `{command}`.",

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import tempfile
 import time
 import warnings
@@ -44,7 +43,9 @@ from quatbatch.compress.api import _frames
 from quatbatch.io import bvh, gltf
 from quatbatch.io.gltf.container import Document
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness
+
+REPO = harness.REPO
 DATA = REPO.parent / "shared" / "data"
 BIN = REPO / ".node" / "node_modules" / ".bin"
 #: (name, source path under the data folder, centimetres per unit)
@@ -127,9 +128,7 @@ def shell_errors(src: Path, out: Path, shell: float) -> tuple[float, float]:
 
 
 def _run(args: list[str]) -> float:
-    t = time.perf_counter()
-    subprocess.run(args, check=True, capture_output=True)
-    return time.perf_counter() - t
+    return harness.run_process(args).seconds
 
 
 def tools(src: Path, work: Path) -> list[tuple[str, Path, Path, float]]:

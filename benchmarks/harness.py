@@ -1,4 +1,12 @@
-"""Agreement checks, the memory-bandwidth floor and the timer, shared by the report and pytest.
+"""What every benchmark shares: the timing loops, the process runner, the report writer, and
+the agreement checks and memory-bandwidth floor of the report's cases.
+
+* :func:`time_call` (one call, best of repeats, loops grown for tiny calls) and
+  :func:`interleaved` (several calls sampled in rounds, for their ratios) are
+  the in-process timings.
+* :func:`run_python` / :func:`run_process` start every child process, with the
+  environment of :func:`child_env` (this repository first on ``PYTHONPATH``).
+* :func:`write_section` replaces one ``## `` section of ``BENCHMARKS.md``.
 
 A benchmark case is one operation at one batch size and dtype. Preparing it
 runs every implementation once and compares its answer with the reference
@@ -30,16 +38,23 @@ from __future__ import annotations
 
 import gc
 import importlib
+import json
+import os
 import pkgutil
-import re
+import subprocess
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
 from . import peers
+
+REPO = Path(__file__).resolve().parents[1]
+REPORT = REPO / "BENCHMARKS.md"
 
 FLOOR = "floor"
 KERNEL = "quatbatch kernel"
@@ -339,9 +354,8 @@ def time_call(fn: Callable[[], Any], repeats: int = 5, min_time: float = 0.01,
             if t >= min_time or loops >= 1 << 22:
                 break
             loops = max(2 * loops, int(loops * 1.2 * min_time / max(t, 1e-9)))
-        best = t / loops
-        for _ in range(repeats - 1):
-            best = min(best, _run(fn, loops) / loops)
+        more = interleaved({"fn": per_call(fn, loops)}, repeats - 1, warm=False)["fn"]
+        best = min([t / loops, *more])
     finally:
         if enabled:
             gc.enable()
@@ -356,58 +370,154 @@ def _run(fn: Callable[[], Any], loops: int) -> float:
     return perf() - t0
 
 
-# --------------------------------------------------------------------------- vectorization
+def interleaved(samplers: Mapping[str, Callable[[], float]], rounds: int, *, least: int = 0,
+                budget: float = float("inf"), warm: bool = True) -> dict[str, list[float]]:
+    """The samples of every sampler (each call of one returns one sample, in seconds), in rounds.
 
-#: Packed floating-point instructions (arithmetic, moves, shuffles, blends) on 256-bit
-#: (AVX2) or 512-bit registers, in AT&T syntax.
-_PACKED = re.compile(r"\bv\w+p[sd]\s[^\n]*%[yz]mm")
+    Every round takes one sample of each sampler, one after another, so that a
+    busy spell of the machine (other jobs) touches all of them alike: the best
+    of many rounds is each one's quiet time, and ratios between them hold up on
+    a loaded machine where sequential best-of-N runs do not. ``rounds`` rounds
+    at most; after ``least`` of them, the rounds stop once the samples add up
+    to ``budget`` seconds. ``warm``: each sampler is called once first, untimed
+    (compiles, caches). The garbage collector is off while sampling.
 
-
-_LIBM = re.compile(r"\$(sin|cos|tan|atan2|atan|asin|acos|exp|log|pow|frexp|ldexp)f?\b")
-
-
-def packed_count(dispatcher: Any, sig: Any) -> tuple[int, set[str]]:
-    """Packed floating-point instructions in the compiled ``sig`` of ``dispatcher``, and the
-    libm functions its code calls.
-
-    Numba cannot inspect code it loaded from its cache, so the function is
-    compiled again, uncached, with the same options, for the inspection alone.
+    Examples
+    --------
+    >>> found = interleaved({"a": lambda: 1.0, "b": lambda: 2.0}, rounds=3)
+    >>> found
+    {'a': [1.0, 1.0, 1.0], 'b': [2.0, 2.0, 2.0]}
+    >>> len(interleaved({"a": lambda: 1.0}, rounds=9, least=2, budget=3.0)["a"])
+    3
     """
-    import warnings
+    found: dict[str, list[float]] = {name: [] for name in samplers}
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        if warm:
+            for sample in samplers.values():
+                sample()
+        spent = 0.0
+        for done in range(rounds):
+            if done >= least and spent >= budget:
+                break
+            for name, sample in samplers.items():
+                found[name].append(sample())
+                spent += found[name][-1]
+    finally:
+        if enabled:
+            gc.enable()
+    return found
 
-    import numba
 
-    opts = {k: v for k, v in dispatcher.targetoptions.items() if k not in ("cache", "nopython")}
-    fresh = numba.njit(**opts)(dispatcher.py_func)
-    fresh.compile(sig)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        asm = fresh.inspect_asm(fresh.signatures[0])
-    return len(_PACKED.findall(asm)), set(_LIBM.findall(asm))
+def per_call(fn: Callable[[], Any], loops: int = 1) -> Callable[[], float]:
+    """A sampler for :func:`interleaved`: seconds per call of ``fn``, over ``loops`` calls."""
+    return lambda: _run(fn, loops) / loops
 
 
-def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
-                  seed: int = 1234) -> list[dict[str, Any]]:
-    """Per kernel that ``op``'s quatbatch call dispatches: packed instructions and serial ns/row.
+# --------------------------------------------------------------------------- processes
 
-    The kernel's serial twin is timed alone on the call's own arguments (one
-    thread, so the figure is per-row work, not the machine's parallelism); its
-    assembly (``inspect_asm``) is searched for packed arithmetic on ymm/zmm
-    registers. A loop LLVM did not vectorize has none, or only a handful from
-    set-up code outside the loop; the vectorized ones have hundreds.
+#: Variables the start-up figures drop: a cache switched off, or a cache folder chosen
+#: by the caller, would measure another set-up than the one a user has.
+CACHE_VARIABLES = ("NUMBA_CACHE_DIR", "QUATBATCH_DISABLE_CACHE")
+
+
+def child_env(extra: Mapping[str, str] | None = None, drop: Iterable[str] = ()) -> dict[str, str]:
+    """A child's environment: this one's, the repository first on ``PYTHONPATH`` (the children
+    run this tree), the variables ``drop`` removed, then ``extra`` set (``PYTHONPATH`` too).
+
+    Examples
+    --------
+    >>> env = child_env({"NUMBA_CACHE_DIR": "/tmp/c"}, drop=["HOME"])
+    >>> env["PYTHONPATH"].split(os.pathsep)[0] == str(REPO), "HOME" in env, env["NUMBA_CACHE_DIR"]
+    (True, False, '/tmp/c')
     """
-    dtype = np.dtype(dtype)
-    inputs = op.make(n, dtype, np.random.default_rng(seed))
-    call, _ = op.impls[peers.QB](inputs)
-    seen = capture_kernels(call)
-    out = []
-    for label, twins, rows, args in seen:
-        serial = twins.serial
-        serial(*args)
-        types = tuple(serial.typeof_pyval(a) for a in args)
-        sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
-        t = time_call(lambda a=args, f=serial: f(*a), repeats=3, min_time=0.01, budget=0.5)
-        packed, libm = packed_count(serial, sig)
-        out.append({"kernel": label, "dtype": dtype.name, "packed": packed,
-                    "libm": sorted(libm), "ns_per_row": t / max(rows, 1) * 1e9})
-    return out
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
+    for key in drop:
+        env.pop(key, None)
+    env.update(extra or {})
+    return env
+
+
+@dataclass
+class Ran:
+    """What a child process did: its wall seconds, exit status and output."""
+
+    seconds: float
+    returncode: int
+    stdout: str
+    stderr: str
+
+    def last_json(self) -> Any:
+        """The last line of its standard output, read as JSON (None if it printed nothing)."""
+        lines = self.stdout.strip().splitlines()
+        return json.loads(lines[-1]) if lines else None
+
+
+def run_process(argv: Sequence[str], env: Mapping[str, str] | None = None, *,
+                cwd: str | Path = REPO, timeout: float | None = None,
+                preexec: Callable[[], None] | None = None, check: bool = True) -> Ran:
+    """Run ``argv`` (output captured as text) and time it, wall clock.
+
+    ``env`` defaults to :func:`child_env`. With ``check`` a failure raises
+    ``RuntimeError`` with the end of its standard error.
+
+    Examples
+    --------
+    >>> ran = run_process([sys.executable, "-c", "print('[1, 2]')"])
+    >>> ran.returncode, ran.last_json(), ran.seconds > 0
+    (0, [1, 2], True)
+    """
+    start = time.perf_counter()
+    done = subprocess.run(list(argv), env=dict(env) if env is not None else child_env(), cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout, preexec_fn=preexec)
+    ran = Ran(time.perf_counter() - start, done.returncode, done.stdout, done.stderr)
+    if check and done.returncode:
+        raise RuntimeError(f"{' '.join(map(str, argv))[:200]} failed ({done.returncode}):\n"
+                           f"{done.stderr[-3000:]}")
+    return ran
+
+
+def run_python(*args: str | Path, **options: Any) -> Ran:
+    """:func:`run_process` of this interpreter; ``args``: ``"-c", code``, a script, ``"-m"``..."""
+    return run_process([sys.executable, *map(str, args)], **options)
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def write_section(text: str, report: Path = REPORT, until: str = "\n## ") -> None:
+    r"""Put ``text`` into ``report`` in place of the part that starts with its first line and ends
+    before the next ``until`` (a ``## `` heading; the end of the file if there is none); append
+    it where the report has no such part. Text before and after is kept as it is.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "B.md"
+    >>> _ = path.write_text("# B\n\n## One\n\nold\n\n## Two\n\nkept\n")
+    >>> write_section("## One\n\nnew\n", path)
+    >>> write_section("## Three\n\nadded", path)
+    >>> print(path.read_text(), end="")
+    # B
+    <BLANKLINE>
+    ## One
+    <BLANKLINE>
+    new
+    <BLANKLINE>
+    ## Two
+    <BLANKLINE>
+    kept
+    <BLANKLINE>
+    ## Three
+    <BLANKLINE>
+    added
+    """
+    title = text.split("\n", 1)[0]
+    old = report.read_text(encoding="utf-8") if report.exists() else ""
+    head, found, tail = old.partition(title)
+    rest = tail[tail.find(until) + 1:] if found and until in tail else ""
+    head = head.rstrip("\n")
+    new = (head + "\n\n" if head else "") + text.rstrip("\n") + "\n" + ("\n" + rest if rest else "")
+    report.write_text(new, encoding="utf-8")

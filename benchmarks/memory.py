@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tracemalloc
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness
+
 DEFAULT_OPS = ("multiply", "to_matrix", "slerp", "from_euler[xyz]")
 
 
@@ -69,17 +67,13 @@ def _child(name: str, n: int, dtype: str) -> dict[str, Any]:
 def measure(ops: tuple[str, ...] = DEFAULT_OPS, n: int = 10**7,
             dtype: str = "float64") -> list[dict[str, Any]]:
     """Measure the operations one after another in one fresh process; one record each."""
-    env = dict(os.environ, NUMBA_NRT_STATS="1")
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if "PYTHONPATH" in env else "")
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.memory", "--child", "--n", str(n), "--dtype", dtype,
-         *ops],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=600,
-    )
+    r = harness.run_python("-m", "benchmarks.memory", "--child", "--n", str(n), "--dtype", dtype,
+                           *ops, env=harness.child_env({"NUMBA_NRT_STATS": "1"}), timeout=600,
+                           check=False)  # fmt: skip
     if r.returncode:
         return [{"op": name, "n": n, "dtype": dtype, "error": r.stderr.strip()[-500:]}
                 for name in ops]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return r.last_json()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,7 @@ from .small_calls import SECTION
 from .suite import FULL, QUICK, Config, Results, fmt_time, run
 from .targets import targets
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = harness.REPO
 IMPL_ORDER = (peers.QB, peers.QB_OUT, harness.KERNEL, harness.KERNEL_FRESH,
               harness.KERNEL_SERIAL, *peers.PEERS, harness.FLOOR)
 
@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ops", nargs="*", help="only these operations (for development)")
     ap.add_argument("--no-startup", action="store_true", help="skip the start-up figures")
     ap.add_argument("--no-memory", action="store_true", help="skip the memory check")
-    ap.add_argument("--output", default=str(REPO / "BENCHMARKS.md"))
+    ap.add_argument("--output", default=str(harness.REPORT))
     ap.add_argument("--plot", default=str(REPO / "benchmarks" / "bench.png"))
     ap.add_argument("--json", help="also write the raw results here")
     args = ap.parse_args(argv)
@@ -339,11 +339,9 @@ def main(argv: list[str] | None = None) -> int:
     res = run(config, progress, startup=not args.no_startup, memory=not args.no_memory)
     if plot(res, Path(args.plot)):
         progress(f"wrote {args.plot}")
-    out = Path(args.output)
-    # the small-call section is written by benchmarks.small_calls --write: kept as it is
-    kept = out.read_text(encoding="utf-8").partition(SECTION) if out.exists() else ("", "", "")
-    out.write_text(markdown(res) + "\n" + ("\n" + SECTION + kept[2] if kept[1] else ""),
-                   encoding="utf-8")  # fmt: skip
+    # the small-call section and those after it (written by benchmarks.small_calls and
+    # benchmarks.compile_cost, or by hand) are kept as they are
+    harness.write_section(markdown(res), Path(args.output), until="\n" + SECTION)
     progress(f"wrote {args.output} ({res.seconds:.0f} s)")
     if args.json:
         Path(args.json).write_text(json.dumps(to_json(res), indent=1, default=str))

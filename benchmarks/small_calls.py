@@ -5,15 +5,16 @@
   ``np.empty`` of the result), scipy end to end and numpy-quaternion's ufunc on
   prebuilt arrays; ``(4,)`` input against ``(1, 4)``; Python lists against
   arrays. In-process, best of interleaved repeats.
-* Cold first call (a new process, empty ``NUMBA_CACHE_DIR``: import plus one
-  tiny call) against a new process that imports numba and compiles one trivial
-  ``@njit`` function; warm first call (cache filled) against a new process that
-  loads one trivial cached function; ``quatbatch demo`` with an empty cache
-  against a warm one. Median of several fresh processes.
-
-* Per kernel: compile seconds in a new process with an empty cache (the numba
-  ``numba:compile`` events, inclusive of the helpers a kernel compiles), and
-  each public call's first-call seconds cold and loaded from the cache.
+* From :mod:`benchmarks.startup` (fresh processes): cold first call (a new
+  process, empty ``NUMBA_CACHE_DIR``: import plus one tiny call) against a new
+  process that imports numba and compiles one trivial ``@njit`` function; warm
+  first call (cache filled) against a new process that loads one trivial cached
+  function; ``quatbatch demo`` with an empty cache against a warm one. Median
+  of several fresh processes.
+* Per kernel (also :mod:`benchmarks.startup`): compile seconds in a new process
+  with an empty cache (the numba ``numba:compile`` events, inclusive of the
+  helpers a kernel compiles), and each public call's first-call seconds cold
+  and loaded from the cache.
 
 ``python -m benchmarks.small_calls [--runs N] [--no-demo] [--write]`` prints JSON;
 ``--write`` also saves it and rewrites the small-call section of BENCHMARKS.md.
@@ -23,17 +24,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import subprocess
 import sys
-import tempfile
-import time
 import timeit
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness, startup
+
+REPO = harness.REPO
 
 SETUP = """
 import numpy as np, quatbatch as qb
@@ -88,28 +86,19 @@ floor()
 """
 
 
-def _interleaved(stmts: dict[str, tuple[str, int]], setup: str, rounds: int) -> dict[str, float]:
-    """Seconds per call of each ``name: (statement, calls per sample)``: best of ``rounds``.
-
-    Every round times each statement once, one after another, so a busy spell
-    of the machine (other jobs) touches all of them alike, and the best of
-    many rounds is each statement's quiet time: ratios between them hold up on
-    a loaded machine where sequential best-of-7 runs did not.
-    """
+def _timed(stmts: dict[str, tuple[str, int]], setup: str, rounds: int) -> dict[str, float]:
+    """Seconds per call of each ``name: (statement, calls per sample)``: best of ``rounds``
+    interleaved rounds (:func:`benchmarks.harness.interleaved`), each sample a :mod:`timeit`
+    loop (no Python call of ours around the statement)."""
     namespace: dict[str, Any] = {}
     exec(setup, namespace)
     timers = {k: (timeit.Timer(s, globals=namespace), n) for k, (s, n) in stmts.items()}
-    for timer, _ in timers.values():
-        timer.timeit(3)  # compile and warm every call first
-    best = dict.fromkeys(stmts, float("inf"))
-    for _ in range(rounds):
-        for k, (timer, n) in timers.items():
-            best[k] = min(best[k], timer.timeit(n) / n)
-    return best
+    samplers = {k: (lambda t=t, n=n: t.timeit(n) / n) for k, (t, n) in timers.items()}
+    return {k: min(v) for k, v in harness.interleaved(samplers, rounds).items()}
 
 
 def small_calls(rounds: int = 40) -> dict[str, Any]:
-    """µs per call, side by side in this process (interleaved rounds, see :func:`_interleaved`)."""
+    """µs per call, side by side in this process (interleaved rounds, see :func:`_timed`)."""
     setup = SETUP + FLOOR
     try:
         import quaternion  # noqa: F401
@@ -135,7 +124,7 @@ def small_calls(rounds: int = 40) -> dict[str, Any]:
             stmts[f"{name} scipy"] = (SCIPY[name], 100)
         if has_nq:
             stmts[f"{name} nq"] = (NQ[name], 2_000)
-    best = _interleaved(stmts, setup, rounds)
+    best = _timed(stmts, setup, rounds)
     out: dict[str, Any] = {"floor_us": 1e6 * best["floor"], "ops": {}}
     for name in CALLS:
         out["ops"][name] = {
@@ -146,139 +135,6 @@ def small_calls(rounds: int = 40) -> dict[str, Any]:
             "nq_us": 1e6 * best[f"{name} nq"] if has_nq else None,
         }
     return out
-
-
-_SCRIPTS = Path(tempfile.mkdtemp(prefix="quatbatch-first-calls-"))
-
-
-def _child(code: str, env: dict[str, str]) -> float:
-    """Wall seconds of one fresh interpreter running `code`.
-
-    From a file that stays the same between runs: Numba caches only functions
-    that live in a file, keyed by its path and modification time.
-    """
-    script = _SCRIPTS / f"call_{abs(hash(code)):x}.py"
-    if not script.exists():
-        script.write_text(code)
-    start = time.perf_counter()
-    subprocess.run([sys.executable, str(script)], env=env, check=True, capture_output=True)
-    return time.perf_counter() - start
-
-
-FIRST = {
-    "multiply": "qb.multiply(q, q)",
-    "slerp": "qb.slerp(q[0], q[1], 0.3)",
-    "from_euler": "qb.from_euler(np.zeros((2, 3)), 'xyz')",
-    "to_euler": "qb.to_euler(q, 'xyz')",
-    "sample": "qb.sample([0.0, 1.0], q, [0.5])",
-}
-TRIVIAL = (
-    "import numba\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\nf(1)\n"
-)
-
-
-def first_calls(runs: int) -> dict[str, Any]:
-    """Median seconds of fresh processes: cold and warm first calls, and the trivial baselines."""
-    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
-                                                            "QUATBATCH_DISABLE_CACHE")}  # fmt: skip
-    prefix = "import numpy as np, quatbatch as qb\nq = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])\n"
-    res: dict[str, Any] = {"cold": {}, "warm": {}}
-    with tempfile.TemporaryDirectory() as warm_dir:
-        warm = {**base, "NUMBA_CACHE_DIR": warm_dir}
-        for call in FIRST.values():
-            _child(prefix + call, warm)  # fill the warm cache
-        _child(TRIVIAL, warm)
-        cold_t, trivial_cold, warm_t, trivial_warm = {}, [], {}, []
-        # cold and warm processes in separate rounds: a warm start timed right after a
-        # cold one (seconds of compiling on both cores) ran slower than after another
-        # warm one (to_euler, 4 pairs: median 1.66 against 1.57 s)
-        for _ in range(runs):
-            for name, call in FIRST.items():
-                with tempfile.TemporaryDirectory() as d:
-                    cold_t.setdefault(name, []).append(
-                        _child(prefix + call, {**base, "NUMBA_CACHE_DIR": d}))
-            with tempfile.TemporaryDirectory() as d:
-                trivial_cold.append(_child(TRIVIAL, {**base, "NUMBA_CACHE_DIR": d}))
-        for _ in range(runs):
-            for name, call in FIRST.items():
-                warm_t.setdefault(name, []).append(_child(prefix + call, warm))
-            trivial_warm.append(_child(TRIVIAL, warm))
-    res["trivial_cold_s"] = statistics.median(trivial_cold)
-    res["trivial_warm_s"] = statistics.median(trivial_warm)
-    res["cold"] = {k: statistics.median(v) for k, v in cold_t.items()}
-    res["warm"] = {k: statistics.median(v) for k, v in warm_t.items()}
-    # the ratios pair each process with the trivial one of its own round (as a paired
-    # benchmark does): the trivial baseline alone moved by a third between runs
-    res["cold_ratio"] = {k: statistics.median(c / t for c, t in zip(v, trivial_cold))
-                         for k, v in cold_t.items()}  # fmt: skip
-    res["warm_ratio"] = {k: statistics.median(w / t for w, t in zip(v, trivial_warm))
-                         for k, v in warm_t.items()}  # fmt: skip
-    return res
-
-
-COMPILE_TABLE = """
-import json, sys, time
-from numba.core import event
-recorder = event.RecordingListener()
-event.register("numba:compile", recorder)
-import numpy as np, quatbatch as qb
-q = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
-calls = %s
-rows = []
-for name, call in calls.items():
-    start = time.perf_counter()
-    exec(call)
-    first = time.perf_counter() - start
-    rows.append((name, first))
-opened = {}
-spent = {}
-for ts, ev in recorder.buffer:
-    d = ev.data["dispatcher"].py_func
-    key = d.__module__.replace("quatbatch.kernels.", "") + "." + d.__qualname__
-    if ev.is_start:
-        opened[key] = ts
-    else:
-        spent[key] = spent.get(key, 0.0) + ts - opened.pop(key)
-print(json.dumps({"first_call_s": dict(rows), "compile_s": spent}))
-"""
-
-
-def compile_table() -> dict[str, Any]:
-    """Per public call, its first-call seconds, and per kernel its compile seconds (inclusive of
-    the helpers it compiles), in one new process with an empty cache; then the same calls'
-    first-call seconds in a new process loading them from the cache."""
-    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
-                                                            "QUATBATCH_DISABLE_CACHE")}  # fmt: skip
-    code = COMPILE_TABLE % repr(FIRST)
-    out: dict[str, Any] = {}
-    with tempfile.TemporaryDirectory() as d:
-        env = {**base, "NUMBA_CACHE_DIR": d}
-        for label in ("cold", "warm"):
-            script = _SCRIPTS / "compile_table.py"
-            script.write_text(code)
-            done = subprocess.run([sys.executable, str(script)], env=env, check=True,
-                                  capture_output=True, text=True)  # fmt: skip
-            out[label] = json.loads(done.stdout.splitlines()[-1])
-    return out
-
-
-def demo_times() -> dict[str, float]:
-    """Seconds of ``quatbatch demo`` (default size) with an empty cache, then a warm one."""
-    base = {k: v for k, v in os.environ.items() if k != "QUATBATCH_DISABLE_CACHE"}
-    code = "import sys\nfrom quatbatch.cli import main\nsys.exit(main(['demo', '--out', "
-    code += "sys.argv[1]]))"
-    with tempfile.TemporaryDirectory() as d:
-        env = {**base, "NUMBA_CACHE_DIR": str(Path(d) / "cache")}
-
-        def once() -> float:
-            start = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code, str(Path(d) / "out")], env=env,
-                           check=True, capture_output=True)  # fmt: skip
-            return time.perf_counter() - start
-
-        cold = once()
-        warm = once()
-    return {"cold_s": cold, "warm_s": warm}
 
 
 LABELS = {"multiply": "multiply", "rotate": "rotate", "to_matrix": "to_matrix",
@@ -301,7 +157,7 @@ def markdown(res: dict[str, Any], command: str) -> str:
         "floor is a trivial jitted Hamilton product through its dispatcher plus one `np.empty` of "
         f"the result: {floor:.2f} µs in this run. One rotation, `(1, 4)` arrays (and `(4,)` "
         "arrays, built beforehand like them); every statement timed in interleaved rounds, best "
-        "of 40 rounds each (`benchmarks.small_calls._interleaved`).",
+        "of 40 rounds each (`benchmarks.harness.interleaved`).",
         "",
         "| operation | µs per call | × the Numba floor (target ≤ 2) | scipy end to end / ours "
         "(target ≥ 25) | numpy-quaternion, µs | `(4,)` / `(1, 4)` (target ≤ 1.25) | Python lists / "
@@ -356,7 +212,7 @@ def markdown(res: dict[str, Any], command: str) -> str:
         "",
         "Per kernel, compile seconds in one new process with an empty cache (numba's "
         "`numba:compile` events, inclusive of the helpers each compiles; "
-        "`benchmarks.small_calls.compile_table`), the five first calls above made one after "
+        "`benchmarks.startup.compile_table`), the five first calls above made one after "
         "another: " + ", ".join(f"{k} {v:.2f}" for k, v in spent if v >= 0.05) + ". First-call "
         "seconds, cold then loaded from that cache in a new process: "
         + ", ".join(f"{k} {v:.2f} / {loads[k]:.3f}" for k, v in firsts)
@@ -366,18 +222,11 @@ def markdown(res: dict[str, Any], command: str) -> str:
     return "\n".join(lines)
 
 
-def write(res: dict[str, Any], command: str, report: Path = REPO / "BENCHMARKS.md") -> None:
-    """Save the raw figures and replace the report's small-call section (appended if absent).
-
-    The sections after it (the compile cost) are kept.
-    """
+def write(res: dict[str, Any], command: str, report: Path = harness.REPORT) -> None:
+    """Save the raw figures and replace the report's small-call section (appended if absent);
+    the sections after it (the compile cost) are kept."""
     (REPO / "benchmarks" / "small_calls.json").write_text(json.dumps(res, indent=2) + "\n")
-    text = report.read_text() if report.exists() else ""
-    head, found, tail = text.partition(SECTION)
-    rest = tail[tail.find("\n## ") + 1:] if found and "\n## " in tail else ""  # later sections
-    head = head.rstrip("\n")
-    report.write_text((head + "\n\n" if head else "") + markdown(res, command)
-                      + ("\n" + rest if rest else ""))
+    harness.write_section(markdown(res, command), report)
 
 
 def main() -> None:
@@ -387,10 +236,10 @@ def main() -> None:
     parser.add_argument("--write", action="store_true",
                         help="save small_calls.json and the section of BENCHMARKS.md")  # fmt: skip
     args = parser.parse_args()
-    out = {"small_calls": small_calls(), "first_calls": first_calls(args.runs),
-           "compile_table": compile_table()}
+    out = {"small_calls": small_calls(), "first_calls": startup.paired_first_calls(args.runs),
+           "compile_table": startup.compile_table()}
     if not args.no_demo:
-        out["demo"] = demo_times()
+        out["demo"] = startup.demo_times()
     if args.write:
         command = "python -m benchmarks.small_calls " + " ".join(sys.argv[1:])
         write(out, command.strip())

@@ -16,7 +16,14 @@
   must load from there instead of compiling again. When run as root the child
   processes drop ``CAP_DAC_OVERRIDE`` so that the permissions bind.
 
-``python -m benchmarks.startup [--compile-all]`` prints the figures as JSON.
+The small-call section's fresh-process figures are here too
+(:func:`paired_first_calls`, :func:`compile_table`, :func:`demo_times`; written
+by :mod:`benchmarks.small_calls`): cold and warm first calls, each the median
+of several processes and paired with a trivial ``@njit`` process of its round;
+per kernel, compile seconds in one new process with an empty cache; ``quatbatch
+demo`` cold and warm.
+
+``python -m benchmarks.startup [--compile-all]`` prints the report's figures as JSON.
 """
 
 from __future__ import annotations
@@ -27,14 +34,15 @@ import ctypes
 import json
 import os
 import shutil
-import subprocess
+import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness
+
+REPO = harness.REPO
 
 #: The operations whose first call is measured, as code run in the child (q, q2, v, t, e given).
 FIRST_CALLS = {
@@ -77,26 +85,13 @@ def _child_env(extra: dict[str, str] | None = None, drop: tuple[str, ...] = ()) 
     after the first run, as they do in any pip install; otherwise every
     import would compile the package's source again.
     """
-    env = dict(os.environ)
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if "PYTHONPATH" in env else "")
-    for key in drop:
-        env.pop(key, None)
-    env.update(extra or {})
-    return env
+    return harness.child_env(extra, drop=("PYTHONDONTWRITEBYTECODE", *drop))
 
 
-def _run(code: str, env: dict[str, str], cwd: str | Path = REPO, preexec=None,
-         timeout: float = 600) -> tuple[float, Any]:
+def _run(code: str, env: dict[str, str], cwd: str | Path = REPO, preexec=None) -> tuple[float, Any]:
     """Run ``code`` in a fresh interpreter; return the wall time and its last stdout line (JSON)."""
-    t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", code], env=env, cwd=cwd, capture_output=True,
-                       text=True, timeout=timeout, preexec_fn=preexec)
-    wall = time.perf_counter() - t0
-    if r.returncode:
-        raise RuntimeError(f"child failed ({r.returncode}):\n{r.stderr[-2000:]}")
-    lines = r.stdout.strip().splitlines()
-    return wall, (json.loads(lines[-1]) if lines else None)
+    ran = harness.run_python("-c", code, env=env, cwd=cwd, preexec=preexec, timeout=600)
+    return ran.seconds, ran.last_json()
 
 
 def import_times(repeats: int = 5) -> dict[str, float]:
@@ -297,6 +292,128 @@ def measure(compile_every_kernel: bool = False, repeats: int = 5) -> dict[str, A
     if compile_every_kernel:
         out["compile_all"] = compile_all()
     return out
+
+
+# --------------------------------------------------------------------------- small-call section
+
+_SCRIPTS = Path(tempfile.mkdtemp(prefix="quatbatch-first-calls-"))
+
+
+def _script(code: str, name: str | None = None) -> Path:
+    """``code`` as a file that stays the same between runs: Numba caches only functions that
+    live in a file, keyed by its path and modification time."""
+    script = _SCRIPTS / (name or f"call_{abs(hash(code)):x}.py")
+    if name or not script.exists():
+        script.write_text(code)
+    return script
+
+
+def _child(code: str, env: dict[str, str]) -> float:
+    """Wall seconds of one fresh interpreter running ``code`` (from a file, :func:`_script`)."""
+    return harness.run_python(_script(code), env=env).seconds
+
+
+FIRST = {
+    "multiply": "qb.multiply(q, q)",
+    "slerp": "qb.slerp(q[0], q[1], 0.3)",
+    "from_euler": "qb.from_euler(np.zeros((2, 3)), 'xyz')",
+    "to_euler": "qb.to_euler(q, 'xyz')",
+    "sample": "qb.sample([0.0, 1.0], q, [0.5])",
+}
+TRIVIAL = (
+    "import numba\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\nf(1)\n"
+)
+
+
+def paired_first_calls(runs: int) -> dict[str, Any]:
+    """Median seconds of fresh processes: cold and warm first calls of FIRST, and the trivial
+    baselines, each ratio paired with the baseline of its own round (the small-call section)."""
+    base = harness.child_env(drop=harness.CACHE_VARIABLES)
+    prefix = "import numpy as np, quatbatch as qb\nq = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])\n"
+    res: dict[str, Any] = {"cold": {}, "warm": {}}
+    with tempfile.TemporaryDirectory() as warm_dir:
+        warm = {**base, "NUMBA_CACHE_DIR": warm_dir}
+        for call in FIRST.values():
+            _child(prefix + call, warm)  # fill the warm cache
+        _child(TRIVIAL, warm)
+        cold_t, trivial_cold, warm_t, trivial_warm = {}, [], {}, []
+        # cold and warm processes in separate rounds: a warm start timed right after a
+        # cold one (seconds of compiling on both cores) ran slower than after another
+        # warm one (to_euler, 4 pairs: median 1.66 against 1.57 s)
+        for _ in range(runs):
+            for name, call in FIRST.items():
+                with tempfile.TemporaryDirectory() as d:
+                    cold_t.setdefault(name, []).append(
+                        _child(prefix + call, {**base, "NUMBA_CACHE_DIR": d}))
+            with tempfile.TemporaryDirectory() as d:
+                trivial_cold.append(_child(TRIVIAL, {**base, "NUMBA_CACHE_DIR": d}))
+        for _ in range(runs):
+            for name, call in FIRST.items():
+                warm_t.setdefault(name, []).append(_child(prefix + call, warm))
+            trivial_warm.append(_child(TRIVIAL, warm))
+    res["trivial_cold_s"] = statistics.median(trivial_cold)
+    res["trivial_warm_s"] = statistics.median(trivial_warm)
+    res["cold"] = {k: statistics.median(v) for k, v in cold_t.items()}
+    res["warm"] = {k: statistics.median(v) for k, v in warm_t.items()}
+    # the ratios pair each process with the trivial one of its own round (as a paired
+    # benchmark does): the trivial baseline alone moved by a third between runs
+    res["cold_ratio"] = {k: statistics.median(c / t for c, t in zip(v, trivial_cold))
+                         for k, v in cold_t.items()}  # fmt: skip
+    res["warm_ratio"] = {k: statistics.median(w / t for w, t in zip(v, trivial_warm))
+                         for k, v in warm_t.items()}  # fmt: skip
+    return res
+
+
+COMPILE_TABLE = """
+import json, sys, time
+from numba.core import event
+recorder = event.RecordingListener()
+event.register("numba:compile", recorder)
+import numpy as np, quatbatch as qb
+q = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+calls = %s
+rows = []
+for name, call in calls.items():
+    start = time.perf_counter()
+    exec(call)
+    first = time.perf_counter() - start
+    rows.append((name, first))
+opened = {}
+spent = {}
+for ts, ev in recorder.buffer:
+    d = ev.data["dispatcher"].py_func
+    key = d.__module__.replace("quatbatch.kernels.", "") + "." + d.__qualname__
+    if ev.is_start:
+        opened[key] = ts
+    else:
+        spent[key] = spent.get(key, 0.0) + ts - opened.pop(key)
+print(json.dumps({"first_call_s": dict(rows), "compile_s": spent}))
+"""
+
+
+def compile_table() -> dict[str, Any]:
+    """Per public call, its first-call seconds, and per kernel its compile seconds (inclusive of
+    the helpers it compiles), in one new process with an empty cache; then the same calls'
+    first-call seconds in a new process loading them from the cache."""
+    env = harness.child_env(drop=harness.CACHE_VARIABLES)
+    script = _script(COMPILE_TABLE % repr(FIRST), "compile_table.py")
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as d:
+        for label in ("cold", "warm"):
+            out[label] = harness.run_python(script, env={**env, "NUMBA_CACHE_DIR": d}).last_json()
+    return out
+
+
+def demo_times() -> dict[str, float]:
+    """Seconds of ``quatbatch demo`` (default size) with an empty cache, then a warm one."""
+    code = "import sys\nfrom quatbatch.cli import main\nsys.exit(main(['demo', '--out', "
+    code += "sys.argv[1]]))"
+    with tempfile.TemporaryDirectory() as d:
+        env = harness.child_env({"NUMBA_CACHE_DIR": str(Path(d) / "cache")},
+                                drop=["QUATBATCH_DISABLE_CACHE"])
+        cold, warm = (harness.run_python("-c", code, Path(d) / "out", env=env).seconds
+                      for _ in range(2))  # fmt: skip
+    return {"cold_s": cold, "warm_s": warm}
 
 
 def main(argv: list[str] | None = None) -> int:

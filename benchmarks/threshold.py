@@ -22,7 +22,6 @@ import math
 import os
 import statistics
 import sys
-import time
 from typing import Any
 
 import numpy as np
@@ -65,23 +64,12 @@ def crossover(sizes: list[int], serial: list[float], parallel: list[float]) -> f
 
 def _samples(serial: Any, parallel: Any, args: tuple, budget: float,
              most: int = 201) -> tuple[list[float], list[float]]:
-    """Single-call times of the two twins, interleaved so that both see the same load."""
-    perf = time.perf_counter
-    serial(*args)
-    parallel(*args)
-    ts: list[float] = []
-    tp: list[float] = []
-    spent = 0.0
-    while len(ts) < most and (len(ts) < 15 or spent < budget):
-        t0 = perf()
-        serial(*args)
-        t1 = perf()
-        parallel(*args)
-        t2 = perf()
-        ts.append(t1 - t0)
-        tp.append(t2 - t1)
-        spent += t2 - t0
-    return ts, tp
+    """Single-call times of the two twins, interleaved so that both see the same load: at least
+    15 rounds, then until ``budget`` seconds are spent, ``most`` rounds at most."""
+    found = harness.interleaved({"serial": harness.per_call(lambda: serial(*args)),
+                                 "parallel": harness.per_call(lambda: parallel(*args))},
+                                most, least=15, budget=budget)  # fmt: skip
+    return found["serial"], found["parallel"]
 
 
 def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] = DEFAULT_SIZES,
