@@ -65,15 +65,18 @@ def _cache_stats():
     from numba.core.registry import CPUDispatcher
     hits = misses = 0
     paths = set()
+    found = {}  # a Twins kernel's serial dispatcher (its parallel twin runs that one)
     for m in pkgutil.iter_modules(kp.__path__):
         mod = importlib.import_module(kp.__name__ + '.' + m.name)
         for obj in vars(mod).values():
-            for d in (obj if isinstance(obj, tuple) else (obj,)):
+            for d in (obj if isinstance(obj, tuple) else (getattr(obj, 'serial', obj),)):
                 if isinstance(d, CPUDispatcher) and d.signatures:
-                    s = d.stats
-                    hits += sum(s.cache_hits.values()); misses += sum(s.cache_misses.values())
-                    if s.cache_path:
-                        paths.add(s.cache_path)
+                    found[id(d)] = d
+    for d in found.values():
+        s = d.stats
+        hits += sum(s.cache_hits.values()); misses += sum(s.cache_misses.values())
+        if s.cache_path:
+            paths.add(s.cache_path)
     return {'cache_hits': hits, 'cache_misses': misses, 'cache_paths': sorted(paths)}
 """
 
@@ -232,7 +235,7 @@ import quatbatch.kernels as kp
 for m in pkgutil.iter_modules(kp.__path__):
     mod = importlib.import_module(kp.__name__ + "." + m.name)
     for attr, obj in vars(mod).items():
-        for d in (obj if isinstance(obj, tuple) else (obj,)):
+        for d in (obj if isinstance(obj, tuple) else (getattr(obj, "serial", obj),)):
             if isinstance(d, CPUDispatcher) and d.__module__ == mod.__name__:
                 if d.signatures: compiled += len(d.signatures)
                 elif m.name + "." + attr not in unused: unused.append(m.name + "." + attr)
