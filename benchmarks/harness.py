@@ -410,6 +410,14 @@ def interleaved(samplers: Mapping[str, Callable[[], float]], rounds: int, *, lea
     return found
 
 
+def loadavg() -> tuple[float, ...] | None:
+    """The machine's load averages (1, 5, 15 minutes), where the system has them."""
+    try:
+        return tuple(round(x, 2) for x in os.getloadavg())
+    except OSError:
+        return None
+
+
 def per_call(fn: Callable[[], Any], loops: int = 1) -> Callable[[], float]:
     """A sampler for :func:`interleaved`: seconds per call of ``fn``, over ``loops`` calls."""
     return lambda: _run(fn, loops) / loops

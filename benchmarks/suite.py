@@ -137,15 +137,8 @@ def machine_info() -> dict[str, Any]:
         PARALLEL_THRESHOLD = None
     return {"cpu": cpu, "cores": os.cpu_count(), "numba_threads": numba.get_num_threads(),
             "parallel_threshold": PARALLEL_THRESHOLD, "platform": platform.platform(),
-            "versions": versions, "loadavg_start": _loadavg(),
+            "versions": versions, "loadavg_start": harness.loadavg(),
             "date": datetime.datetime.now().isoformat(timespec="seconds")}
-
-
-def _loadavg() -> tuple[float, ...] | None:
-    try:
-        return tuple(round(x, 2) for x in os.getloadavg())
-    except OSError:
-        return None
 
 
 def run(config: Config, progress: Callable[[str], None] = lambda s: None,
@@ -219,7 +212,7 @@ def run(config: Config, progress: Callable[[str], None] = lambda s: None,
 
         progress("threshold scan")
         res.threshold = th.measure(progress=progress)
-    res.machine["loadavg_end"] = _loadavg()
+    res.machine["loadavg_end"] = harness.loadavg()
     res.seconds = time.perf_counter() - t_start
     return res
 

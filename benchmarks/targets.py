@@ -52,79 +52,124 @@ def _memory_diagnosis(res: Results, op: str, n: int = BIG, dtype: str = "float64
     return "; ".join(text) + (": " + ", ".join(why) if why else "")
 
 
+@dataclass(frozen=True)
+class Ratio:
+    """One throughput target read from a run: ``top``'s time over ``bottom``'s for one operation.
+
+    ``bottom`` None: ``top``'s own time, times ``scale`` (µs per call). The row is
+    met when the value is at most ``limit`` (at least, with ``above``). ``optional``
+    rows are left out where either time is missing; ``needs``: only where that
+    implementation was timed at this N.
+    """
+
+    what: str
+    top: str
+    bottom: str | None
+    need: str
+    limit: float
+    above: bool = False
+    n: int = BIG
+    top_dtype: str = "float64"
+    bottom_dtype: str = "float64"
+    optional: bool = False
+    needs: str | None = None
+    scale: float = 1.0
+
+    def row(self, res: Results, op: str) -> Target | None:
+        t = res.t
+        if self.needs is not None and t(op, self.needs, self.n) is None:
+            return None
+        top = t(op, self.top, self.n, self.top_dtype)
+        if self.bottom is None:
+            value = None if top is None else top * self.scale
+        else:
+            value = _ratio(top, t(op, self.bottom, self.n, self.bottom_dtype))
+        if value is None and self.optional:
+            return None
+        ok = None if value is None else value >= self.limit if self.above else value <= self.limit
+        return Target(f"{op}: {self.what}", value, self.need, ok)
+
+
+_MEMORY = (
+    Ratio("quatbatch/floor, N=1e6", peers.QB, harness.FLOOR, "≤ 1.0", 1.0),
+    Ratio("quatbatch with out=/floor, N=1e6", peers.QB_OUT, harness.FLOOR, "≤ 1.0", 1.0,
+          optional=True),
+    Ratio("speed-up over numpy-quaternion, N=1e6", peers.NQ, peers.QB, "≥ 1.3×", 1.3, True,
+          needs=peers.NQ),
+    Ratio("speed-up (out=) over numpy-quaternion, N=1e6", peers.NQ, peers.QB_OUT, "≥ 1.3×", 1.3,
+          True, optional=True, needs=peers.NQ),
+)  # fmt: skip
+_FLOAT32 = (
+    Ratio("float32 speed-up over float64, N=1e6", peers.QB, peers.QB, "≥ 1.5×", 1.5, True,
+          bottom_dtype="float32"),
+    Ratio("float32 speed-up over float64 (out=), N=1e6", peers.QB_OUT, peers.QB_OUT, "≥ 1.5×",
+          1.5, True, bottom_dtype="float32", optional=True),
+)  # fmt: skip
+_SMALL = (
+    Ratio("µs per call at N=1", peers.QB, None, "≤ 3 µs", 3.0, n=1, scale=1e6),
+    Ratio("N=1 speed-up over numpy-quaternion", peers.NQ, peers.QB, "≥ 3×", 3.0, True, n=1,
+          needs=peers.NQ),
+    Ratio("N=1 speed-up over scipy end to end", peers.SCIPY, peers.QB, "≥ 10×", 10.0, True, n=1),
+)  # fmt: skip
+#: The operations of the small-call targets.
+SMALL_OPS = ("multiply", "rotate", "to_matrix", "slerp",
+             *(f"from_euler[{s}]" for s in peers.EULER_SEQS))  # fmt: skip
+
+
+def _memory_rows(res: Results, op: str) -> list[Target | None]:
+    rows = [r.row(res, op) for r in _MEMORY]
+    first = rows[0]
+    if first is not None and first.measured is not None and first.measured > 1.0:
+        first.diagnosis = _memory_diagnosis(res, op)
+    return rows
+
+
+def _compute_rows(res: Results, op: str) -> list[Target | None]:
+    """Against scipy (at 1e6, else the quick run's 1e5) and against the fastest peer at 1e6."""
+    t = res.t
+    n_s = next((n for n in (BIG, 100_000) if t(op, peers.SCIPY, n)), BIG)
+    where = "N=1e6" if n_s == BIG else "N=1e5 (quick run; `--full` for 1e6)"
+    scipy = Ratio(f"speed-up over scipy end to end, {where}", peers.SCIPY, peers.QB, "≥ 20×",
+                  20.0, True, n=n_s).row(res, op)  # fmt: skip
+    if scipy is not None and scipy.measured is None:
+        scipy.diagnosis = "scipy has no such operation"
+    timed = [(t(op, p), p) for p in peers.PEERS if t(op, p)]
+    if not timed:
+        return [scipy]
+    fastest = next(p for tp, p in timed if tp == min(timed)[0])  # the first of equal times
+    return [scipy, Ratio(f"speed-up over fastest peer ({fastest}), N=1e6", fastest, peers.QB,
+                         "≥ 3×", 3.0, True).row(res, op)]  # fmt: skip
+
+
+def _small_rows(res: Results, op: str) -> list[Target | None]:
+    rows = [r.row(res, op) for r in _SMALL]
+    q1, k1 = res.t(op, peers.QB, 1), res.t(op, harness.KERNEL, 1)
+    if q1 and k1 and q1 > 3e-6:
+        rows[0].diagnosis = (f"kernel call alone {k1 * 1e6:.2f} µs (Numba dispatch); the wrapper "
+                             f"(validation, allocation, reshape) adds {(q1 - k1) * 1e6:.2f} µs")
+    return rows
+
+
+#: The throughput targets, group by group in the table's order: (the operations, their rows,
+#: the row a skipped operation gets instead (what, need), or None: its rows, unmeasured).
+GROUPS = (
+    (peers.MEMORY_BOUND, _memory_rows, ("quatbatch/floor, N=1e6", "≤ 1.0")),
+    (peers.COMPUTE_BOUND, _compute_rows, ("speed-up over scipy", "≥ 20×")),
+    (peers.MEMORY_BOUND + F32_COMPUTE, lambda res, op: [r.row(res, op) for r in _FLOAT32], None),
+    (SMALL_OPS, _small_rows, None),
+)
+
+
 def targets(res: Results) -> list[Target]:
     """Every target of the issue, measured (only for the operations that were run)."""
     out: list[Target] = []
-    t = res.t
     ran = {k[0] for k in res.cases} | set(res.skipped)
-    memory_bound = [op for op in peers.MEMORY_BOUND if op in ran]
-    compute_bound = [op for op in peers.COMPUTE_BOUND if op in ran]
-    small = [op for op in ("multiply", "rotate", "to_matrix", "slerp",
-                           *(f"from_euler[{s}]" for s in peers.EULER_SEQS)) if op in ran]
-    for op in memory_bound:
-        if op in res.skipped:
-            out.append(Target(f"{op}: quatbatch/floor, N=1e6", None, "≤ 1.0", None, "skipped"))
-            continue
-        r = _ratio(t(op, peers.QB), t(op, harness.FLOOR))
-        diag = _memory_diagnosis(res, op) if r is not None and r > 1.0 else ""
-        out.append(Target(f"{op}: quatbatch/floor, N=1e6", r, "≤ 1.0",
-                          None if r is None else r <= 1.0, diag))
-        r_out = _ratio(t(op, peers.QB_OUT), t(op, harness.FLOOR))
-        if r_out is not None:
-            out.append(Target(f"{op}: quatbatch with out=/floor, N=1e6", r_out, "≤ 1.0",
-                              r_out <= 1.0))
-        if t(op, peers.NQ) is not None:
-            s = _ratio(t(op, peers.NQ), t(op, peers.QB))
-            out.append(Target(f"{op}: speed-up over numpy-quaternion, N=1e6", s, "≥ 1.3×",
-                              None if s is None else s >= 1.3))
-            s = _ratio(t(op, peers.NQ), t(op, peers.QB_OUT))
-            if s is not None:
-                out.append(Target(f"{op}: speed-up (out=) over numpy-quaternion, N=1e6", s,
-                                  "≥ 1.3×", s >= 1.3))
-    for op in compute_bound:
-        if op in res.skipped:
-            out.append(Target(f"{op}: speed-up over scipy", None, "≥ 20×", None, "skipped"))
-            continue
-        n_s = next((n for n in (BIG, 100_000) if t(op, peers.SCIPY, n)), BIG)
-        s = _ratio(t(op, peers.SCIPY, n_s), t(op, peers.QB, n_s))
-        where = "N=1e6" if n_s == BIG else "N=1e5 (quick run; `--full` for 1e6)"
-        out.append(Target(f"{op}: speed-up over scipy end to end, {where}", s, "≥ 20×",
-                          None if s is None else s >= 20,
-                          "" if s is not None else "scipy has no such operation"))
-        best = None
-        for p in peers.PEERS:
-            tp = t(op, p)
-            if tp and (best is None or tp < best[1]):
-                best = (p, tp)
-        if best:
-            s = _ratio(best[1], t(op, peers.QB))
-            out.append(Target(f"{op}: speed-up over fastest peer ({best[0]}), N=1e6", s, "≥ 3×",
-                              None if s is None else s >= 3))
-    f32 = memory_bound + [op for op in F32_COMPUTE if op in ran]
-    for op in f32:
-        s = _ratio(t(op, peers.QB), t(op, peers.QB, dtype="float32"))
-        out.append(Target(f"{op}: float32 speed-up over float64, N=1e6", s, "≥ 1.5×",
-                          None if s is None else s >= 1.5))
-        s = _ratio(t(op, peers.QB_OUT), t(op, peers.QB_OUT, dtype="float32"))
-        if s is not None:
-            out.append(Target(f"{op}: float32 speed-up over float64 (out=), N=1e6", s,
-                              "≥ 1.5×", s >= 1.5))
-    for op in small:
-        q1 = t(op, peers.QB, 1)
-        k1 = t(op, harness.KERNEL, 1)
-        diag = ""
-        if q1 and k1 and q1 > 3e-6:
-            diag = (f"kernel call alone {k1 * 1e6:.2f} µs (Numba dispatch); the wrapper "
-                    f"(validation, allocation, reshape) adds {(q1 - k1) * 1e6:.2f} µs")
-        out.append(Target(f"{op}: µs per call at N=1", None if q1 is None else q1 * 1e6,
-                          "≤ 3 µs", None if q1 is None else q1 <= 3e-6, diag))
-        if t(op, peers.NQ, 1):
-            s = _ratio(t(op, peers.NQ, 1), q1)
-            out.append(Target(f"{op}: N=1 speed-up over numpy-quaternion", s, "≥ 3×",
-                              None if s is None else s >= 3))
-        s = _ratio(t(op, peers.SCIPY, 1), q1)
-        out.append(Target(f"{op}: N=1 speed-up over scipy end to end", s, "≥ 10×",
-                          None if s is None else s >= 10))
+    for ops, rows, skipped in GROUPS:
+        for op in (op for op in ops if op in ran):
+            if skipped and op in res.skipped:
+                out.append(Target(f"{op}: {skipped[0]}", None, skipped[1], None, "skipped"))
+            else:
+                out += [row for row in rows(res, op) if row is not None]
     if res.tracks:
         s = _ratio(res.tracks["scipy"], res.tracks["quatbatch"])
         out.append(Target("sample (linear), 1e6 random times, 1e4 keys: speed-up over scipy "

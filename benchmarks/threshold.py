@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import statistics
 import sys
 from typing import Any
@@ -84,7 +83,7 @@ def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] =
     import numba
 
     result: dict[str, Any] = {"threads": numba.get_num_threads(), "dtype": np.dtype(dtype).name,
-                              "sizes": list(sizes), "kernels": {}, "loadavg": _loadavg()}
+                              "sizes": list(sizes), "kernels": {}, "loadavg": harness.loadavg()}
     for name in kernels:
         rows: dict[str, list[float]] = {"serial_s": [], "parallel_s": [], "serial_median_s": [],
                                         "parallel_median_s": []}
@@ -109,13 +108,6 @@ def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] =
     found = [k["crossover"] for k in result["kernels"].values() if k["crossover"] is not None]
     result["suggested_threshold"] = int(max(found)) if found else None
     return result
-
-
-def _loadavg() -> tuple[float, ...] | None:
-    try:
-        return tuple(round(x, 2) for x in os.getloadavg())
-    except OSError:
-        return None
 
 
 def format_table(res: dict[str, Any]) -> str:

@@ -66,22 +66,12 @@ def _track(n_keys: int, n_query: int, dtype: Any = np.float64, seed: int = 5):
 def _sample_rows(n: int) -> list[dict[str, Any]]:
     import quatbatch as qb
 
+    track = _track(10_000, n, "float64")
     out = []
-    for dtype in ("float64",):
-        track = _track(10_000, n, dtype)
-        seen = harness.capture_kernels(lambda tr=track: qb.sample(*tr))
-        for label, twins, rows, args in seen:
-            serial = twins.serial
-            serial(*args)
-            types = tuple(serial.typeof_pyval(a) for a in args)
-            sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
-            dt = harness.time_call(lambda a=args, f=serial: f(*a), repeats=3, budget=0.5)
-            packed, libm = packed_count(serial, sig)
-            ok = _vectorized(packed, sorted(libm))
-            out.append({"op": "sample (linear)", "kernel": label, "dtype": dtype,
-                        "packed": packed, "libm": sorted(libm),
-                        "ns_per_row": dt / max(rows, 1) * 1e9, "vectorized": ok,
-                        "why": "" if ok else WHY_NOT["sample (linear)"]})
+    for r in kernel_figures(lambda: qb.sample(*track), "float64"):
+        ok = _vectorized(r["packed"], r["libm"])
+        out.append({"op": "sample (linear)", **r, "vectorized": ok,
+                    "why": "" if ok else WHY_NOT["sample (linear)"]})
     return out
 
 
@@ -140,17 +130,21 @@ def vectorization(op: peers.Operation, dtype: Any, n: int = 100_000,
     set-up code outside the loop; the vectorized ones have hundreds.
     """
     dtype = np.dtype(dtype)
-    inputs = op.make(n, dtype, np.random.default_rng(seed))
-    call, _ = op.impls[peers.QB](inputs)
-    seen = harness.capture_kernels(call)
+    call, _ = op.impls[peers.QB](op.make(n, dtype, np.random.default_rng(seed)))
+    return kernel_figures(call, dtype.name)
+
+
+def kernel_figures(call: Any, dtype: str) -> list[dict[str, Any]]:
+    """Per ``Twins`` kernel that ``call`` dispatches: packed instructions, the libm functions
+    called and the serial twin's ns per row on the call's own arguments."""
     out = []
-    for label, twins, rows, args in seen:
+    for label, twins, rows, args in harness.capture_kernels(call):
         serial = twins.serial
         serial(*args)
         types = tuple(serial.typeof_pyval(a) for a in args)
         sig = next((s for s in serial.signatures if tuple(s) == types), serial.signatures[-1])
         t = harness.time_call(lambda a=args, f=serial: f(*a), repeats=3, min_time=0.01, budget=0.5)
         packed, libm = packed_count(serial, sig)
-        out.append({"kernel": label, "dtype": dtype.name, "packed": packed,
+        out.append({"kernel": label, "dtype": dtype, "packed": packed,
                     "libm": sorted(libm), "ns_per_row": t / max(rows, 1) * 1e9})
     return out
