@@ -3,13 +3,20 @@
 * :mod:`benchmarks.peers` - the operations, their inputs, and an adapter per
   implementation (quatbatch, scipy's ``Rotation``, numpy-quaternion,
   quaternionic, plain vectorized NumPy).
-* :mod:`benchmarks.harness` - agreement checks, the floor, the timer.
+* :mod:`benchmarks.harness` - what every benchmark shares: the timing loops
+  (``time_call``, ``interleaved``), the process runner (``run_python``,
+  ``child_env``), the report writer (``write_section``); and the report's
+  cases (agreement checks, the floor, the kernel capture).
 * :mod:`benchmarks.suite` - the report's run: configurations, results, timing plan.
 * :mod:`benchmarks.targets` - the issue's targets, read from a run's results.
 * :mod:`benchmarks.report` - ``python -m benchmarks.report [--full]`` writes
   ``BENCHMARKS.md`` and ``benchmarks/bench.png``.
-* :mod:`benchmarks.startup` - import time, first-call and compile times,
-  read-only installs.
+* :mod:`benchmarks.startup` - every start-up figure (fresh processes): import
+  time, first-call and compile times, read-only installs, and the small-call
+  section's paired first calls, compile table and demo.
+* :mod:`benchmarks.small_calls` - one-rotation calls side by side; ``--write``
+  writes the small-call section (with :mod:`benchmarks.startup`'s figures).
+* :mod:`benchmarks.compile_cost` - what a fresh process compiles, kernel by kernel.
 * :mod:`benchmarks.threshold` - the serial-versus-threads crossover.
 * :mod:`benchmarks.memory` - peak extra memory of a call.
 * ``pytest benchmarks/`` - the same comparisons under pytest-benchmark

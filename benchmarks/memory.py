@@ -76,6 +76,25 @@ def measure(ops: tuple[str, ...] = DEFAULT_OPS, n: int = 10**7,
     return r.last_json()
 
 
+def section(found: list[dict[str, Any]]) -> list[str]:
+    """The report's memory section, from :func:`measure`'s records (Markdown lines)."""
+    L: list[str] = []
+    L += ["## Peak extra memory (tracemalloc, N = 1e7, float64)", "",
+          "| operation | input MB | output MB | peak traced MB | extra MB | "
+          "NRT allocations |", "|---|---|---|---|---|---|"]
+    for x in found:
+        if "error" in x:
+            L.append(f"| {x['op']} | error: {x['error'][:100]} | | | | |")
+            continue
+        L.append(f"| {x['op']} | {x['input_bytes'] / 1e6:.0f} | {x['output_bytes'] / 1e6:.0f}"
+                 f" | {x['peak_traced_bytes'] / 1e6:.1f} | {x['extra_bytes'] / 1e6:.3f} | "
+                 f"{x['nrt_allocations']} |")
+    L += ["", "Extra = peak traced bytes during the call minus the output's bytes "
+          "(tracemalloc traces NumPy's allocations; Numba's own allocator is counted "
+          "separately as NRT allocations).", ""]
+    return L
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ops", nargs="*", default=list(DEFAULT_OPS))

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import harness, peers, trig
+from . import harness, memory, peers, startup, trig
 from .small_calls import SECTION
 from .suite import FULL, QUICK, Config, Results, fmt_time, run
 from .targets import targets
@@ -157,21 +157,9 @@ def markdown(res: Results) -> str:
               f"{tr['scipy'] / tr['quatbatch']:.1f}×; results agree to "
               f"{tr['max |1 - |dot||']:.1e} in 1 - |dot|.", ""]
     if res.startup:
-        L += startup_section(res.startup)
+        L += startup.section(res.startup)
     if res.memory:
-        L += ["## Peak extra memory (tracemalloc, N = 1e7, float64)", "",
-              "| operation | input MB | output MB | peak traced MB | extra MB | "
-              "NRT allocations |", "|---|---|---|---|---|---|"]
-        for x in res.memory:
-            if "error" in x:
-                L.append(f"| {x['op']} | error: {x['error'][:100]} | | | | |")
-                continue
-            L.append(f"| {x['op']} | {x['input_bytes'] / 1e6:.0f} | {x['output_bytes'] / 1e6:.0f}"
-                     f" | {x['peak_traced_bytes'] / 1e6:.1f} | {x['extra_bytes'] / 1e6:.3f} | "
-                     f"{x['nrt_allocations']} |")
-        L += ["", "Extra = peak traced bytes during the call minus the output's bytes "
-              "(tracemalloc traces NumPy's allocations; Numba's own allocator is counted "
-              "separately as NRT allocations).", ""]
+        L += memory.section(res.memory)
     if res.threshold:
         from .threshold import format_table
 
@@ -196,59 +184,6 @@ def markdown(res: Results) -> str:
     if Path(REPO / "benchmarks" / "bench.png").exists():
         L += ["## Plot", "", "![time per element vs N](benchmarks/bench.png)", ""]
     return "\n".join(L)
-
-
-def startup_section(st: dict[str, Any]) -> list[str]:
-    im = st["imports"]
-    L = ["## Start-up (fresh processes)", "",
-         f"- `import quatbatch`: {im['quatbatch_import_s'] * 1e3:.0f} ms over a bare "
-         f"interpreter start ({im['bare_s'] * 1e3:.0f} ms); `import numba` alone: "
-         f"{im['numba_import_s'] * 1e3:.0f} ms; ratio **{im['ratio']:.2f}** "
-         f"(`import numpy` alone: {(im['numpy_s'] - im['bare_s']) * 1e3:.0f} ms). Best of "
-         f"{im.get('repeats', '?')} wall times each, interleaved, with bytecode caching on "
-         "(the environment's PYTHONDONTWRITEBYTECODE is removed in the children, so quatbatch "
-         "has its .pyc files as in any pip install).", "",
-         "| first call (import included) | warm cache: total s | import s | call s | "
-         "cache hits/misses | cold cache: total s | call s |", "|---|---|---|---|---|---|---|"]
-    for name, r in st["first_calls"].items():
-        w, c = r["warm"], r["cold"]
-        cold = f"{c['total_s']:.3f} | {c['call_s']:.3f}" if c else "(`--full`) | "
-        L.append(f"| {name} | {w['total_s']:.3f} | {w['import_s']:.3f} | {w['call_s']:.3f} | "
-                 f"{w['cache_hits']}/{w['cache_misses']} | {cold} |")
-    nf = st.get("numba_floor")
-    if nf:
-        L += ["", f"Numba's own share, measured the same way for a one-line `@njit(cache=True)` "
-              f"loop with a warm cache: import numpy + numba {nf['import_s']:.3f} s, first call "
-              f"{nf['call_s']:.3f} s, total **{nf['total_s']:.3f} s** (cache hits/misses "
-              f"{nf['cache_hits']}/{nf['cache_misses']})."]
-    ro = st["read_only"]
-    a, b = ro["first_run"], ro["second_run"]
-    L += ["", "Read-only install (package copied and byte-compiled into a temporary directory, "
-          "made read-only" + (", child run as root without CAP_DAC_OVERRIDE" if
-                              ro["as_root_without_dac_override"] else "") + "; "
-          "XDG_CACHE_HOME pointed at a temporary directory):", "",
-          f"- first run: import + first multiply {a['total_s']:.3f} s "
-          f"(call {a['call_s']:.3f} s, cache hits/misses {a['cache_hits']}/{a['cache_misses']})",
-          f"- **second run: {b['total_s']:.3f} s** (call {b['call_s']:.3f} s, cache "
-          f"hits/misses {b['cache_hits']}/{b['cache_misses']}): "
-          + ("loaded from the fallback cache, no recompilation"
-             if b["cache_misses"] == 0 and b["cache_hits"] > 0 else "**recompiled**"),
-          f"- cache location used: `{', '.join(b['cache_paths']) or '?'}`; files written into "
-          f"the package: {len(ro['files_written_into_package'])}", ""]
-    if "compile_all" in st:
-        ca = st["compile_all"]
-        L += [f"One-time compile of every benchmarked kernel (cold cache, float64 and float32, "
-              f"small and large batches): **{ca['total_s']:.1f} s** in total, "
-              f"{ca['signatures']} signatures.", "",
-              "| operation | " + " | ".join(next(iter(ca["per_op"].values())).keys()) + " |",
-              "|---|" + "---|" * len(next(iter(ca["per_op"].values())))]
-        for op, row in ca["per_op"].items():
-            L.append(f"| {op} | " + " | ".join(f"{v:.2f}" for v in row.values()) + " |")
-        if ca["not_exercised"]:
-            L += ["", "Compiled functions not exercised by the core operations (other modules): "
-                  + ", ".join(f"`{x}`" for x in ca["not_exercised"])]
-        L.append("")
-    return L
 
 
 # --------------------------------------------------------------------------- plot
