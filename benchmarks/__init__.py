@@ -5,8 +5,9 @@
   quaternionic, plain vectorized NumPy).
 * :mod:`benchmarks.harness` - what every benchmark shares: the timing loops
   (``time_call``, ``interleaved``), the process runner (``run_python``,
-  ``child_env``), the report writer (``write_section``); and the report's
-  cases (agreement checks, the floor, the kernel capture).
+  ``child_env``), the report writer (``write_section``).
+* :mod:`benchmarks.cases` - the report's cases: agreement checks, the floor,
+  the kernel rows.
 * :mod:`benchmarks.suite` - the report's run: configurations, results, timing plan.
 * :mod:`benchmarks.targets` - the issue's targets, read from a run's results.
 * :mod:`benchmarks.report` - ``python -m benchmarks.report [--full]`` writes

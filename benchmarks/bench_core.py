@@ -4,7 +4,7 @@ One test per (operation, dtype, N, implementation), grouped by (operation,
 dtype, N) so that ``--benchmark-group-by=group`` tables put quatbatch, its
 peers and the floor next to each other. Each case is prepared once (inputs
 made, every implementation run and checked against the reference, see
-:mod:`benchmarks.harness`) before its first implementation is timed; an
+:mod:`benchmarks.cases`) before its first implementation is timed; an
 implementation that disagrees is skipped with the difference as the reason,
 and quatbatch disagreeing is a failure. Operations whose quatbatch function
 still raises ``NotImplementedError`` are skipped.
@@ -23,13 +23,13 @@ import time
 import numpy as np
 import pytest
 
-from benchmarks import harness, peers
+from benchmarks import cases, peers
 
 QUICK_SIZES = {"float64": (1, 1_000, 1_000_000), "float32": (1_000_000,)}
 FULL_SIZES = {"float64": (1, 1_000, 100_000, 1_000_000),
               "float32": (1, 1_000, 100_000, 1_000_000)}
-IMPLS = (peers.QB, harness.KERNEL, harness.KERNEL_FRESH, harness.KERNEL_SERIAL, *peers.PEERS,
-         harness.FLOOR)
+IMPLS = (peers.QB, cases.KERNEL, cases.KERNEL_FRESH, cases.KERNEL_SERIAL, *peers.PEERS,
+         cases.FLOOR)
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
@@ -38,7 +38,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     sizes = FULL_SIZES if metafunc.config.getoption("--bench-full") else QUICK_SIZES
     params, ids = [], []
     for name, op in peers.operations().items():
-        extras = (harness.KERNEL, harness.KERNEL_FRESH, harness.KERNEL_SERIAL, harness.FLOOR)
+        extras = (cases.KERNEL, cases.KERNEL_FRESH, cases.KERNEL_SERIAL, cases.FLOOR)
         impls = [i for i in IMPLS if i in op.impls or i in extras]
         for dtype, ns in sizes.items():
             for n in ns:
@@ -48,15 +48,15 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     metafunc.parametrize("core_case", params, ids=ids)
 
 
-_last: dict[tuple[str, str, int], harness.Case] = {}
+_last: dict[tuple[str, str, int], cases.Case] = {}
 
 
-def _case(name: str, dtype: str, n: int) -> harness.Case:
+def _case(name: str, dtype: str, n: int) -> cases.Case:
     """The prepared case, kept until the next one (tests of one case run consecutively)."""
     key = (name, dtype, n)
     if key not in _last:
         _last.clear()
-        _last[key] = harness.prepare(peers.operations()[name], n, np.dtype(dtype))
+        _last[key] = cases.prepare(peers.operations()[name], n, np.dtype(dtype))
     return _last[key]
 
 
@@ -90,7 +90,7 @@ def test_harness_rejects_a_wrong_answer() -> None:
     wrong = peers.Operation("multiply", op.make, op.compare, {
         **op.impls, "numpy": lambda x: ((lambda: peers.np_multiply(x[1], x[0])), np.asarray),
     })
-    case = harness.prepare(wrong, 100, np.float64, extras=False)
+    case = cases.prepare(wrong, 100, np.float64, extras=False)
     assert case.status[peers.QB] == "ok"
     assert case.status[peers.NUMPY].startswith("disagrees")
     assert peers.NUMPY not in case.calls
@@ -100,11 +100,11 @@ def test_harness_compares_euler_angles_as_rotations() -> None:
     """An equivalent angle triple passes; a different rotation does not."""
     angles = peers.operations()["from_euler[ZYZ]"].make(200, np.dtype(np.float64),
                                                         np.random.default_rng(0))[0]
-    ref = harness.as_compared(angles, "euler:ZYZ")
+    ref = cases.as_compared(angles, "euler:ZYZ")
     same = angles.copy()
     same[:, 0] += 2 * np.pi  # the same rotation
     same[:10] = same[:10] * [1, -1, 1] + [np.pi, 0, np.pi]  # (a+π, -b, c+π) is too
-    assert harness.difference(same, ref, "euler:ZYZ") < 1e-12
+    assert cases.difference(same, ref, "euler:ZYZ") < 1e-12
     other = angles.copy()
     other[5, 1] += 1e-6
-    assert harness.difference(other, ref, "euler:ZYZ") > 1e-7
+    assert cases.difference(other, ref, "euler:ZYZ") > 1e-7

@@ -17,14 +17,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import harness, memory, peers, startup, trig
+from . import cases, harness, memory, peers, startup, trig
 from .small_calls import SECTION
 from .suite import FULL, QUICK, Config, Results, fmt_time, run
 from .targets import targets
 
 REPO = harness.REPO
-IMPL_ORDER = (peers.QB, peers.QB_OUT, harness.KERNEL, harness.KERNEL_FRESH,
-              harness.KERNEL_SERIAL, *peers.PEERS, harness.FLOOR)
+IMPL_ORDER = (peers.QB, peers.QB_OUT, cases.KERNEL, cases.KERNEL_FRESH,
+              cases.KERNEL_SERIAL, *peers.PEERS, cases.FLOOR)
 
 
 # --------------------------------------------------------------------------- formatting
@@ -58,7 +58,7 @@ def op_table(res: Results, name: str, dtype: str) -> list[str]:
     head.append("check")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for impl in impls:
-        cells = [f"**{impl}**" if impl == peers.QB else ("*floor*" if impl == harness.FLOOR
+        cells = [f"**{impl}**" if impl == peers.QB else ("*floor*" if impl == cases.FLOOR
                                                           else impl)]
         for n in sizes:
             t = res.cases[(name, dtype, n)]["times"].get(impl)
@@ -69,7 +69,7 @@ def op_table(res: Results, name: str, dtype: str) -> list[str]:
             cells.append(_g(q / t) if t and q and impl != peers.QB else "")
         status = res.cases[(name, dtype, big)]["status"].get(impl, "")
         err = res.cases[(name, dtype, big)]["error"].get(impl)
-        if impl in (harness.FLOOR, harness.KERNEL, harness.KERNEL_FRESH, harness.KERNEL_SERIAL):
+        if impl in (cases.FLOOR, cases.KERNEL, cases.KERNEL_FRESH, cases.KERNEL_SERIAL):
             cells.append(status.removeprefix("ok").strip(" ()"))
         elif status == "ok":
             cells.append(f"ok ({err:.1g})" if err else "ok (ref)" if
@@ -205,13 +205,13 @@ def plot(res: Results, path: Path) -> bool:
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
     styles = {peers.QB: dict(color="C3", lw=2.2, marker="o"),
               peers.QB_OUT: dict(color="C3", lw=1.2, ls="-.", marker="."),
-              harness.KERNEL: dict(color="C3", lw=1, ls=":"),
-              harness.KERNEL_SERIAL: dict(color="C1", lw=1, ls=":"),
-              harness.KERNEL_FRESH: dict(color="C4", lw=1, ls=":"),
-              harness.FLOOR: dict(color="k", lw=1.5, ls="--")}
+              cases.KERNEL: dict(color="C3", lw=1, ls=":"),
+              cases.KERNEL_SERIAL: dict(color="C1", lw=1, ls=":"),
+              cases.KERNEL_FRESH: dict(color="C4", lw=1, ls=":"),
+              cases.FLOOR: dict(color="k", lw=1.5, ls="--")}
     for ax, name in zip(axes.flat, names, strict=False):
         for j, impl in enumerate(IMPL_ORDER):
-            if impl in (harness.KERNEL_FRESH, harness.KERNEL_SERIAL):
+            if impl in (cases.KERNEL_FRESH, cases.KERNEL_SERIAL):
                 continue
             pts = [(n, c["times"][impl] / n) for (op, dt, n), c in res.cases.items()
                    if op == name and dt == "float64" and impl in c["times"]]

@@ -5,7 +5,7 @@ plot) so that :mod:`benchmarks.targets` reads :class:`Results` without
 importing the report.
 
 Timing: for each (operation, N, dtype) every implementation is first checked
-against the reference (see :mod:`benchmarks.harness`), then timed as the best
+against the reference (see :mod:`benchmarks.cases`), then timed as the best
 of several repeats with :func:`time.perf_counter`, each repeat looping enough
 calls to last a few milliseconds. The implementations of one case are timed
 one after another in the same run, so their ratios are side by side.
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from . import harness, peers, trig
+from . import cases, harness, peers, trig
 
 SIZES = (1, 1_000, 100_000, 1_000_000)
 #: The largest batch of the quick run: where the throughput targets are read.
@@ -160,7 +160,7 @@ def run(config: Config, progress: Callable[[str], None] = lambda s: None,
             for n in sizes:
                 if not config.include(op, dtype, n):
                     continue
-                case = harness.prepare(op, n, dtype, impls=config.plan(op, dtype, n),
+                case = cases.prepare(op, n, dtype, impls=config.plan(op, dtype, n),
                                        reference=refs.get((name, n)))
                 if dtype == "float64" and case.ref is not None:
                     refs[(name, n)] = case.ref
@@ -168,12 +168,12 @@ def run(config: Config, progress: Callable[[str], None] = lambda s: None,
                     res.skipped[name] = case.skipped
                     progress(f"{name}: skipped ({case.skipped})")
                     break
-                times = harness.time_case(case, config.repeats, config.min_time, config.budget)
+                times = cases.time_case(case, config.repeats, config.min_time, config.budget)
                 res.cases[(name, dtype, n)] = {"times": times, "status": case.status,
                                                "error": case.error, "reference": case.reference,
                                                "nbytes": case.nbytes}
                 res.notes[name] += [x for x in case.notes if x not in res.notes[name]]
-                qb_t, fl = times.get(peers.QB), times.get(harness.FLOOR)
+                qb_t, fl = times.get(peers.QB), times.get(cases.FLOOR)
                 progress(f"{name:18s} {dtype} N={n:>9,}: quatbatch {fmt_time(qb_t)}"
                          f"{'' if not fl else f', quatbatch/floor {qb_t / fl:.2f}'}")
             if name in res.skipped:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import harness, peers
+from . import cases, peers
 from .suite import BIG, F32_COMPUTE, Results
 
 
@@ -27,25 +27,25 @@ def _ratio(a: float | None, b: float | None) -> float | None:
 
 def _memory_diagnosis(res: Results, op: str, n: int = BIG, dtype: str = "float64") -> str:
     """Which part of a memory-bound call is over the floor, from the diagnostic rows."""
-    fl = res.t(op, harness.FLOOR, n, dtype)
-    parts = {k: res.t(op, k, n, dtype) for k in (peers.QB, harness.KERNEL, harness.KERNEL_FRESH,
-                                                harness.KERNEL_SERIAL)}
-    if not fl or not parts[harness.KERNEL]:
+    fl = res.t(op, cases.FLOOR, n, dtype)
+    parts = {k: res.t(op, k, n, dtype) for k in (peers.QB, cases.KERNEL, cases.KERNEL_FRESH,
+                                                cases.KERNEL_SERIAL)}
+    if not fl or not parts[cases.KERNEL]:
         return ""
     x = {k: v / fl for k, v in parts.items() if v}
-    text = [f"kernel {x[harness.KERNEL]:.2f}× floor"]
-    if harness.KERNEL_SERIAL in x:
-        text.append(f"serial twin {x[harness.KERNEL_SERIAL]:.2f}×")
-    if harness.KERNEL_FRESH in x:
-        text.append(f"kernel into a fresh np.empty {x[harness.KERNEL_FRESH]:.2f}×")
+    text = [f"kernel {x[cases.KERNEL]:.2f}× floor"]
+    if cases.KERNEL_SERIAL in x:
+        text.append(f"serial twin {x[cases.KERNEL_SERIAL]:.2f}×")
+    if cases.KERNEL_FRESH in x:
+        text.append(f"kernel into a fresh np.empty {x[cases.KERNEL_FRESH]:.2f}×")
     why = []
-    if x.get(harness.KERNEL_SERIAL, 9e9) < x[harness.KERNEL]:
+    if x.get(cases.KERNEL_SERIAL, 9e9) < x[cases.KERNEL]:
         why.append("the threaded twin is slower than the serial one (thread wake-up on a busy "
                    "2-core machine)")
-    if min(x[harness.KERNEL], x.get(harness.KERNEL_SERIAL, 9e9)) > 1.0:
+    if min(x[cases.KERNEL], x.get(cases.KERNEL_SERIAL, 9e9)) > 1.0:
         why.append("the kernel itself streams slower than np.add")
-    fresh = x.get(harness.KERNEL_FRESH)
-    if fresh and fresh - x[harness.KERNEL] > 0.15:
+    fresh = x.get(cases.KERNEL_FRESH)
+    if fresh and fresh - x[cases.KERNEL] > 0.15:
         why.append("allocating the output (fresh pages: first-touch faults, zeroing)")
     if fresh and x[peers.QB] - fresh > 0.15:
         why.append("the rest is outside the kernel call (wrapper copies, or run-to-run noise)")
@@ -91,8 +91,8 @@ class Ratio:
 
 
 _MEMORY = (
-    Ratio("quatbatch/floor, N=1e6", peers.QB, harness.FLOOR, "≤ 1.0", 1.0),
-    Ratio("quatbatch with out=/floor, N=1e6", peers.QB_OUT, harness.FLOOR, "≤ 1.0", 1.0,
+    Ratio("quatbatch/floor, N=1e6", peers.QB, cases.FLOOR, "≤ 1.0", 1.0),
+    Ratio("quatbatch with out=/floor, N=1e6", peers.QB_OUT, cases.FLOOR, "≤ 1.0", 1.0,
           optional=True),
     Ratio("speed-up over numpy-quaternion, N=1e6", peers.NQ, peers.QB, "≥ 1.3×", 1.3, True,
           needs=peers.NQ),
@@ -143,7 +143,7 @@ def _compute_rows(res: Results, op: str) -> list[Target | None]:
 
 def _small_rows(res: Results, op: str) -> list[Target | None]:
     rows = [r.row(res, op) for r in _SMALL]
-    q1, k1 = res.t(op, peers.QB, 1), res.t(op, harness.KERNEL, 1)
+    q1, k1 = res.t(op, peers.QB, 1), res.t(op, cases.KERNEL, 1)
     if q1 and k1 and q1 > 3e-6:
         rows[0].diagnosis = (f"kernel call alone {k1 * 1e6:.2f} µs (Numba dispatch); the wrapper "
                              f"(validation, allocation, reshape) adds {(q1 - k1) * 1e6:.2f} µs")

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from . import harness, peers
+from . import cases, harness, peers
 
 DEFAULT_KERNELS = ("multiply", "slerp", "from_euler[xyz]")
 DEFAULT_SIZES = tuple(round(10**e) for e in np.arange(2.0, 6.01, 0.25))
@@ -36,7 +36,7 @@ def kernel_args(name: str, n: int, dtype: Any = np.float64) -> tuple[str, Any, t
     op = peers.operations()[name]
     call, _ = op.impls[peers.QB](op.make(n, np.dtype(dtype), np.random.default_rng(0)))
     call()  # compile outside the capture
-    seen = harness.capture_kernels(call)
+    seen = cases.capture_kernels(call)
     if len(seen) != 1:
         raise RuntimeError(f"{name} dispatched {len(seen)} Twins kernels, expected 1")
     label, twins, _, args = seen[0]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from . import harness, peers
+from . import cases, harness, peers
 
 #: Operations whose work is trigonometry (the issue's list), by benchmark name.
 TRIG_OPS = ("to_euler[ZYX]", "to_euler[ZYZ]", "from_euler[xyz]", "from_euler[ZYZ]",
@@ -138,7 +138,7 @@ def kernel_figures(call: Any, dtype: str) -> list[dict[str, Any]]:
     """Per ``Twins`` kernel that ``call`` dispatches: packed instructions, the libm functions
     called and the serial twin's ns per row on the call's own arguments."""
     out = []
-    for label, twins, rows, args in harness.capture_kernels(call):
+    for label, twins, rows, args in cases.capture_kernels(call):
         serial = twins.serial
         serial(*args)
         types = tuple(serial.typeof_pyval(a) for a in args)

@@ -130,9 +130,9 @@ def test_the_import_walker_sees_what_a_reader_sees():
 
 def test_the_import_walker_sees_the_benchmarks():
     graph = import_graph(BENCHMARKS)
-    # `from . import harness, peers` and `from benchmarks import harness, peers`
+    # `from . import cases, harness, peers` and `from benchmarks import cases, peers`
     assert {"benchmarks.harness", "benchmarks.peers"} <= graph["benchmarks.threshold"]
-    assert {"benchmarks.harness", "benchmarks.peers"} <= graph["benchmarks.bench_core"]
+    assert {"benchmarks.cases", "benchmarks.peers"} <= graph["benchmarks.bench_core"]
     # the package is not the benchmarks' business here: only their own modules are nodes
     assert all(m.startswith("benchmarks") for targets in graph.values() for m in targets)
 
