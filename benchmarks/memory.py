@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tracemalloc
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from . import harness
+
 DEFAULT_OPS = ("multiply", "to_matrix", "slerp", "from_euler[xyz]")
 
 
@@ -69,17 +67,32 @@ def _child(name: str, n: int, dtype: str) -> dict[str, Any]:
 def measure(ops: tuple[str, ...] = DEFAULT_OPS, n: int = 10**7,
             dtype: str = "float64") -> list[dict[str, Any]]:
     """Measure the operations one after another in one fresh process; one record each."""
-    env = dict(os.environ, NUMBA_NRT_STATS="1")
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if "PYTHONPATH" in env else "")
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.memory", "--child", "--n", str(n), "--dtype", dtype,
-         *ops],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=600,
-    )
+    r = harness.run_python("-m", "benchmarks.memory", "--child", "--n", str(n), "--dtype", dtype,
+                           *ops, env=harness.child_env({"NUMBA_NRT_STATS": "1"}), timeout=600,
+                           check=False)  # fmt: skip
     if r.returncode:
         return [{"op": name, "n": n, "dtype": dtype, "error": r.stderr.strip()[-500:]}
                 for name in ops]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return r.last_json()
+
+
+def section(found: list[dict[str, Any]]) -> list[str]:
+    """The report's memory section, from :func:`measure`'s records (Markdown lines)."""
+    L: list[str] = []
+    L += ["## Peak extra memory (tracemalloc, N = 1e7, float64)", "",
+          "| operation | input MB | output MB | peak traced MB | extra MB | "
+          "NRT allocations |", "|---|---|---|---|---|---|"]
+    for x in found:
+        if "error" in x:
+            L.append(f"| {x['op']} | error: {x['error'][:100]} | | | | |")
+            continue
+        L.append(f"| {x['op']} | {x['input_bytes'] / 1e6:.0f} | {x['output_bytes'] / 1e6:.0f}"
+                 f" | {x['peak_traced_bytes'] / 1e6:.1f} | {x['extra_bytes'] / 1e6:.3f} | "
+                 f"{x['nrt_allocations']} |")
+    L += ["", "Extra = peak traced bytes during the call minus the output's bytes "
+          "(tracemalloc traces NumPy's allocations; Numba's own allocator is counted "
+          "separately as NRT allocations).", ""]
+    return L
 
 
 def main(argv: list[str] | None = None) -> int:

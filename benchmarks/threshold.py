@@ -19,15 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import statistics
 import sys
-import time
 from typing import Any
 
 import numpy as np
 
-from . import harness, peers
+from . import cases, harness, peers
 
 DEFAULT_KERNELS = ("multiply", "slerp", "from_euler[xyz]")
 DEFAULT_SIZES = tuple(round(10**e) for e in np.arange(2.0, 6.01, 0.25))
@@ -38,7 +36,7 @@ def kernel_args(name: str, n: int, dtype: Any = np.float64) -> tuple[str, Any, t
     op = peers.operations()[name]
     call, _ = op.impls[peers.QB](op.make(n, np.dtype(dtype), np.random.default_rng(0)))
     call()  # compile outside the capture
-    seen = harness.capture_kernels(call)
+    seen = cases.capture_kernels(call)
     if len(seen) != 1:
         raise RuntimeError(f"{name} dispatched {len(seen)} Twins kernels, expected 1")
     label, twins, _, args = seen[0]
@@ -65,23 +63,12 @@ def crossover(sizes: list[int], serial: list[float], parallel: list[float]) -> f
 
 def _samples(serial: Any, parallel: Any, args: tuple, budget: float,
              most: int = 201) -> tuple[list[float], list[float]]:
-    """Single-call times of the two twins, interleaved so that both see the same load."""
-    perf = time.perf_counter
-    serial(*args)
-    parallel(*args)
-    ts: list[float] = []
-    tp: list[float] = []
-    spent = 0.0
-    while len(ts) < most and (len(ts) < 15 or spent < budget):
-        t0 = perf()
-        serial(*args)
-        t1 = perf()
-        parallel(*args)
-        t2 = perf()
-        ts.append(t1 - t0)
-        tp.append(t2 - t1)
-        spent += t2 - t0
-    return ts, tp
+    """Single-call times of the two twins, interleaved so that both see the same load: at least
+    15 rounds, then until ``budget`` seconds are spent, ``most`` rounds at most."""
+    found = harness.interleaved({"serial": harness.per_call(lambda: serial(*args)),
+                                 "parallel": harness.per_call(lambda: parallel(*args))},
+                                most, least=15, budget=budget)  # fmt: skip
+    return found["serial"], found["parallel"]
 
 
 def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] = DEFAULT_SIZES,
@@ -96,7 +83,7 @@ def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] =
     import numba
 
     result: dict[str, Any] = {"threads": numba.get_num_threads(), "dtype": np.dtype(dtype).name,
-                              "sizes": list(sizes), "kernels": {}, "loadavg": _loadavg()}
+                              "sizes": list(sizes), "kernels": {}, "loadavg": harness.loadavg()}
     for name in kernels:
         rows: dict[str, list[float]] = {"serial_s": [], "parallel_s": [], "serial_median_s": [],
                                         "parallel_median_s": []}
@@ -121,13 +108,6 @@ def measure(kernels: tuple[str, ...] = DEFAULT_KERNELS, sizes: tuple[int, ...] =
     found = [k["crossover"] for k in result["kernels"].values() if k["crossover"] is not None]
     result["suggested_threshold"] = int(max(found)) if found else None
     return result
-
-
-def _loadavg() -> tuple[float, ...] | None:
-    try:
-        return tuple(round(x, 2) for x in os.getloadavg())
-    except OSError:
-        return None
 
 
 def format_table(res: dict[str, Any]) -> str:
