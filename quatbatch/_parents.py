@@ -6,7 +6,7 @@ breaks the rule and returns it as a :class:`ParentsProblem`; each caller
 (forward kinematics, the BVH model, the glTF node reader) turns it into its
 own error message, naming its own argument or file. :func:`topological_order`
 walks an array that keeps the rule parents first (forward kinematics, the
-compression skeleton).
+skeleton model, :class:`quatbatch.skeleton.Skeleton`).
 """
 
 from __future__ import annotations

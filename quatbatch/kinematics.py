@@ -44,7 +44,7 @@ def checked_parents(parents: Any, n_joints: int) -> np.ndarray:
     """``parents`` as int64, checked: in range, no joint its own parent, no cycle.
 
     The errors name the arguments of :func:`forward_kinematics` (``parents``,
-    one entry per joint of ``local_rotations``); the compression skeleton
+    one entry per joint of ``local_rotations``); :class:`quatbatch.skeleton.Skeleton`
     checks its own ``parents`` with it too.
     """
     arr = asarray(parents, "parents")  # (ragged lists and masked values refused by name)

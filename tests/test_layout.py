@@ -418,3 +418,44 @@ def test_no_numba_decorator_outside_the_kernels():
         "Numba decorators outside quatbatch/kernels/ (move the function into the kernels "
         "layer, under a public name, and call it from here):\n" + "\n".join(found)
     )
+
+
+def skeleton_classes(tree: ast.AST) -> list[tuple[int, str]]:
+    """The classes a module defines (at any depth) whose name ends in ``Skeleton``, any case."""
+    return sorted(
+        (node.lineno, node.name)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ClassDef) and node.name.lower().endswith("skeleton")
+    )
+
+
+def test_the_skeleton_class_finder_sees_every_spelling():
+    source = """
+class Skeleton: ...
+class _Skeleton: ...
+class BvhSkeleton: ...
+def f():
+    class inner_skeleton: ...
+class SkeletonStats: ...
+class Joints: ...
+"""
+    assert skeleton_classes(ast.parse(source)) == [
+        (2, "Skeleton"),
+        (3, "_Skeleton"),
+        (4, "BvhSkeleton"),
+        (6, "inner_skeleton"),
+    ]
+
+
+def test_one_skeleton_class():
+    # One skeleton model (quatbatch.skeleton.Skeleton) for BVH, glTF scenes, kinematics and
+    # compression: a second one is a second hierarchy to keep in step.
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
+        for path in modules().values()
+        for line, name in skeleton_classes(ast.parse(path.read_text(encoding="utf-8")))
+    ]
+    assert len(found) == 1 and found[0].startswith("quatbatch/skeleton.py:"), (
+        "exactly one skeleton class, quatbatch/skeleton.py's Skeleton, expected:\n"
+        + "\n".join(found)
+    )

@@ -7,9 +7,9 @@ under a precision, stores them compactly and checks the bound on the file it
 wrote.
 """
 
+from ..skeleton import Pose, Skeleton, local_pose
 from .api import compress
 from .error import ShellError, ShellEvaluator, shell_error, world_transforms
-from .skeleton import Pose, Skeleton, local_pose
 
 __all__ = [
     "Pose",

@@ -16,6 +16,7 @@ from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
 from ..reduction import sign_aligned_angle
+from ..skeleton import Skeleton, local_pose
 from .error import ShellEvaluator, check_positive
 from .search import (
     SEGMENT_LIMIT,
@@ -25,7 +26,6 @@ from .search import (
     plan_channels,
     repair,
 )
-from .skeleton import Skeleton, local_pose
 from .write import animation_bytes, write_verified
 
 __all__ = ["compress"]

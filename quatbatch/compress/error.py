@@ -28,7 +28,7 @@ from .._validate import is_real
 from ..io.gltf import Channel
 from ..kernels import kinematics as k
 from ..kernels.shell import shell_errors
-from .skeleton import Pose, Skeleton, local_pose
+from ..skeleton import Pose, Skeleton, local_pose
 
 __all__ = ["ShellError", "ShellEvaluator", "shell_error", "world_transforms"]
 

@@ -31,9 +31,9 @@ from numpy.typing import NDArray
 from ..io.gltf import Channel
 from ..kernels.tracks import reduce_vectors
 from ..reduction import reduce_keys, sign_aligned_angle
+from ..skeleton import Pose, Skeleton
 from ..storage import as_stored
 from .error import ShellEvaluator
-from .skeleton import Pose, Skeleton
 
 __all__ = ["Plan", "candidate_pose", "plan_channels", "repair"]
 

@@ -3,8 +3,9 @@
 :func:`motion_to_scene` gives glTF nodes (:func:`scene_nodes`: joints and end
 sites) and an animation, its rotation keys optionally reduced (checked and
 measured on the keys as stored, by :mod:`quatbatch.io.animation`);
-:func:`scene_to_motion` gives a BVH motion from one animation of a glTF file.
-The command line's ``convert`` and ``reduce`` and the demo call these.
+:func:`scene_to_motion` gives a BVH motion from one animation of a glTF file,
+its joints chosen on the file's :class:`~quatbatch.skeleton.Skeleton`. The
+command line's ``convert`` and ``reduce`` and the demo call these.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from .. import (
     rotate,
     to_matrix,
 )
+from ..skeleton import Skeleton
 from ..tracks import frame_count
 from . import gltf
 from .animation import reduce_and_measure
@@ -302,59 +304,52 @@ def _trs(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class _Skeleton:
-    """The nodes chosen as BVH joints, depth first, and how they relate to the file's nodes."""
+class _Joints:
+    """The nodes of a file's :class:`~quatbatch.skeleton.Skeleton` chosen as BVH joints."""
 
-    nodes: list[gltf.Node]
-    order: list[int]  # file node index of each joint
+    skeleton: Skeleton  # every node of the file
+    order: list[int]  # file node index of each joint, depth first
     roots: list[int]  # file node indices of the BVH roots
     joint_set: set[int]
-    children: dict[int, list[int]]  # file node -> its children (-1: the scene's roots)
-
-    def chain(self, n: int) -> list[int]:
-        """Node ``n`` and its ancestors, root first."""
-        out = [n]
-        while self.nodes[out[-1]].parent != -1:
-            out.append(self.nodes[out[-1]].parent)
-        return out[::-1]
+    children: list[list[int]]  # file node -> its children (the skeleton's, listed once)
 
 
-def _skeleton(nodes: list[gltf.Node], animated: list[int]) -> _Skeleton:
+def _joints(nodes: list[gltf.Node], animated: list[int]) -> _Joints:
     """The animated nodes and their ancestors up to the deepest common one per scene root.
 
     Linear in the number of nodes: each ancestor path is walked only up to a
     node already marked, and each scene root's common ancestor is found by
     descending while one marked child continues the path.
     """
-    sk = _Skeleton(nodes, [], [], set(), {})
-    for i, nd in enumerate(nodes):
-        sk.children.setdefault(nd.parent, []).append(i)
+    skeleton = Skeleton.from_nodes(nodes)
+    parents = skeleton.parents.tolist()
+    js = _Joints(skeleton, [], [], set(), skeleton.children())
     wanted = set(animated)
     marked: set[int] = set()  # the animated nodes and all their ancestors
     tops: list[int] = []  # the scene roots reached, in the order of `animated`
     for n in animated:
         while n not in marked:
             marked.add(n)
-            if nodes[n].parent == -1:
+            if parents[n] == -1:
                 tops.append(n)
                 break
-            n = nodes[n].parent
+            n = parents[n]
     for top in tops:
         n = top
         while n not in wanted:
-            below = [c for c in sk.children.get(n, []) if c in marked]
+            below = [c for c in js.children[n] if c in marked]
             if len(below) != 1:
                 break
             marked.discard(n)  # above the common ancestor: not a joint
             n = below[0]
-        sk.roots.append(n)
-    sk.joint_set = marked
-    stack = sorted(sk.roots, reverse=True)
+        js.roots.append(n)
+    js.joint_set = marked
+    stack = sorted(js.roots, reverse=True)
     while stack:  # depth first, as BVH needs
         n = stack.pop()
-        sk.order.append(n)
-        stack += [c for c in reversed(sk.children.get(n, [])) if c in sk.joint_set]
-    return sk
+        js.order.append(n)
+        stack += [c for c in reversed(js.children[n]) if c in js.joint_set]
+    return js
 
 
 def _frame_times(used: list, fps: float | None) -> tuple[np.ndarray, float]:
@@ -370,16 +365,16 @@ def _frame_times(used: list, fps: float | None) -> tuple[np.ndarray, float]:
     return times, rate
 
 
-def _end_sites(sk: _Skeleton) -> tuple[list[int], list[np.ndarray]]:
+def _end_sites(js: _Joints, nodes: list[gltf.Node]) -> tuple[list[int], list[np.ndarray]]:
     """Leaf nodes under the joints (no mesh, no camera) as BVH end sites."""
     parents: list[int] = []
     offsets: list[np.ndarray] = []
-    for k, n in enumerate(sk.order):
-        for c in sk.children.get(n, []):
-            nd = sk.nodes[c]
+    for k, n in enumerate(js.order):
+        for c in js.children[n]:
+            nd = nodes[c]
             if (
-                c not in sk.joint_set
-                and not sk.children.get(c)
+                c not in js.joint_set
+                and not js.children[c]
                 and nd.mesh is None
                 and (nd.camera is None)
             ):
@@ -389,12 +384,18 @@ def _end_sites(sk: _Skeleton) -> tuple[list[int], list[np.ndarray]]:
 
 
 def _bake_ancestors(
-    sk: _Skeleton, k: int, name: str, rot: np.ndarray, pos: np.ndarray, rest: np.ndarray
+    js: _Joints,
+    nodes: list[gltf.Node],
+    k: int,
+    name: str,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    rest: np.ndarray,
 ) -> str | None:
     """Fold the rest transforms above root joint ``k`` into it (in place); a note on scale."""
     m = np.eye(4)
-    for a in sk.chain(sk.nodes[sk.order[k]].parent):
-        nd = sk.nodes[a]
+    for a in reversed(js.skeleton.ancestors(int(js.skeleton.parents[js.order[k]]))):
+        nd = nodes[a]  # the file's own values: the skeleton's rotations are normalized
         m = m @ _trs(nd.translation, nd.rotation, nd.scale)
     basis = m[:3, :3]
     s = np.linalg.norm(basis, axis=0)
@@ -513,20 +514,21 @@ def scene_to_motion(
             f"(only {', '.join(paths)}): nothing a BVH file can hold"
         )
     skins = [set(nd.skin) for nd in nodes if nd.skin]
-    sk = _skeleton(nodes, sorted(set(moving).union(*[s for s in skins if s.intersection(moving)])))
-    order_ = sk.order
+    js = _joints(nodes, sorted(set(moving).union(*[s for s in skins if s.intersection(moving)])))
+    order_ = js.order
     pos_in = {n: k for k, n in enumerate(order_)}
     taken: dict[str, int] = {}
-    names = [_bvh_name(nodes[n].name, n, taken) for n in order_]
-    root_nodes = set(sk.roots)
-    parents = [-1 if n in root_nodes else pos_in[nodes[n].parent] for n in order_]
+    names = [_bvh_name(js.skeleton.names[n], n, taken) for n in order_]
+    root_nodes = set(js.roots)
+    file_parents = js.skeleton.parents
+    parents = [-1 if n in root_nodes else pos_in[int(file_parents[n])] for n in order_]
 
     used = [ch for n in order_ for ch in by_node.get(n, {}).values() if ch.path != "weights"]
     times, rate = _frame_times(used, rate)
     nf, nj = times.shape[0], len(order_)
     rot = np.empty((nf, nj, 4))
     pos = np.empty((nf, nj, 3))
-    rest = np.array([nodes[n].translation for n in order_], dtype=np.float64)
+    rest = js.skeleton.translation[order_]
     dropped_scale = []
     for k, n in enumerate(order_):
         d = by_node.get(n, {})
@@ -536,11 +538,11 @@ def scene_to_motion(
         s = d["scale"].sample(times) if "scale" in d else nd.scale
         if np.max(np.abs(np.asarray(s, dtype=np.float64) - 1.0)) > 1e-4:
             dropped_scale.append(names[k])
-    es_parents, es_offsets = _end_sites(sk)
+    es_parents, es_offsets = _end_sites(js, nodes)
     notes: list[str] = []
     for k, n in enumerate(order_):
-        if parents[k] == -1 and nodes[n].parent != -1:
-            note = _bake_ancestors(sk, k, names[k], rot, pos, rest)
+        if parents[k] == -1 and file_parents[n] != -1:
+            note = _bake_ancestors(js, nodes, k, names[k], rot, pos, rest)
             if note is not None:
                 notes.append(note)
     pos *= scale
@@ -557,7 +559,7 @@ def scene_to_motion(
             + (" ..." if len(dropped_scale) > 5 else "")
         )
     others = sorted(
-        {ch.path for ch in anim.channels if ch.node not in sk.joint_set or ch.path == "weights"}
+        {ch.path for ch in anim.channels if ch.node not in js.joint_set or ch.path == "weights"}
     )
     if others:
         notes.append(f"not converted (outside the skeleton or no BVH channel): {', '.join(others)}")

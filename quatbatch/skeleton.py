@@ -1,12 +1,17 @@
-"""The input model of compression: a skeleton with rest transforms, and its channels.
+"""The one skeleton model: joints, parents, rest transforms, and what a pose is.
 
 A :class:`Skeleton` is a forest of joints (every node of a glTF file, or the
-joints and end sites of a BVH file) with each joint's rest translation,
-rotation ``(w, x, y, z)`` and scale. Animation channels are
-:class:`quatbatch.io.gltf.Channel` objects whose ``node`` is a joint index; a
-joint without a channel for a path keeps its rest value. :func:`local_pose`
-samples channels at given times into per-frame local TRS arrays, with the
-reader's sampling rules (the channel's own :meth:`~quatbatch.io.gltf.Channel.sample`).
+joints and end sites of a BVH file) with each joint's name, parent, rest
+translation, rotation ``(w, x, y, z)`` and scale, and a topological order
+(parents first). The BVH <-> glTF bridges (:mod:`quatbatch.io.skeleton`),
+compression (:mod:`quatbatch.compress`) and its world transforms read it. A
+:class:`Pose` is every joint's local translation, rotation and scale at F
+times; :func:`local_pose` samples animation channels
+(:class:`quatbatch.io.gltf.Channel` objects whose ``node`` is a joint index)
+into one, with the reader's sampling rules (the channel's own
+:meth:`~quatbatch.io.gltf.Channel.sample`); a joint without a channel for a
+path keeps its rest value. This module sits on the core's floor: it reads
+nodes and channels by their attributes and imports nothing of ``io``.
 """
 
 from __future__ import annotations
@@ -18,9 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._parents import topological_order
-from ..io.gltf import Channel, Node
-from ..kinematics import checked_parents
+from ._parents import topological_order
+from .kinematics import checked_parents
 
 __all__ = ["Pose", "Skeleton", "local_pose"]
 
@@ -56,10 +60,10 @@ class Skeleton:
 
     Examples
     --------
-    >>> from quatbatch.compress import Skeleton
+    >>> from quatbatch.skeleton import Skeleton
     >>> arm = Skeleton([-1, 0, 1], translation=[[0, 0, 0], [1, 0, 0], [1, 0, 0]])
-    >>> arm.n_joints, arm.order.tolist()
-    (3, [0, 1, 2])
+    >>> arm.n_joints, arm.order.tolist(), arm.children()
+    (3, [0, 1, 2], [[1], [2], []])
     """
 
     parents: NDArray[np.int64]
@@ -97,9 +101,21 @@ class Skeleton:
             out.append(int(self.parents[out[-1]]))
         return out
 
+    def children(self) -> list[list[int]]:
+        """Each joint's children, in joint order."""
+        out: list[list[int]] = [[] for _ in range(self.n_joints)]
+        for j, p in enumerate(self.parents.tolist()):
+            if p >= 0:
+                out[p].append(j)
+        return out
+
     @classmethod
-    def from_nodes(cls, nodes: Sequence[Node]) -> Skeleton:
-        """The skeleton of a glTF node list (:func:`quatbatch.io.gltf.load_nodes`)."""
+    def from_nodes(cls, nodes: Sequence[Any]) -> Skeleton:
+        """The skeleton of a glTF node list (:func:`quatbatch.io.gltf.load_nodes`).
+
+        Each :class:`quatbatch.io.gltf.Node` gives a joint its name, parent
+        and rest transform (a None field: the default).
+        """
         n = len(nodes)
 
         def field(name: str, default: list[float]) -> np.ndarray:
@@ -128,7 +144,7 @@ class Pose:
     s: NDArray[np.float64]
 
 
-def local_pose(skeleton: Skeleton, channels: Sequence[Channel], times: ArrayLike) -> Pose:
+def local_pose(skeleton: Skeleton, channels: Sequence[Any], times: ArrayLike) -> Pose:
     """Every joint's local translation, unit rotation and scale at `times` (float64).
 
     Channels are sampled with :meth:`quatbatch.io.gltf.Channel.sample` (the
@@ -140,7 +156,7 @@ def local_pose(skeleton: Skeleton, channels: Sequence[Channel], times: ArrayLike
     --------
     >>> import numpy as np
     >>> from quatbatch.io.gltf import Channel
-    >>> from quatbatch.compress import Skeleton, local_pose
+    >>> from quatbatch.skeleton import Skeleton, local_pose
     >>> sk = Skeleton([-1, 0], translation=[[0, 0, 0], [1, 0, 0]])
     >>> move = Channel(0, None, "translation", "LINEAR", np.array([0.0, 1.0]),
     ...                np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
