@@ -15,6 +15,7 @@ from .._validate import is_real
 from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
+from ..io.skeleton import motion_to_scene
 from ..reduction import sign_aligned_angle
 from ..skeleton import Skeleton, local_pose
 from .error import ShellEvaluator, check_positive
@@ -53,37 +54,19 @@ class _Source:
 
 
 def _bvh_source(src: Path, tmp: Path, dst: Path, scale: float, bones: bool) -> _Source:
+    """The BVH as the scene and animation ``convert`` writes (the io bridge's), unreduced."""
     m = bvh.load(src)
-    nodes = [
-        _gltf.Node(m.names[j], int(m.parents[j]), translation=scale * m.offsets[j])
-        for j in range(m.n_joints)
-    ]
-    for p, off in zip(m.end_site_parents.tolist(), m.end_site_offsets, strict=True):
-        nodes.append(
-            _gltf.Node(f"{m.names[p]}_End", p, translation=scale * off, extras={"bvh": "End Site"})
-        )
+    nodes, animation, stats = motion_to_scene(m, src.stem, scale=scale)
     base = tmp / f"scene{dst.suffix.lower()}"
     _gltf.save_scene(base, nodes, [], bones=bones)
-    times = np.arange(m.n_frames) * m.frame_time
-    rot = m.rotations
-    channels = [
-        _gltf.Channel(j, m.names[j], "rotation", "LINEAR", times, rot[:, j])
-        for j in range(m.n_joints)
-    ]
-    for j, chs in enumerate(m.channels):
-        if any(c.endswith("position") for c in chs):
-            channels.append(
-                _gltf.Channel(
-                    j, m.names[j], "translation", "LINEAR", times, scale * m.positions[:, j]
-                )
-            )
     text = src.read_bytes()
     at = text.find(b"MOTION")
     motion_bytes = len(text) - at if at >= 0 else len(text)
-    clip = _Clip(src.stem, channels, times, m.n_frames, m.n_joints)
+    times = np.arange(m.n_frames) * m.frame_time
+    clip = _Clip(animation.name, list(animation.channels), times, m.n_frames, m.n_joints)
     keys = {
-        "rotation": m.n_joints * m.n_frames,
-        "translation": (len(channels) - m.n_joints) * m.n_frames,
+        "rotation": stats.keys_before,
+        "translation": stats.translation_channels * m.n_frames,
     }
     return _Source(Skeleton.from_nodes(nodes), base, [clip], motion_bytes, keys)
 

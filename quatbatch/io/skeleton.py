@@ -5,7 +5,8 @@ sites) and an animation, its rotation keys optionally reduced (checked and
 measured on the keys as stored, by :mod:`quatbatch.io.animation`);
 :func:`scene_to_motion` gives a BVH motion from one animation of a glTF file,
 its joints chosen on the file's :class:`~quatbatch.skeleton.Skeleton`. The
-command line's ``convert`` and ``reduce`` and the demo call these.
+command line's ``convert`` and ``reduce``, :func:`quatbatch.compress.compress`
+(a BVH input) and the demo call these.
 """
 
 from __future__ import annotations
