@@ -459,3 +459,55 @@ def test_one_skeleton_class():
         "exactly one skeleton class, quatbatch/skeleton.py's Skeleton, expected:\n"
         + "\n".join(found)
     )
+
+
+#: The floors, bottom up; a module imports only from its own floor and those below. The
+#: pipelines over skeletons and animations (the BVH <-> glTF bridges, reduce-and-measure,
+#: compression) sit above the file formats and the core (which holds the one Skeleton), and
+#: below the command line (and ``quatbatch.compile``, whose plan runs every command).
+FLOORS = ("core", "formats", "pipelines", "cli")
+PIPELINES = ("quatbatch.io.animation", "quatbatch.io.skeleton", "quatbatch.compress")
+COMMAND_LINE = ("quatbatch.cli", "quatbatch.compile", "quatbatch.__main__")
+
+
+def floor_of(name: str) -> int:
+    def under(prefixes: tuple[str, ...]) -> bool:
+        return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+    if under(COMMAND_LINE):
+        return FLOORS.index("cli")
+    if under(PIPELINES):
+        return FLOORS.index("pipelines")
+    if under(("quatbatch.io",)):
+        return FLOORS.index("formats")
+    return FLOORS.index("core")
+
+
+def imports_from_above(graph: dict[str, set[str]]) -> list[str]:
+    """Each import of a module on a higher floor, as ``"importer -> imported"``."""
+    return sorted(
+        f"{m} -> {t}" for m, targets in graph.items() for t in targets if floor_of(t) > floor_of(m)
+    )
+
+
+def test_the_floor_finder_sees_each_floor():
+    graph = {
+        "quatbatch.skeleton": {"quatbatch.kinematics"},
+        "quatbatch.kinematics": {"quatbatch.io.gltf.model"},  # core -> formats
+        "quatbatch.io.bvh.model": {"quatbatch.skeleton", "quatbatch.io.skeleton"},  # -> pipelines
+        "quatbatch.io.skeleton": {"quatbatch.io.bvh.model", "quatbatch.compress.api"},
+        "quatbatch.compress.api": {"quatbatch.io.animation", "quatbatch.cli._files"},  # -> cli
+        "quatbatch.compile": {"quatbatch.cli", "quatbatch.compress"},
+    }
+    assert imports_from_above(graph) == [
+        "quatbatch.compress.api -> quatbatch.cli._files",
+        "quatbatch.io.bvh.model -> quatbatch.io.skeleton",
+        "quatbatch.kinematics -> quatbatch.io.gltf.model",
+    ]
+
+
+def test_each_floor_imports_only_from_below():
+    found = imports_from_above(import_graph())
+    assert not found, "imports from a higher floor (" + " < ".join(FLOORS) + "):\n" + "\n".join(
+        found
+    )
