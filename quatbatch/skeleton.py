@@ -58,6 +58,12 @@ class Skeleton:
         Rest rotation ``(w, x, y, z)``, normalized here (default identity).
     names : sequence of str, optional
 
+    Attributes
+    ----------
+    order : ndarray of int64, shape (J,)
+        The joints, each after its parent (``parents[j] < j``: ``0 .. J - 1``).
+    n_joints : int
+
     Examples
     --------
     >>> from quatbatch.skeleton import Skeleton
