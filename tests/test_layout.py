@@ -439,3 +439,96 @@ def test_no_numba_decorator_outside_the_kernels():
         "Numba decorators outside quatbatch/kernels/ (move the function into the kernels "
         "layer, under a public name, and call it from here):\n" + "\n".join(found)
     )
+
+
+def skeleton_classes(tree: ast.AST) -> list[tuple[int, str]]:
+    """The classes a module defines (at any depth) whose name ends in ``Skeleton``, any case."""
+    return sorted(
+        (node.lineno, node.name)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ClassDef) and node.name.lower().endswith("skeleton")
+    )
+
+
+def test_the_skeleton_class_finder_sees_every_spelling():
+    source = """
+class Skeleton: ...
+class _Skeleton: ...
+class BvhSkeleton: ...
+def f():
+    class inner_skeleton: ...
+class SkeletonStats: ...
+class Joints: ...
+"""
+    assert skeleton_classes(ast.parse(source)) == [
+        (2, "Skeleton"),
+        (3, "_Skeleton"),
+        (4, "BvhSkeleton"),
+        (6, "inner_skeleton"),
+    ]
+
+
+def test_one_skeleton_class():
+    # One skeleton model (quatbatch.skeleton.Skeleton) for BVH, glTF scenes, kinematics and
+    # compression: a second one is a second hierarchy to keep in step.
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
+        for path in modules().values()
+        for line, name in skeleton_classes(ast.parse(path.read_text(encoding="utf-8")))
+    ]
+    assert len(found) == 1 and found[0].startswith("quatbatch/skeleton.py:"), (
+        "exactly one skeleton class, quatbatch/skeleton.py's Skeleton, expected:\n"
+        + "\n".join(found)
+    )
+
+
+#: The floors, bottom up; a module imports only from its own floor and those below. The
+#: pipelines over skeletons and animations (the BVH <-> glTF bridges, reduce-and-measure,
+#: compression) sit above the file formats and the core (which holds the one Skeleton), and
+#: below the command line (and ``quatbatch.compile``, whose plan runs every command).
+FLOORS = ("core", "formats", "pipelines", "cli")
+PIPELINES = ("quatbatch.io.animation", "quatbatch.io.skeleton", "quatbatch.compress")
+COMMAND_LINE = ("quatbatch.cli", "quatbatch.compile", "quatbatch.__main__")
+
+
+def floor_of(name: str) -> int:
+    def under(prefixes: tuple[str, ...]) -> bool:
+        return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+    if under(COMMAND_LINE):
+        return FLOORS.index("cli")
+    if under(PIPELINES):
+        return FLOORS.index("pipelines")
+    if under(("quatbatch.io",)):
+        return FLOORS.index("formats")
+    return FLOORS.index("core")
+
+
+def imports_from_above(graph: dict[str, set[str]]) -> list[str]:
+    """Each import of a module on a higher floor, as ``"importer -> imported"``."""
+    return sorted(
+        f"{m} -> {t}" for m, targets in graph.items() for t in targets if floor_of(t) > floor_of(m)
+    )
+
+
+def test_the_floor_finder_sees_each_floor():
+    graph = {
+        "quatbatch.skeleton": {"quatbatch.kinematics"},
+        "quatbatch.kinematics": {"quatbatch.io.gltf.model"},  # core -> formats
+        "quatbatch.io.bvh.model": {"quatbatch.skeleton", "quatbatch.io.skeleton"},  # -> pipelines
+        "quatbatch.io.skeleton": {"quatbatch.io.bvh.model", "quatbatch.compress.api"},
+        "quatbatch.compress.api": {"quatbatch.io.animation", "quatbatch.cli._files"},  # -> cli
+        "quatbatch.compile": {"quatbatch.cli", "quatbatch.compress"},
+    }
+    assert imports_from_above(graph) == [
+        "quatbatch.compress.api -> quatbatch.cli._files",
+        "quatbatch.io.bvh.model -> quatbatch.io.skeleton",
+        "quatbatch.kinematics -> quatbatch.io.gltf.model",
+    ]
+
+
+def test_each_floor_imports_only_from_below():
+    found = imports_from_above(import_graph())
+    assert not found, "imports from a higher floor (" + " < ".join(FLOORS) + "):\n" + "\n".join(
+        found
+    )
