@@ -704,7 +704,11 @@ def test_demo_writes_both_files(capsys, tmp_path):
         assert step in text
     assert "scipy" in text.splitlines()[2]  # the side-by-side column
     errors = [float(x.split(" deg")[0]) for x in text.split("max rotation error read back ")[1:]]
-    assert errors[0] < 1e-9 and errors[1] < 0.5 + 1e-3  # BVH exact, GLB within the reduction
+    assert errors[0] < 1e-9 and errors[1] <= 0.5  # BVH exact, GLB within the reduction's bound
+    # the reduction's own figure is the bound it guarantees: the kept keys as the file stores
+    # them (float32), sampled at every frame; it matches what the file reads back
+    measured = float(text.split("measured max error ")[1].split(" deg")[0])
+    assert measured <= 0.5 and abs(measured - errors[1]) < 1e-3
 
 
 def test_demo_alias_without_scipy_column(tmp_path):

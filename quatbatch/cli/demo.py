@@ -40,6 +40,7 @@ import numpy as np
 import quatbatch as qb
 from quatbatch.cli import _options
 from quatbatch.cli.demo_data import FPS, SEQ, camera_keys, skeleton, walk
+from quatbatch.storage import as_stored
 from quatbatch.tracks import frame_count
 
 OUT_FPS = 30.0
@@ -268,10 +269,14 @@ def reduce(d: Demo) -> Row:
                                storage="float32") for k in range(d.joints)]  # fmt: skip
 
     first, best, d.kept = _timed(per_joint, 1)
+    # what reduce_keys guarantees: the kept keys as the .glb stores them (float32 times and
+    # values), sampled at every frame, against the float64 frames
+    stored_t, stored = as_stored(d.t30, "float32"), as_stored(d.rot30, "float32")
     d.reduce_err = max(
-        float(np.max(qb.angle_between(qb.sample(d.t30[k], d.rot30[k, i], d.t30), d.rot30[:, i])))
+        float(np.max(qb.angle_between(qb.sample(stored_t[k], stored[k, i], d.t30),
+                                      d.rot30[:, i])))
         for i, k in enumerate(d.kept)
-    )
+    )  # fmt: skip
     n = d.frames30 * d.joints
     return Row(f"reduce keys at {TOLERANCE_DEG:g} deg", f"{n:,} keys", n, first, best)
 
@@ -400,7 +405,7 @@ def reduction_found(d: Demo) -> str:
     n_kept, n = sum(len(k) for k in d.kept), d.frames30 * d.joints
     return (f"keys after reduction at {TOLERANCE_DEG:g} deg: {n_kept:,} of {n:,} "
             f"({100.0 * n_kept / n:.1f}%); measured max error {np.degrees(d.reduce_err):.4f} "
-            f"deg (the kept keys resampled at every 30 fps frame)")  # fmt: skip
+            f"deg (the kept keys as stored in float32, sampled at every 30 fps frame)")  # fmt: skip
 
 
 def camera_found(d: Demo) -> str:
@@ -442,7 +447,7 @@ def glb_read_back(d: Demo) -> str:
                      for i in range(d.joints)], axis=1)  # fmt: skip
     err = float(np.degrees(np.max(qb.angle_between(back, d.rot30))))
     return (f"{d.glb_path}: {len(anim.channels)} channels ({d.joints} joints, the hips' path, the "
-            f"camera); max rotation error read back {err:.4f} deg at 30 fps "
+            f"camera); max rotation error read back {err:.5f} deg at 30 fps "
             f"(reduction + float32)")  # fmt: skip
 
 
