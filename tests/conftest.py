@@ -315,3 +315,16 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
             f"QUATBATCH_REQUIRE_DATA=1: {len(skipped)} real-data test(s) skipped because "
             f"the shared data is absent, e.g. {sorted(skipped)[0]}: the session fails"
         )
+
+
+#: Arguments that make each command parse: its required options, every optional one left out
+#: (tests/test_cli.py, tests/test_cli_defaults.py).
+COMMAND_ARGS = {
+    "info": ["x.bvh"],
+    "resample": ["x.bvh", "-o", "y.bvh", "--fps", "30"],
+    "reduce": ["x.bvh", "-o", "y.glb", "--tolerance", "1"],
+    "convert": ["x.bvh", "y.glb"],
+    "compress": ["x.bvh", "-o", "y.glb", "--precision", "1", "--shell", "1"],
+    "demo": [],
+    "compile": [],
+}

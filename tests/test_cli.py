@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, assert_same_rotation
+from conftest import COMMAND_ARGS, SHARED_DATA, assert_same_rotation
 from gltf_reference import assert_file_holds, raw_json_and_bin, ref_animations
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -1127,16 +1127,6 @@ def test_save_scene_with_animations_and_quantize(tmp_path):
 
 # --------------------------------------------------------------------------- the table of commands
 
-#: Arguments that make each command parse (its required options).
-PARSES = {
-    "info": ["x.bvh"],
-    "resample": ["x.bvh", "-o", "y.bvh", "--fps", "30"],
-    "reduce": ["x.bvh", "-o", "y.glb", "--tolerance", "1"],
-    "convert": ["x.bvh", "y.glb"],
-    "compress": ["x.bvh", "-o", "y.glb", "--precision", "1", "--shell", "1"],
-    "demo": [],
-    "compile": [],
-}
 
 
 def listed_commands(help_text: str) -> list[tuple[str, str]]:
@@ -1155,7 +1145,7 @@ def listed_commands(help_text: str) -> list[tuple[str, str]]:
 def test_the_parser_the_help_and_the_dispatcher_read_the_one_table(capsys, monkeypatch):
     from quatbatch.cli._commands import COMMANDS
 
-    assert set(COMMANDS) == set(PARSES)  # the commands this file knows how to call
+    assert set(COMMANDS) == set(COMMAND_ARGS)  # the commands this file knows how to call
     with pytest.raises(SystemExit):
         cli.main(["--help"])
     assert listed_commands(capsys.readouterr().out) == [(n, m.HELP) for n, m in COMMANDS.items()]
@@ -1172,7 +1162,7 @@ def test_the_parser_the_help_and_the_dispatcher_read_the_one_table(capsys, monke
             return 7
 
         monkeypatch.setattr(module, "run", run)
-        assert cli.main([name, *PARSES[name]]) == 7 and calls == [name]  # the entry's own run
+        assert cli.main([name, *COMMAND_ARGS[name]]) == 7 and calls == [name]  # the entry's own run
 
 
 def test_a_command_is_one_module_and_one_table_line(capsys, monkeypatch):

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, write_morph_gltf
+from conftest import COMMAND_ARGS, SHARED_DATA, write_morph_gltf
 
 import quatbatch as qb
 from quatbatch import cli
@@ -34,17 +34,6 @@ from quatbatch.compile import compile_all
 from quatbatch.compress import compress
 from quatbatch.io import gltf
 from quatbatch.io.skeleton import motion_to_scene, scene_to_motion
-
-#: Arguments that make each command parse, leaving every optional option out.
-MINIMAL = {
-    "info": ["x.bvh"],
-    "resample": ["x.bvh", "-o", "y.bvh", "--fps", "30"],
-    "reduce": ["x.bvh", "-o", "y.glb", "--tolerance", "1"],
-    "convert": ["x.bvh", "y.glb"],
-    "compress": ["x.bvh", "-o", "y.glb", "--precision", "1", "--shell", "1"],
-    "demo": [],
-    "compile": [],
-}
 
 
 def _flat(text: str) -> str:
@@ -73,7 +62,7 @@ def stated_defaults() -> list[tuple[str, str, str]]:
 
 
 def parsed_default(command: str, dest: str):
-    args = build_parser().parse_args([command, *MINIMAL[command]])
+    args = build_parser().parse_args([command, *COMMAND_ARGS[command]])
     return getattr(args, dest)
 
 

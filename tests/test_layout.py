@@ -43,6 +43,15 @@ def modules(root: Path = PACKAGE) -> dict[str, Path]:
     return found
 
 
+def import_stem(package: str, node: ast.ImportFrom) -> str:
+    """The module a ``from ... import`` names, relative dots resolved against ``package``."""
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def imports(name: str, path: Path, known: set[str]) -> set[str]:
     """The modules of ``known`` that module ``name`` imports, anywhere in its source."""
     is_package = path.name == "__init__.py"
@@ -52,12 +61,7 @@ def imports(name: str, path: Path, known: set[str]) -> set[str]:
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            else:
-                stem = node.module or ""
+            stem = import_stem(package, node)
             targets = []
             for alias in node.names:
                 sub = f"{stem}.{alias.name}"
@@ -215,12 +219,7 @@ def private_reaches(name: str, tree: ast.AST, mods: dict[str, Path]) -> list[tup
                 elif not alias.asname and alias.name.partition(".")[0] in mods:
                     bound[alias.name.partition(".")[0]] = alias.name.partition(".")[0]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            else:
-                stem = node.module or ""
+            stem = import_stem(package, node)
             for alias in node.names:
                 sub = f"{stem}.{alias.name}"
                 if sub in mods:
@@ -352,12 +351,7 @@ def numba_uses(name: str, tree: ast.AST, mods: dict[str, Path]) -> list[tuple[in
                 if is_compiler(alias.name):
                     modules_bound.add(alias.asname or alias.name.partition(".")[0])
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            else:
-                stem = node.module or ""
+            stem = import_stem(package, node)
             for alias in node.names:
                 local = alias.asname or alias.name
                 if is_compiler(f"{stem}.{alias.name}") and f"{stem}.{alias.name}" in mods:
