@@ -87,7 +87,6 @@ OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"
 PARALLEL_THRESHOLD = 4_096
 
 
-
 def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
     """``numba.njit`` with :data:`OPTIONS`; its cache looks in the shipped kernels first.
 

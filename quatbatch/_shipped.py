@@ -91,12 +91,10 @@ def why_not(codegen: Any) -> str | None:
         return "QUATBATCH_SHIPPED_KERNELS=0"
     if numba.config.CPU_NAME is not None:
         return f"NUMBA_CPU_NAME is set ({numba.config.CPU_NAME})"
-    try:
-        tag = json.loads((TIER / TAG).read_text())
-    except (OSError, ValueError):
+    tag = _tag()
+    if tag is None:
         return "this install has no shipped kernels (an editable install, or built without them)"
-    triple, _, features = codegen.magic_tuple()
-    have = {f[1:] for f in features.split(",") if f.startswith("+")}
+    triple, have = _cpu(codegen)
     checks = (
         (tag.get("numba") == numba.__version__, f"built for Numba {tag.get('numba')}"),
         (tag.get("python") == _python_minor(), f"built for Python {tag.get('python')}"),
@@ -109,6 +107,19 @@ def why_not(codegen: Any) -> str | None:
         if not ok:
             return reason
     return None
+
+
+def _tag() -> dict[str, Any] | None:
+    try:
+        return json.loads((TIER / TAG).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _cpu(codegen: Any) -> tuple[str, set[str]]:
+    """The target triple and the CPU features LLVM reports (``+avx2`` -> ``avx2``)."""
+    triple, _, features = codegen.magic_tuple()
+    return triple, {f[1:] for f in features.split(",") if f.startswith("+")}
 
 
 def _python_minor() -> str:
@@ -125,8 +136,7 @@ def _check(codegen: Any) -> _Tier | None:
     try:
         if why_not(codegen) is not None:
             return None
-        tag = json.loads((TIER / TAG).read_text())
-        return _Tier(TIER, tuple(tag["magic"]))  # type: ignore[arg-type]
+        return _Tier(TIER, tuple(_tag()["magic"]))  # type: ignore[arg-type, index]
     except Exception:  # a tier we cannot read is no tier
         return None
 
@@ -213,10 +223,10 @@ def build(package: Path, jobs: int = 0, calls: str | None = None) -> dict[str, A
     target = package / "_compiled"
     shutil.rmtree(target, ignore_errors=True)
     with tempfile.TemporaryDirectory(prefix="quatbatch-build-") as cache:
+        paths = [str(package.parent), *filter(None, [os.environ.get("PYTHONPATH")])]
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, NUMBA_CPU_NAME=CPU_LEVEL,
                    NUMBA_CPU_FEATURES="", QUATBATCH_SHIPPED_KERNELS="0",
-                   PYTHONPATH=os.pathsep.join([str(package.parent),
-                                               os.environ.get("PYTHONPATH", "")]))  # fmt: skip
+                   PYTHONPATH=os.pathsep.join(paths))  # fmt: skip
         env.pop("QUATBATCH_DISABLE_CACHE", None)
         code = (
             "import json, sys; from quatbatch.compile import compile_all\n"
@@ -263,9 +273,8 @@ def can_build() -> str | None:
     """None if this machine can build the tier (x86-64 with the v3 features), else why not."""
     from numba.core.registry import cpu_target
 
-    triple, _, features = cpu_target.target_context.codegen().magic_tuple()
+    triple, have = _cpu(cpu_target.target_context.codegen())
     if not triple.startswith("x86_64"):
         return f"not an x86-64 machine ({triple})"
-    have = {f[1:] for f in features.split(",") if f.startswith("+")}
     missing = sorted(set(LEVEL_FEATURES) - have)
     return f"this CPU lacks {missing}" if missing else None

@@ -175,10 +175,7 @@ def _slerp(
     flat = out.reshape(-1, 4)
     n = flat.shape[0]
     if f0.shape[0] == n and f1.shape[0] == n:
-        args = f0, f1, ft, 0.0, bool(shortest), flat
-        z0, z1, big = k.slerp(n)(*args)
-        if big:  # rows beyond the fast range: redone with libm (rare)
-            k.slerp_rows(n)(*args, True)
+        z0, z1 = _slerp_each_row(f0, f1, ft, bool(shortest), flat)
     else:
         z0, z1 = _slerp_broadcast(f0, f1, ft, bool(shortest), flat)
     if z0 or z1:
@@ -206,10 +203,7 @@ def _slerp_broadcast(
     if n <= _BROADCAST_BLOCK:  # one block (the common case), without the loop's slicing
         a = f0 if f0.shape[0] == n else f0.repeat(n, axis=0)
         b = f1 if f1.shape[0] == n else f1.repeat(n, axis=0)
-        z0, z1, big = k.slerp(n)(a, b, ft, 0.0, shortest, flat)
-        if big:  # rows beyond the fast range: redone with libm (rare)
-            k.slerp_rows(n)(a, b, ft, 0.0, shortest, flat, True)
-        return z0, z1
+        return _slerp_each_row(a, b, ft, shortest, flat)
     step = _BROADCAST_BLOCK
     rows0 = None if f0.shape[0] == n else f0.repeat(step, axis=0)
     rows1 = None if f1.shape[0] == n else f1.repeat(step, axis=0)
@@ -217,17 +211,26 @@ def _slerp_broadcast(
     z0 = z1 = False
     for i in range(0, n, step):
         j = min(i + step, n)
-        args = (
+        c0, c1 = _slerp_each_row(
             f0[i:j] if rows0 is None else rows0[: j - i],
             f1[i:j] if rows1 is None else rows1[: j - i],
             ft[i:j] if full_t else ft,
-            0.0, shortest, flat[i:j],
+            shortest, flat[i:j],
         )  # fmt: skip
-        c0, c1, big = k.slerp(j - i)(*args)
-        if big:  # rows beyond the fast range: redone with libm (rare)
-            k.slerp_rows(j - i)(*args, True)
         z0 |= c0
         z1 |= c1
+    return z0, z1
+
+
+def _slerp_each_row(
+    a: np.ndarray, b: np.ndarray, ft: np.ndarray, shortest: bool, out: np.ndarray
+) -> tuple[bool, bool]:
+    """The main kernel on endpoints given row by row, then libm for rows beyond its range."""
+    n = out.shape[0]
+    args = a, b, ft, 0.0, shortest, out
+    z0, z1, big = k.slerp(n)(*args)
+    if big:  # rows beyond the fast range: redone with libm (rare)
+        k.slerp_rows(n)(*args, True)
     return z0, z1
 
 
