@@ -344,6 +344,55 @@ def is_real(x: Any) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating))
 
 
+def positive_number(x: Any, name: str) -> float:
+    """`x` as a float when it is a real number, finite and > 0; else the error naming `name`.
+
+    The one rule of every length, rate and scale argument (``fps``,
+    ``precision``, ``shell``, ``scale``); the command line reads the options
+    that feed them with it too.
+
+    Examples
+    --------
+    >>> from quatbatch._validate import positive_number
+    >>> positive_number(30, "fps")
+    30.0
+    >>> positive_number(float("nan"), "precision")
+    Traceback (most recent call last):
+    ...
+    ValueError: Expected `precision` to be finite and > 0, got nan.
+    """
+    if not is_real(x):
+        raise TypeError(f"Expected `{name}` to be a real number, got {type(x).__name__}.")
+    v = float(x)
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"Expected `{name}` to be finite and > 0, got {x!r}.")
+    return v
+
+
+def nonnegative_number(x: Any, name: str) -> float:
+    """`x` as a float when it is a real number, finite and >= 0; else the error naming `name`.
+
+    The one rule of every tolerance (``tolerance`` in degrees or radians,
+    ``weights_tolerance``); the command line reads their options with it too.
+
+    Examples
+    --------
+    >>> from quatbatch._validate import nonnegative_number
+    >>> nonnegative_number(0, "tolerance")
+    0.0
+    >>> nonnegative_number(-1, "tolerance")
+    Traceback (most recent call last):
+    ...
+    ValueError: Expected `tolerance` to be finite and >= 0, got -1.
+    """
+    if not is_real(x):
+        raise TypeError(f"Expected `{name}` to be a real number, got {type(x).__name__}.")
+    v = float(x)
+    if not (np.isfinite(v) and v >= 0.0):
+        raise ValueError(f"Expected `{name}` to be finite and >= 0, got {x!r}.")
+    return v
+
+
 def time_order_problem(times: np.ndarray) -> tuple[str, int] | None:
     """Where 1-D key times break the rule "finite and strictly increasing", first.
 

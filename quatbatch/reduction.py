@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import is_real, key_quaternions, key_times
+from ._validate import is_real, key_quaternions, key_times, nonnegative_number
 from .kernels import tracks as k
 from .storage import as_stored
 
@@ -106,9 +106,7 @@ def reduce_keys(
     knots = key_times(times, "times")
     n = knots.shape[0]
     vals = key_quaternions(values, n, "values")
-    tol = _angle_argument(tolerance, "tolerance", degrees)
-    if not (np.isfinite(tol) and tol >= 0.0):
-        raise ValueError(f"Expected `tolerance` to be finite and >= 0, got {tolerance!r}.")
+    tol = _angle_argument(nonnegative_number(tolerance, "tolerance"), "tolerance", degrees)
     if max_segment_angle is None:
         limit = 2.0 * np.pi / 3.0
     else:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import float_array, is_real, key_quaternions, key_times
+from ._validate import float_array, key_quaternions, key_times, positive_number
 from .kernels import tracks as k
 
 __all__ = [
@@ -462,11 +462,7 @@ def resample(
         raise ValueError("Give exactly one of `fps` and `t`.")
     knots = key_times(times, "times")
     if fps is not None:
-        if not is_real(fps):
-            raise TypeError(f"Expected `fps` to be a real number, got {type(fps).__name__}.")
-        rate = float(fps)
-        if not (np.isfinite(rate) and rate > 0.0):
-            raise ValueError(f"Expected `fps` to be positive and finite, got {fps!r}.")
+        rate = positive_number(fps, "fps")
         new_times = frame_times(float(knots[0]), float(knots[-1]), rate)
     else:
         new_times = key_times(t, "t").copy()  # a new array, never a view of the caller's `t`

@@ -1226,16 +1226,16 @@ def test_compress_lengths_refused_in_one_line_as_the_library_refuses_them(
 def test_compress_lengths_are_read_with_the_librarys_rule(capsys, monkeypatch):
     """The command line has no rule of its own for --precision and --shell: a stricter
     library rule is the command's at once."""
-    from quatbatch.compress import error
+    from quatbatch import _validate
 
-    real = error.check_positive
+    real = _validate.positive_number
 
     def strict(x, name):
         if name == "shell" and x > 10:
             raise ValueError(f"Expected `{name}` to be at most 10, got {x!r}.")
         return real(x, name)
 
-    monkeypatch.setattr(error, "check_positive", strict)
+    monkeypatch.setattr(_validate, "positive_number", strict)
     args = cli.build_parser().parse_args(["compress", "x.bvh", "-o", "y", "--precision", "20",
                                           "--shell", "1e-300"])  # fmt: skip
     assert (args.precision, args.shell) == (20.0, 1e-300)
@@ -1295,3 +1295,62 @@ def test_batch_jobs_is_read_once_processes_or_one_per_cpu(
     assert code == 0, err
     assert started == ([] if processes is None else [processes])
     assert [ln.split(":")[0] for ln in out.splitlines() if ln.endswith("channels")] == files
+
+
+@pytest.mark.parametrize(
+    ("argv", "option", "name", "text"),
+    [(["resample", "x.bvh", "-o", "y.bvh", "--fps"], "--fps", "fps", "0.5"),
+     (["convert", "x.glb", "y.bvh", "--fps"], "--fps", "fps", "0.5"),
+     (["reduce", "x.bvh", "-o", "y.glb", "--tolerance"], "--tolerance/-t", "tolerance", "0.5"),
+     (["compress", "x.bvh", "-o", "y", "--precision", "1", "--shell", "1",
+       "--weights-tolerance"], "--weights-tolerance", "weights_tolerance", "0.5"),
+     (["convert", "x.bvh", "y.glb", "--scale"], "--scale", "scale", "0.5")],
+)  # fmt: skip
+def test_every_number_option_is_read_with_the_librarys_one_rule(
+    capsys, monkeypatch, argv, option, name, text
+):
+    """--fps, --tolerance, --scale, --weights-tolerance have no rule of their own in the
+    command line: a stricter rule in quatbatch._validate is the command's at once."""
+    from quatbatch import _validate
+
+    rules = ("positive_number", "nonnegative_number")
+    for rule in rules:
+        real = getattr(_validate, rule)
+
+        def strict(x, n, real=real):
+            if n == name and x < 1:
+                raise ValueError(f"Expected `{n}` to be at least 1, got {x!r}.")
+            return real(x, n)
+
+        monkeypatch.setattr(_validate, rule, strict)
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, text])
+    assert exc.value.code == 2
+    need = "a number >= 0" if "tolerance" in name else "a positive number"
+    assert f"argument {option}: '{text}' is not {need}" in capsys.readouterr().err
+
+
+def test_pipelines_refuse_a_bad_rate_tolerance_or_scale_before_any_work():
+    """The library functions the options feed check them themselves, also when no channel
+    would have used the value (an empty list, a one-frame motion)."""
+    from quatbatch.io import animation, skeleton
+    from quatbatch.io.bvh import Motion
+
+    one = Motion(["Hips"], [-1], [[0, 0, 0]], [["Zrotation"]], 0.5, np.zeros((1, 1, 3)),
+                 np.zeros((1, 1, 3)))  # fmt: skip
+    for bad in (0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="`fps` to be finite and > 0"):
+            animation.resample_animations([], bad)
+        with pytest.raises(ValueError, match="`fps` to be finite and > 0"):
+            animation.resample_motion(one, bad)
+        with pytest.raises(ValueError, match="`scale` to be finite and > 0"):
+            skeleton.motion_to_scene(one, "a", scale=bad)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="`tolerance` to be finite and >= 0"):
+            animation.reduce_animations([], bad)
+        with pytest.raises(ValueError, match="`tolerance` to be finite and >= 0"):
+            skeleton.motion_to_scene(one, "a", tolerance=bad)
+    with pytest.raises(TypeError, match="`fps` to be a real number, got str"):
+        animation.resample_animations([], "30")
+    assert animation.resample_animations([], 30)[0] == []
+    assert animation.reduce_animations([], 0)[0] == []

@@ -1021,7 +1021,7 @@ def test_bad_resample_and_reduce_arguments():
     with pytest.raises(ValueError, match="exactly one of `fps` and `t`"):
         qb.resample([0, 1, 2], KEYS, fps=10, t=[0.5])
     for bad in (0, -1.0, np.inf, np.nan):
-        with pytest.raises(ValueError, match="`fps` to be positive and finite"):
+        with pytest.raises(ValueError, match="`fps` to be finite and > 0"):
             qb.resample([0, 1, 2], KEYS, fps=bad)
     with pytest.raises(TypeError, match="`fps` to be a real number, got str"):
         qb.resample([0, 1, 2], KEYS, fps="60")

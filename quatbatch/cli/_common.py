@@ -1,4 +1,4 @@
-"""Shared pieces of the command line: names, number formats, the table, the input kind, --fps."""
+"""Shared pieces of the command line: names, number formats, the table, the input kind."""
 
 from __future__ import annotations
 
@@ -56,11 +56,3 @@ def kind(path: Path) -> str:
     raise CliError(
         f"{path}: unknown format {suffix or '(no suffix)'!r} (expected .gltf, .glb or .bvh)"
     )
-
-
-def check_fps(fps: Any) -> float:
-    if fps is None:
-        raise CliError("--fps is required")
-    if not (np.isfinite(fps) and fps > 0):
-        raise CliError(f"--fps must be a positive number, got {fps}")
-    return float(fps)

@@ -5,9 +5,12 @@ A command module names the groups it takes in its ``OPTIONS`` (:func:`common`,
 :func:`scene`): each is a function that makes a fresh argparse parent, so
 that every :func:`quatbatch.cli._parser.build_parser` gets its own.
 
-An option whose rule belongs to the library function it feeds (``--precision``,
-``--shell``) is read with :func:`library_rule`: the library's check runs at
-parse time and its error becomes argparse's one-line usage error.
+Every number option is read with the rule of the library function it feeds
+(:func:`library_rule`; ``--fps``, ``--scale``, ``--precision``, ``--shell``
+with :func:`quatbatch._validate.positive_number`, ``--tolerance`` and
+``--weights-tolerance`` with :func:`~quatbatch._validate.nonnegative_number`):
+the check runs at parse time and its error becomes argparse's one-line usage
+error; the per-file functions do not check again.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-import numpy as np
+from quatbatch import _validate
 
 #: The help of the per-file commands' positional FILE...
 INPUTS_HELP = "files, folders or glob patterns"
@@ -42,23 +45,6 @@ def _float(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-
-
-def _number(*, positive: bool) -> Callable[[str], float]:
-    """An argparse type: a finite number, positive or (``positive=False``) at least 0."""
-    need = "a positive number" if positive else "a number >= 0"
-
-    def parse(text: str) -> float:
-        x = _float(text)
-        if not (np.isfinite(x) and (x > 0 if positive else x >= 0)):
-            raise argparse.ArgumentTypeError(f"{text!r} is not {need}")
-        return x
-
-    return parse
-
-
-positive = _number(positive=True)
-nonnegative = _number(positive=False)
 
 
 def library_rule(rule: Callable[[float], object], need: str) -> Callable[[str], float]:
@@ -96,6 +82,16 @@ def library_rule(rule: Callable[[float], object], need: str) -> Callable[[str], 
         return x
 
     return parse
+
+
+def positive(name: str) -> Callable[[str], float]:
+    """An argparse type: what the library accepts as `name`, a positive finite number."""
+    return library_rule(lambda x: _validate.positive_number(x, name), "a positive number")
+
+
+def nonnegative(name: str) -> Callable[[str], float]:
+    """An argparse type: what the library accepts as `name`, a finite number >= 0."""
+    return library_rule(lambda x: _validate.nonnegative_number(x, name), "a number >= 0")
 
 
 # --------------------------------------------------------------------------- shared groups
@@ -188,7 +184,7 @@ def scene() -> argparse.ArgumentParser:
         action="store_false",
         help="BVH to glTF: no stick-figure bone meshes, only the nodes",
     )
-    group.add_argument("--scale", type=positive, default=1.0, metavar="S",
+    group.add_argument("--scale", type=positive("scale"), default=1.0, metavar="S",
                        help="multiply offsets and positions by S (e.g. 0.01 for a BVH in cm to "
                             "a glTF in m); default 1")  # fmt: skip
     return group

@@ -2,7 +2,7 @@
 
 The work is :func:`quatbatch.compress.compress`'s; this module is its command:
 the options (``--precision`` and ``--shell`` are read with the library's own
-rule, :func:`quatbatch.compress.error.check_positive`), and
+rule, :func:`quatbatch._validate.positive_number`), and
 :func:`compress_file`, the per-file function, which calls the library with
 the parsed options, writes ``--report``'s JSON and returns the lines to print.
 """
@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -39,37 +38,26 @@ OPTIONS = (_options.writes, _options.scene, _options.cluster)
 _PASSED = ("weights_tolerance", "scale", "bones", "allow_outside_paths")
 
 
-def _length(name: str) -> Callable[[str], float]:
-    """The argparse type of ``--precision`` / ``--shell``: what ``compress`` accepts as `name`."""
-
-    def rule(x: float) -> float:
-        from quatbatch.compress.error import check_positive  # loaded when the option is read
-
-        return check_positive(x, name)
-
-    return _options.library_rule(rule, "a positive number")
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``quatbatch compress`` besides :data:`OPTIONS`."""
     parser.add_argument("inputs", nargs="+", metavar="FILE", help=_options.INPUTS_HELP)
     parser.add_argument(
         "--precision",
-        type=_length("precision"),
+        type=_options.positive("precision"),
         required=True,
         metavar="P",
         help="largest shell-vertex displacement allowed, in the file's units",
     )
     parser.add_argument(
         "--shell",
-        type=_length("shell"),
+        type=_options.positive("shell"),
         required=True,
         metavar="D",
         help="distance of the virtual vertices from each bone (ACL: 3 cm)",
     )
     parser.add_argument(
         "--weights-tolerance",
-        type=_options.nonnegative,
+        type=_options.nonnegative("weights_tolerance"),
         default=1e-3,
         metavar="W",
         help="largest morph-weight error allowed (default 0.001)",

@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--to", choices=["glb", "gltf", "bvh"], help="output format for a folder")
     parser.add_argument("--order", type=_options.rotation_order,
                         help="BVH rotation order to write, e.g. ZXY")  # fmt: skip
-    parser.add_argument("--fps", type=_options.positive,
+    parser.add_argument("--fps", type=_options.positive("fps"),
                         help="glTF -> BVH: frame rate (default: the keys')")  # fmt: skip
     parser.add_argument(
         "--animation",

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tolerance",
         "-t",
-        type=_options.nonnegative,
+        type=_options.nonnegative("tolerance"),
         required=True,
         metavar="DEG",
         help="largest rotation error allowed, in degrees",
@@ -47,10 +47,8 @@ def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
     """Reduce the rotation keys of one file; the report lines."""
     from quatbatch.io import animation, bvh, gltf, skeleton
 
-    tol = opts["tolerance"]
+    tol = opts["tolerance"]  # checked by the parser (and by the library functions below)
     quantize = opts.get("quantize")
-    if not (tol >= 0 and tol < float("inf")):
-        raise CliError(f"--tolerance must be a number of degrees >= 0, got {tol}")
     if kind(src) == "bvh":
         m = bvh.load(src)
         nodes, anim, st = skeleton.motion_to_scene(

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from quatbatch.cli import _options
 from quatbatch.cli._batch import write_each
-from quatbatch.cli._common import CliError, check_fps, fmt_int, fmt_num, fmt_seconds, kind
+from quatbatch.cli._common import CliError, fmt_int, fmt_num, fmt_seconds, kind
 from quatbatch.cli._files import suffix_same
 
 HELP = "Bake every channel to a uniform frame rate."
@@ -27,7 +27,8 @@ OPTIONS = (_options.writes, _options.gltf_out, _options.cluster)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``quatbatch resample`` besides :data:`OPTIONS`."""
     parser.add_argument("inputs", nargs="+", metavar="FILE", help=_options.INPUTS_HELP)
-    parser.add_argument("--fps", type=_options.positive, required=True, help="frames per second")
+    parser.add_argument("--fps", type=_options.positive("fps"), required=True,
+                        help="frames per second")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +40,7 @@ def resample_file(src: Path, dst: Path, opts: dict) -> list[str]:
     """Resample one file; the report lines."""
     from quatbatch.io import animation, bvh, gltf
 
-    fps = check_fps(opts.get("fps"))
+    fps = opts["fps"]  # checked by the parser (and by the library functions below)
     if kind(src) == "bvh":
         m = bvh.load(src)
         out = animation.resample_motion(m, fps)

@@ -11,14 +11,14 @@ from typing import Any
 import numpy as np
 
 from .._jit import serial_only
-from .._validate import is_real
+from .._validate import nonnegative_number, positive_number
 from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
 from ..io.skeleton import motion_to_scene
 from ..reduction import sign_aligned_angle
 from ..skeleton import Skeleton, local_pose
-from .error import ShellEvaluator, check_positive
+from .error import ShellEvaluator
 from .search import (
     SEGMENT_LIMIT,
     candidate_pose,
@@ -199,14 +199,10 @@ def compress(
     True
     """
     src_path, dst_path = Path(src), Path(dst)
-    prec = check_positive(precision, "precision")
-    d = check_positive(shell, "shell")
-    check_positive(scale, "scale")
-    if not is_real(weights_tolerance):
-        raise TypeError("Expected `weights_tolerance` to be a real number.")
-    wtol = float(weights_tolerance)
-    if not (np.isfinite(wtol) and wtol >= 0.0):
-        raise ValueError(f"Expected `weights_tolerance` to be finite and >= 0, got {wtol!r}.")
+    prec = positive_number(precision, "precision")
+    d = positive_number(shell, "shell")
+    positive_number(scale, "scale")
+    wtol = nonnegative_number(weights_tolerance, "weights_tolerance")
     _check_suffix(src_path, "src", (".bvh", ".gltf", ".glb"))
     _check_suffix(dst_path, "dst", (".gltf", ".glb"))
     # serial kernels: the clips are small and a batch of files is parallel already

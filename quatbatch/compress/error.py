@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import is_real
+from .._validate import positive_number
 from ..io.gltf import Channel
 from ..kernels import kinematics as k
 from ..kernels.shell import shell_errors
@@ -69,30 +69,6 @@ class ShellError(NamedTuple):
     errors: NDArray[np.float64]
 
 
-def check_positive(x: object, name: str) -> float:
-    """`x` as a float, when it is a real number, finite and > 0; else the error naming `name`.
-
-    The one rule of :func:`~quatbatch.compress.compress`'s `precision`, `shell`
-    and `scale` and of :class:`ShellEvaluator`'s `shell` (the command line
-    reads ``--precision`` and ``--shell`` with it too).
-
-    Examples
-    --------
-    >>> check_positive(3, "shell")
-    3.0
-    >>> check_positive(float("nan"), "precision")
-    Traceback (most recent call last):
-    ...
-    ValueError: Expected `precision` to be finite and > 0, got nan.
-    """
-    if not is_real(x):
-        raise TypeError(f"Expected `{name}` to be a real number, got {type(x).__name__}.")
-    v = float(x)  # type: ignore[arg-type]
-    if not (np.isfinite(v) and v > 0.0):
-        raise ValueError(f"Expected `{name}` to be finite and > 0, got {x!r}.")
-    return v
-
-
 class ShellEvaluator:
     """Scores candidate poses against one original: its world transforms are computed once.
 
@@ -109,7 +85,7 @@ class ShellEvaluator:
 
     def __init__(self, skeleton: Skeleton, original: Pose, shell: float, times=None):
         self.skeleton = skeleton
-        self.shell = check_positive(shell, "shell")
+        self.shell = positive_number(shell, "shell")
         self.world = world_transforms(skeleton, original).reshape(original.t.shape[0], -1, 12)
         nf = self.world.shape[0]
         self.times = np.arange(nf, dtype=np.float64) if times is None else np.asarray(times)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import angle_between, normalize, reduce_keys, sample
+from .._validate import nonnegative_number, positive_number
 from ..storage import as_stored
 from ..tracks import frame_count, frame_times
 from . import gltf
@@ -135,6 +136,7 @@ def resample_animations(
     >>> anim.channels[0].values[:, 0].tolist(), stats.keys_before, stats.keys_after
     ([0.0, 0.5, 1.0, 1.5, 2.0], 2, 5)
     """
+    rate = positive_number(fps, "fps")
     stats = BakeStats()
     out = []
     for anim in animations:
@@ -147,7 +149,7 @@ def resample_animations(
                 channels.append(ch)
                 stats.keys_after += 1
                 continue
-            new_t = frame_times(float(t[0]), float(t[-1]), fps)
+            new_t = frame_times(float(t[0]), float(t[-1]), rate)
             interp = "STEP" if ch.interpolation == "STEP" else "LINEAR"
             if ch.interpolation != interp:
                 stats.kinds[ch.interpolation] = stats.kinds.get(ch.interpolation, 0) + 1
@@ -190,17 +192,18 @@ def resample_motion(motion: Motion, fps: float) -> Motion:
     >>> resample_motion(m, 4.0).euler[:, 0, 0].round(9).tolist()
     [0.0, 10.0, 20.0, 30.0, 40.0]
     """
+    rate = positive_number(fps, "fps")
     if motion.n_frames < 2:
         raise ValueError(f"{motion.n_frames} frame(s): nothing to resample")
     old_t = np.arange(motion.n_frames) * motion.frame_time
-    new_t = np.arange(frame_count(float(old_t[-1]), fps)) / fps  # the last ones clamp
+    new_t = np.arange(frame_count(float(old_t[-1]), rate)) / rate  # the last ones clamp
     rot = sample(old_t, motion.rotations, new_t)  # slerp per segment
     u = np.clip(new_t / motion.frame_time, 0.0, motion.n_frames - 1)
     i = np.minimum(np.floor(u).astype(np.intp), motion.n_frames - 2)
     w = (u - i)[:, None, None]
     pos = (1.0 - w) * motion.positions[i] + w * motion.positions[i + 1]
     return Motion.from_rotations(
-        motion.names, motion.parents, motion.offsets, motion.channels, 1.0 / fps, rot, pos,
+        motion.names, motion.parents, motion.offsets, motion.channels, 1.0 / rate, rot, pos,
         motion.end_site_parents, motion.end_site_offsets,
     )  # fmt: skip
 
@@ -240,6 +243,7 @@ def reduce_animations(
     >>> len(anim.channels[0].times), stats.keys_before, stats.changed
     (2, 11, 1)
     """
+    nonnegative_number(tolerance, "tolerance")  # also when no channel is reduced
     stats = BakeStats()
     out = []
     for anim in animations:

@@ -24,6 +24,7 @@ from .. import (
     rotate,
     to_matrix,
 )
+from .._validate import nonnegative_number, positive_number
 from ..skeleton import Skeleton
 from ..tracks import frame_count
 from . import gltf
@@ -160,6 +161,9 @@ def motion_to_scene(
     >>> stats.keys_before, stats.keys_after, stats.error < 0.1
     (5, 2, True)
     """
+    positive_number(scale, "scale")
+    if tolerance is not None:
+        nonnegative_number(tolerance, "tolerance")  # also for a one-frame motion
     nj = motion.n_joints
     times = np.arange(motion.n_frames) * motion.frame_time
     rotations = motion.rotations
@@ -492,12 +496,8 @@ def scene_to_motion(
     [0.0, 10.0, 20.0, 30.0, 40.0]
     """
     seq = "ZYX" if order is None else check_order(order)
-    for value, what in ((fps, "fps"), (scale, "scale")):
-        if value is not None and not (
-            isinstance(value, (int, float, np.number)) and 0 < value < np.inf
-        ):
-            raise ValueError(f"Expected `{what}` to be a positive number, got {value!r}.")
-    rate = None if fps is None else float(fps)
+    rate = None if fps is None else positive_number(fps, "fps")
+    positive_number(scale, "scale")
     src = os.fspath(path)
     outside = bool(allow_outside_paths)
     index, anim = _pick_animation(
