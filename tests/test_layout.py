@@ -526,3 +526,55 @@ def test_each_floor_imports_only_from_below():
     assert not found, "imports from a higher floor (" + " < ".join(FLOORS) + "):\n" + "\n".join(
         found
     )
+
+
+# --------------------------------------------------------------------------- the README's map
+
+README = PACKAGE.parent / "README.md"
+
+
+def readme_modules(text: str) -> list[str]:
+    """The modules the README's "How it is built" block lists, in its order, by dotted name
+    (``quatbatch/x/__init__.py`` as ``quatbatch.x``; the stub ``__init__.pyi`` is not a module)."""
+    section = text.split("\n## How it is built\n", 1)[1]
+    block = section.split("```\n", 2)[1]
+    names = []
+    for line in block.splitlines():
+        path = line.split(" ", 1)[0]
+        if path.startswith("quatbatch/") and path.endswith(".py"):
+            parts = Path(path).with_suffix("").parts
+            names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+def out_of_order(listed: list[str], graph: dict[str, set[str]]) -> list[str]:
+    """Each module listed before one it imports, as ``"importer -> imported"``."""
+    position = {name: i for i, name in enumerate(listed)}
+    return sorted(
+        f"{m} -> {t}"
+        for m, targets in graph.items()
+        for t in targets
+        if m in position and t in position and position[t] > position[m]
+    )
+
+
+def test_the_readme_map_reader_sees_order_and_gaps():
+    text = (
+        "intro\n## How it is built\n\ntext\n```\nquatbatch/a.py  the a\nquatbatch/b/__init__.py"
+        "  b\nquatbatch/__init__.pyi  stub\n  quatbatch/c.py continued line\ntests/  t\n```\n"
+    )
+    assert readme_modules(text) == ["quatbatch.a", "quatbatch.b"]
+    graph = {"quatbatch.a": {"quatbatch.b"}, "quatbatch.b": set()}
+    assert out_of_order(["quatbatch.a", "quatbatch.b"], graph) == ["quatbatch.a -> quatbatch.b"]
+    assert out_of_order(["quatbatch.b", "quatbatch.a"], graph) == []
+
+
+def test_the_readme_lists_every_module_once_in_dependency_order():
+    listed = readme_modules(README.read_text(encoding="utf-8"))
+    graph = import_graph()
+    doubles = sorted({m for m in listed if listed.count(m) > 1})
+    assert not doubles, f"listed twice in the README's How it is built: {doubles}"
+    assert sorted(set(graph) - set(listed)) == [], "modules missing from the README's map"
+    assert sorted(set(listed) - set(graph)) == [], "README lists modules that do not exist"
+    found = out_of_order(listed, graph)
+    assert not found, "README's map lists a module above one it imports:\n" + "\n".join(found)
