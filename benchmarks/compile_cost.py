@@ -15,7 +15,8 @@ compress`` (ACL's defaults) of ``cmu_01_01.bvh`` from ``../shared/data``, and
 Markdown table per scenario (the top kernels, then the total) and, with
 ``--json``, every event. ``--before FILE`` (an earlier run's ``--json``, from
 another commit) sets its figures beside this run's, kernel by kernel, and
-``--write`` puts that comparison into BENCHMARKS.md's compile-cost section.
+``--write`` saves the pair in ``benchmarks/results/compile_cost.json`` and
+renders the report's compile-cost section from it (:func:`section`).
 """
 
 from __future__ import annotations
@@ -142,10 +143,18 @@ SECTION = "## Compile cost (a fresh process, empty cache)"
 Found = dict[str, dict[tuple[str, str], float]]
 
 
-def load(path: Path) -> Found:
-    """An earlier ``--json`` file: scenario -> {(function, signature): seconds}."""
-    raw = json.loads(path.read_text())
+def parse(raw: dict[str, list]) -> Found:
+    """A ``--json`` file's data: scenario -> {(function, signature): seconds}."""
     return {name: {(f, sig): s for f, sig, s in rows} for name, rows in raw.items()}
+
+
+def section(raw: dict[str, Any]) -> str:
+    """The report's compile-cost section, from ``--write``'s results: every scenario of the
+    run beside the same scenario of the earlier one."""
+    before, after = parse(raw["before"]), parse(raw["after"])
+    parts = [comparison(name, before[name], seconds, raw["top"]) if name in before
+             else markdown(name, seconds, raw["top"]) for name, seconds in after.items()]
+    return "\n\n".join([SECTION, raw["about"], *parts])
 
 
 def comparison(name: str, before: dict[tuple[str, str], float],
@@ -192,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.write and not args.before:
         parser.error("--write needs --before")
-    before = load(args.before) if args.before else None
+    raw_before = json.loads(args.before.read_text()) if args.before else None
+    before = parse(raw_before) if raw_before else None
     found: dict[str, Any] = {}
     parts = []
     with tempfile.TemporaryDirectory(prefix="quatbatch-compile-cost-") as tmp:
@@ -208,11 +218,11 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(found, indent=1))
     if args.write:
         command = shlex.join(["python", "-m", "benchmarks.compile_cost", *(argv or sys.argv[1:])])
-        harness.write_section("\n\n".join([
-            SECTION, f"Exclusive compile seconds per kernel (Numba's compile events), before = "
-            f"{args.label}, after = this tree; each scenario a new process with an empty "
-            f"`NUMBA_CACHE_DIR` and no shipped kernels (an editable tree). `{command}`.",
-            *parts]))
+        about = (f"Exclusive compile seconds per kernel (Numba's compile events), before = "
+                 f"{args.label}, after = this tree; each scenario a new process with an empty "
+                 f"`NUMBA_CACHE_DIR` and no shipped kernels (an editable tree). `{command}`.")
+        harness.save_results("compile_cost", {"about": about, "top": args.top,
+                                              "before": raw_before, "after": found})
     return 0
 
 

@@ -5,7 +5,8 @@
   the in-process timings.
 * :func:`run_python` / :func:`run_process` start every child process, with the
   environment of :func:`child_env` (this repository first on ``PYTHONPATH``).
-* :func:`write_section` replaces one ``## `` section of ``BENCHMARKS.md``.
+* :func:`save_results` keeps a measuring command's results in ``benchmarks/results/``
+  and renders ``BENCHMARKS.md`` from them (:mod:`benchmarks.render`).
 
 The report's cases (agreement checks, floor, kernel rows): :mod:`benchmarks.cases`.
 """
@@ -25,6 +26,8 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 REPORT = REPO / "BENCHMARKS.md"
+#: What the benchmarks measured, as data: the report is rendered from it (benchmarks.render).
+RESULTS = REPO / "benchmarks" / "results"
 
 
 def time_call(fn: Callable[[], Any], repeats: int = 5, min_time: float = 0.01,
@@ -194,40 +197,14 @@ def run_python(*args: str | Path, **options: Any) -> Ran:
     return run_process([sys.executable, *map(str, args)], **options)
 
 
-# --------------------------------------------------------------------------- the report
+# --------------------------------------------------------------------------- the results
 
 
-def write_section(text: str, report: Path = REPORT, until: str = "\n## ") -> None:
-    r"""Put ``text`` into ``report`` in place of the part that starts with its first line and ends
-    before the next ``until`` (a ``## `` heading; the end of the file if there is none); append
-    it where the report has no such part. Text before and after is kept as it is.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> path = Path(tempfile.mkdtemp()) / "B.md"
-    >>> _ = path.write_text("# B\n\n## One\n\nold\n\n## Two\n\nkept\n")
-    >>> write_section("## One\n\nnew\n", path)
-    >>> write_section("## Three\n\nadded", path)
-    >>> print(path.read_text(), end="")
-    # B
-    <BLANKLINE>
-    ## One
-    <BLANKLINE>
-    new
-    <BLANKLINE>
-    ## Two
-    <BLANKLINE>
-    kept
-    <BLANKLINE>
-    ## Three
-    <BLANKLINE>
-    added
-    """
-    title = text.split("\n", 1)[0]
-    old = report.read_text(encoding="utf-8") if report.exists() else ""
-    head, found, tail = old.partition(title)
-    rest = tail[tail.find(until) + 1:] if found and until in tail else ""
-    head = head.rstrip("\n")
-    new = (head + "\n\n" if head else "") + text.rstrip("\n") + "\n" + ("\n" + rest if rest else "")
-    report.write_text(new, encoding="utf-8")
+def save_results(name: str, data: Any, results: Path = RESULTS) -> Path:
+    """Save a measuring command's results as ``results/<name>.json``, then render the report
+    from every results file (``python -m benchmarks.render``, a child process: the renderer
+    imports the measuring modules, not the other way round). The file saved."""
+    path = results / f"{name}.json"
+    path.write_text(json.dumps(data, indent=1, default=str) + "\n", encoding="utf-8")
+    print(run_python("-m", "benchmarks.render").stdout, end="")
+    return path

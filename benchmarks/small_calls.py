@@ -17,7 +17,7 @@
   and loaded from the cache.
 
 ``python -m benchmarks.small_calls [--runs N] [--no-demo] [--write]`` prints JSON;
-``--write`` also saves it and rewrites the small-call section of BENCHMARKS.md.
+``--write`` also saves it in ``benchmarks/results/`` and renders the report.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import argparse
 import json
 import sys
 import timeit
-from pathlib import Path
 from typing import Any
 
 from . import harness, startup
@@ -147,13 +146,14 @@ def _met(value: float, limit: float, above: bool = False) -> str:
     return "met" if ok else "**missed**"
 
 
-def markdown(res: dict[str, Any], command: str) -> str:
+def markdown(res: dict[str, Any]) -> str:
     """The report's small-call and start-up section, from :func:`main`'s results."""
     sc = res["small_calls"]
     floor = sc["floor_us"]
     lines = [
         SECTION, "",
-        f"From `{command}` (`benchmarks/small_calls.json` holds the raw figures). The Numba call "
+        f"From `{res['command']}` (`benchmarks/results/small_calls.json` holds the raw "
+        "figures). The Numba call "
         "floor is a trivial jitted Hamilton product through its dispatcher plus one `np.empty` of "
         f"the result: {floor:.2f} µs in this run. One rotation, `(1, 4)` arrays (and `(4,)` "
         "arrays, built beforehand like them); every statement timed in interleaved rounds, best "
@@ -222,27 +222,20 @@ def markdown(res: dict[str, Any], command: str) -> str:
     return "\n".join(lines)
 
 
-def write(res: dict[str, Any], command: str, report: Path = harness.REPORT) -> None:
-    """Save the raw figures and replace the report's small-call section (appended if absent);
-    the sections after it (the compile cost) are kept."""
-    (REPO / "benchmarks" / "small_calls.json").write_text(json.dumps(res, indent=2) + "\n")
-    harness.write_section(markdown(res, command), report)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="fresh processes per figure")
     parser.add_argument("--no-demo", action="store_true", help="skip the demo cold/warm pair")
     parser.add_argument("--write", action="store_true",
-                        help="save small_calls.json and the section of BENCHMARKS.md")  # fmt: skip
+                        help="keep them in benchmarks/results/, render the report")  # fmt: skip
     args = parser.parse_args()
     out = {"small_calls": small_calls(), "first_calls": startup.paired_first_calls(args.runs),
            "compile_table": startup.compile_table()}
     if not args.no_demo:
         out["demo"] = startup.demo_times()
     if args.write:
-        command = "python -m benchmarks.small_calls " + " ".join(sys.argv[1:])
-        write(out, command.strip())
+        out["command"] = " ".join(["python -m benchmarks.small_calls", *sys.argv[1:]])
+        harness.save_results("small_calls", out)
     print(json.dumps(out, indent=2))
 
 

@@ -1,6 +1,6 @@
 """What a report run measures and how: the run configurations, the results, the run itself.
 
-Split from :mod:`benchmarks.report` (which writes the results as Markdown and a
+Split from :mod:`benchmarks.report` (which formats the results as Markdown and a
 plot) so that :mod:`benchmarks.targets` reads :class:`Results` without
 importing the report.
 

@@ -1,7 +1,7 @@
 """The issue targets, each measured from a report run: :func:`targets` gives the table's rows.
 
 A target reads the run's timings through ``Results.t`` (:mod:`benchmarks.suite`);
-:mod:`benchmarks.report` writes the table.
+:mod:`benchmarks.report` formats the table (rendered by :mod:`benchmarks.render`).
 """
 
 from __future__ import annotations
