@@ -24,6 +24,7 @@ The search in three steps, all on the values as a reader decodes them:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +65,7 @@ class Plan:
     cache: tuple | None = None
     reach: float = 0.0
     source: Channel | None = None  # written unchanged (see keep_cheaper_sources)
+    level: Any = None  # a meshopt storage level (bitrate.Level), set by choose_levels
 
     @property
     def n_keys(self) -> int:
@@ -75,7 +77,11 @@ class Plan:
             return self.source
         if self.keep.size == 0:
             return None
-        values = as_stored(self.values[self.keep], self.storage)
+        kept = self.values[self.keep]
+        if self.level is not None:
+            values = self.level.stored(kept, self.path)
+        else:
+            values = as_stored(kept, self.storage)
         times = frames[self.keep].astype(np.float32)
         return Channel(self.node, None, self.path, self.interpolation, times, values)
 
@@ -233,7 +239,7 @@ def candidate_pose(skeleton: Skeleton, plans: list[Plan], frames: np.ndarray) ->
     for p in plans:
         if p.path == "weights" or p.n_keys == 0:
             continue
-        key = ("source",) if p.source is not None else (p.storage, p.keep.tobytes())
+        key = ("source",) if p.source is not None else (p.storage, p.level, p.keep.tobytes())
         if p.cache is None or p.cache[0] != key:
             p.cache = (key, p.channel(frames).sample(frames))
         target[p.path][:, p.node] = p.cache[1]
