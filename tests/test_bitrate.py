@@ -143,8 +143,7 @@ def test_the_level_search_keeps_the_bound_on_a_real_capture():
     def errors_of(pl):
         return ev.errors(search.candidate_pose(sk, pl, frames))
 
-    bitrate.choose_levels(sk, plans, frames, ev, 0.01, 0, errors_of=errors_of,
-                          distance=search._distance)  # fmt: skip
+    bitrate.choose_levels(sk, plans, 0.01, 0, errors_of=errors_of, distance=search._distance)
     keyed = [p for p in plans if p.keep.size]
     assert all(p.level is not None for p in keyed)
     decoded = [p.channel(frames) for p in keyed]
@@ -153,3 +152,52 @@ def test_the_level_search_keeps_the_bound_on_a_real_capture():
     chosen = sum(p.level.cost(p.values[p.keep], p.path, 0) for p in keyed)
     assert chosen < 0.6 * int16
     assert {p.level.kind for p in keyed if p.path == "rotation"} & {"quaternion"}
+
+
+def _capture_plans(precision: float, frames_used: int = 600):
+    from quatbatch.compress import search
+    from quatbatch.compress.error import ShellEvaluator
+    from quatbatch.io import bvh
+    from quatbatch.io.skeleton import motion_to_scene
+    from quatbatch.skeleton import Skeleton, local_pose
+
+    m = bvh.load(SHARED_DATA / "bvh" / "cmu_01_01.bvh")
+    nodes, anim, _ = motion_to_scene(m, "clip")
+    sk = Skeleton.from_nodes(nodes)
+    frames = np.arange(frames_used) * m.frame_time
+    pose = local_pose(sk, anim.channels, frames)
+    ev = ShellEvaluator(sk, pose, 3.0, frames)
+    plans = search.plan_channels(sk, anim.channels, frames, pose, ev, precision, 1e-3)
+    search.repair(sk, plans, frames, ev, precision)
+
+    def errors_of(pl):
+        return ev.errors(search.candidate_pose(sk, pl, frames))
+
+    return sk, anim.channels, frames, plans, errors_of
+
+
+def _file_bytes(plans, frames, version):
+    keyed = [p for p in plans if p.keep.size]
+    times = {p.keep.tobytes(): p.keep for p in keyed}
+    return (sum(p.level.cost(p.values[p.keep], p.path, version) for p in keyed)
+            + sum(bitrate.time_cost(frames[k], version) for k in times.values()))  # fmt: skip
+
+
+@needs_data
+def test_shared_key_times_save_bytes_and_keep_the_bound():
+    """At a looser bound (0.05 cm) the channels keep different keys, each set a time
+    accessor; merging key sets where one accessor saves bytes keeps the bound (measured
+    by the public shell_error on the decoded channels) and makes the file smaller."""
+    from quatbatch.compress import search
+    from quatbatch.compress.error import shell_error
+
+    sk, channels, frames, plans, errors_of = _capture_plans(0.05)
+    bitrate.choose_levels(sk, plans, 0.05, 1, errors_of=errors_of, distance=search._distance)
+    before = _file_bytes(plans, frames, 1)
+    accessors = len({p.keep.tobytes() for p in plans if p.keep.size})
+    merges = bitrate.share_key_times(plans, frames, 1, 0.05, errors_of=errors_of)
+    assert merges >= 1
+    assert len({p.keep.tobytes() for p in plans if p.keep.size}) == accessors - merges
+    assert _file_bytes(plans, frames, 1) < before
+    decoded = [p.channel(frames) for p in plans if p.keep.size]
+    assert shell_error(sk, channels, decoded, frames, shell=3.0).max <= 0.05

@@ -5,9 +5,9 @@ not its accessor's width: the byte codec packs the deltas of each byte column,
 so a channel costs what its encoded bufferView costs, and fewer significant
 bits cost fewer bytes. A :class:`Level` is one way to store a channel's values:
 
-* rotations: the QUATERNION filter at ``bits`` (6-16; three components and
-  the index of the fourth), plain normalized int16, the EXPONENTIAL filter on
-  float32 (``bits`` 18-23), or plain float32;
+* rotations: plain normalized int8, the QUATERNION filter at ``bits`` (6-16;
+  three components and the index of the fourth), plain normalized int16, the
+  EXPONENTIAL filter on float32 (``bits`` 18-23), or plain float32;
 * translations and scales: the EXPONENTIAL filter at ``bits`` (6-23, one
   exponent per component across the channel), or plain float32.
 
@@ -52,8 +52,8 @@ def codec() -> Any:
 
 @dataclass(frozen=True)
 class Level:
-    """One way to store a channel: ``kind`` ("quaternion", "int16", "exponential",
-    "float32") and, for the filters, the ``bits`` kept."""
+    """One way to store a channel: ``kind`` ("int8", "quaternion", "int16",
+    "exponential", "float32") and, for the filters, the ``bits`` kept."""
 
     kind: str
     bits: int = 0
@@ -65,7 +65,10 @@ class Level:
 
     @property
     def storage(self) -> str:
-        """The accessor's component storage: ``"int16"`` (normalized) or ``"float32"``."""
+        """The accessor's component storage: ``"int8"``, ``"int16"`` (normalized) or
+        ``"float32"``."""
+        if self.kind == "int8":
+            return "int8"
         return "int16" if self.kind in ("quaternion", "int16") else "float32"
 
     def filtered(self, values: NDArray[np.float64], path: str) -> NDArray:
@@ -76,8 +79,9 @@ class Level:
             return mo.encode_filter_quat(rows.astype(np.float32), 8, self.bits)
         if self.kind == "exponential":
             return mo.encode_filter_exp(rows.astype(np.float32), self.bits, "SharedComponent")
-        if self.kind == "int16":
-            return np.ascontiguousarray(as_stored(rows, "int16") * 32767.0).round().astype(np.int16)
+        if self.kind in ("int16", "int8"):
+            scale, kind = (32767.0, np.int16) if self.kind == "int16" else (127.0, np.int8)
+            return np.ascontiguousarray(as_stored(rows, self.kind) * scale).round().astype(kind)
         return np.ascontiguousarray(rows, dtype=np.float32)
 
     def encoded(self, values: NDArray[np.float64], path: str, version: int) -> bytes:
@@ -91,7 +95,7 @@ class Level:
 
     def stored(self, values: NDArray[np.float64], path: str) -> NDArray[np.float32]:
         """`values` as a reader decodes them at this level (scalar first), float32."""
-        if self.kind in ("int16", "float32"):
+        if self.kind in ("int8", "int16", "float32"):
             return as_stored(values, self.storage)
         rows = self.filtered(values, path)
         stride = rows.dtype.itemsize * (rows.size // rows.shape[0])
@@ -118,6 +122,7 @@ def _scalar_first(values: NDArray, path: str) -> NDArray:
 
 #: The levels of each path, cheapest (fewest bits) first within a kind.
 ROTATION_LEVELS = (
+    Level("int8"),
     *(Level("quaternion", b) for b in range(6, 17)),
     Level("int16"),
     *(Level("exponential", b) for b in range(18, 24)),
@@ -140,13 +145,14 @@ def levels_of(path: str) -> tuple[Level, ...]:
 
 @dataclass
 class _Choice:
-    """One channel's options: its levels, each one's encoded bytes and largest key distance."""
+    """One channel's options, cheapest first, each closer to the source than the one before:
+    the levels, their encoded bytes and their largest key distance; ``at`` is the one in use."""
 
     plan: Any
     levels: list[Level]
     costs: list[int]
     distances: list[float]
-    at: int = 0  # the index of the level in use
+    at: int = 0
 
     def set(self, i: int) -> None:
         self.at = i
@@ -156,69 +162,91 @@ class _Choice:
     def cost(self) -> int:
         return self.costs[self.at]
 
-    def finer(self) -> int | None:
-        """The cheapest level closer to the source than the one in use (None: none is)."""
-        now = self.distances[self.at]
-        better = [i for i, d in enumerate(self.distances) if d < now]
-        return min(better, key=lambda i: self.costs[i]) if better else None
+
+def _own_level(plan: Any) -> Level:
+    """The level that stores `plan` as the key search assumed (its storage)."""
+    return Level(plan.storage if plan.path == "rotation" else "float32")
 
 
-def _options(plan: Any, version: int, distance) -> _Choice:
-    """Every level of `plan`'s path that is not dominated (a level both costlier and further
-    from the source than another is never the best), cheapest first."""
+def _options(plan: Any, version: int, distance: Any) -> _Choice:
+    """The levels of `plan`'s path that no other level beats on both bytes and distance
+    (and the plan's own storage, which the key search made meet the bound), cheapest first."""
     values = plan.values[plan.keep]
+    own = _own_level(plan)
     found = []
     for lv in levels_of(plan.path):
         d = float(np.max(distance(plan.path, values, lv.stored(values, plan.path)), initial=0.0))
         found.append((lv.cost(values, plan.path, version), d, lv))
     found.sort(key=lambda x: (x[0], x[1]))
-    kept, best = [], np.inf
+    kept: list[tuple[int, float, Level]] = []
     for cost, d, lv in found:
-        if d < best:
+        if not kept or d < kept[-1][1] or lv == own:
             kept.append((cost, d, lv))
-            best = d
     return _Choice(plan, [x[2] for x in kept], [x[0] for x in kept], [x[1] for x in kept])
 
 
 def choose_levels(
     skeleton: Any,
     plans: list,
-    frames: NDArray[np.float64],
-    evaluator: Any,
     precision: float,
     version: int,
     *,
     errors_of: Any,
     distance: Any,
-    max_rounds: int = 2000,
 ) -> NDArray[np.float64]:
-    """Set ``plan.level`` on every keyed rotation, translation and scale plan: the fewest
-    encoded bytes such that the shell error stays under `precision` at every frame.
+    """Set ``plan.level`` on every keyed rotation, translation and scale plan: few encoded
+    bytes such that the shell error stays under `precision` at every frame.
 
     1. Each channel takes its cheapest level whose key values stay within the
-       plan's own tolerance (its share of the budget, from the key search).
-    2. While some joint is over the bound: on the worst joint's ancestor chain,
-       the channel whose next finer level lowers that joint's error most per
-       added byte moves to it.
+       plan's tolerance (its share of the budget, from the key search).
+    2. While some joint is over the bound: on the worst joint's ancestor
+       chain, the channel whose next finer level lowers that joint's error
+       most per added byte moves to it. If this cannot reach the bound (the
+       keys, not the bits, make the error), every channel goes back to its own
+       storage, which the key search made meet it.
     3. Each channel, costliest first, takes the cheapest level that keeps the
-       bound (measured, every frame).
+       bound (a bisection over its levels; the error is measured each time).
 
     `errors_of(plans)` is the (F, J) shell error of the plans as a reader
     decodes them; `distance(path, values, stored)` the per-key distance.
-    Returns the final errors. A plan with no finer level left and the bound
-    still missed keeps float32 (the caller's verification decides).
+    Returns the final errors: within the bound whenever the plans met it with
+    their own storage.
     """
     limit = precision * (1.0 - 1e-6)  # a hair under: a reader may round differently
     choices = [_options(p, version, distance) for p in plans
                if p.path in ("rotation", "translation", "scale") and p.source is None
                and p.keep.size]  # fmt: skip
-    by_joint: dict[int, list[_Choice]] = {}
+    own = [c.levels.index(_own_level(c.plan)) for c in choices]
     for c in choices:
         fits = [i for i, d in enumerate(c.distances) if d <= c.plan.tolerance]
-        c.set(min(fits, key=lambda i: c.costs[i]) if fits else len(c.levels) - 1)
+        c.set(fits[0] if fits else len(c.levels) - 1)
+    errors = _climb(skeleton, choices, plans, limit, errors_of)
+    if errors.size and errors.max() > limit:
+        for c, i in zip(choices, own, strict=True):
+            c.set(i)
+        errors = errors_of(plans)
+    for c in sorted(choices, key=lambda c: -c.cost):
+        lo, hi = 0, c.at  # hi keeps the bound
+        while lo < hi:
+            mid = (lo + hi) // 2
+            c.set(mid)
+            trial = errors_of(plans)
+            if trial.max() <= limit:
+                hi, errors = mid, trial
+            else:
+                lo = mid + 1
+        c.set(hi)
+    return errors
+
+
+def _climb(skeleton: Any, choices: list[_Choice], plans: list, limit: float, errors_of: Any):
+    """Step 2 of :func:`choose_levels`: finer levels on the worst chain until the bound holds
+    (or no finer level is left there); the errors."""
+    by_joint: dict[int, list[_Choice]] = {}
+    for c in choices:
         by_joint.setdefault(c.plan.node, []).append(c)
     errors = errors_of(plans)
-    for _ in range(max_rounds):
+    for _ in range(4 * sum(len(c.levels) for c in choices)):
         worst = errors.max(axis=0) if errors.size else np.zeros(0)
         if not worst.size or worst.max() <= limit:
             break
@@ -226,32 +254,84 @@ def choose_levels(
         best = None
         for a in skeleton.ancestors(j):
             for c in by_joint.get(a, []):
-                i = c.finer()
-                if i is None:
+                if c.at + 1 == len(c.levels):
                     continue
                 was = c.at
-                c.set(i)
+                c.set(was + 1)
                 trial = errors_of(plans)
                 c.set(was)
-                gain = worst[j] - trial[:, j].max()
-                rate = gain / max(c.costs[i] - c.cost, 1)
+                rate = (worst[j] - trial[:, j].max()) / max(c.costs[was + 1] - c.costs[was], 1)
                 if best is None or rate > best[0]:
-                    best = (rate, c, i, trial)
+                    best = (rate, c, trial)
+        if best is None or best[0] <= 0.0:
+            break
+        best[1].set(best[1].at + 1)
+        errors = best[2]
+    return errors
+
+
+# --------------------------------------------------------------------------- shared key times
+
+
+def time_cost(times: NDArray[np.float64], version: int) -> int:
+    """Encoded bytes of a float32 time accessor holding `times`."""
+    rows = np.ascontiguousarray(times, dtype=np.float32).reshape(-1, 1)
+    return len(codec().encode_gltf_buffer(rows, "ATTRIBUTES", version))
+
+
+def _group_cost(members: list, keys: NDArray[np.intp], frames, version: int) -> int:
+    """Bytes of `members` keyed at `keys` (each at its level) and their one time accessor."""
+    values = sum(p.level.cost(p.values[keys], p.path, version) for p in members)
+    return values + time_cost(frames[keys], version)
+
+
+def share_key_times(plans: list, frames: NDArray[np.float64], version: int, precision: float,
+                    *, errors_of: Any) -> int:
+    """Merge channels' key sets where one shared time accessor makes the file smaller.
+
+    Channels with the same keys share a time accessor already; a group whose
+    keys, joined with another group's, cost fewer encoded bytes (both groups'
+    values at the union, each at its level, one accessor instead of two) is
+    merged into the one that saves most, if the shell error measured with the
+    merged keys stays under `precision` (a key more is a value rounded more at
+    a frame that was interpolated before: the bound is not given), until no
+    merge saves bytes. Returns the number of merges.
+    """
+    limit = precision * (1.0 - 1e-6)
+    groups: dict[bytes, list] = {}
+    for p in plans:
+        if p.level is not None and p.keep.size > 1:
+            groups.setdefault(p.keep.tobytes(), []).append(p)
+    sets = [[members[0].keep, members] for members in groups.values()]
+    cost = [_group_cost(m, k, frames, version) for k, m in sets]
+    refused: set[tuple[bytes, bytes]] = set()
+    merges = 0
+    while len(sets) > 1:
+        best = None
+        for i in range(len(sets)):
+            for j in range(i + 1, len(sets)):
+                pair = (sets[i][0].tobytes(), sets[j][0].tobytes())
+                if pair in refused:
+                    continue
+                keys = np.union1d(sets[i][0], sets[j][0]).astype(np.intp)
+                new = _group_cost(sets[i][1] + sets[j][1], keys, frames, version)
+                saved = cost[i] + cost[j] - new
+                if saved > 0 and (best is None or saved > best[0]):
+                    best = (saved, i, j, keys, new, pair)
         if best is None:
             break
-        best[1].set(best[2])
-        errors = best[3]
-    if errors.size and errors.max() > limit:
-        return errors
-    for c in sorted(choices, key=lambda c: -c.cost):
-        was = c.at
-        for i in sorted(range(len(c.levels)), key=lambda i: c.costs[i]):
-            if c.costs[i] >= c.costs[was]:
-                break
-            c.set(i)
-            trial = errors_of(plans)
-            if trial.max() <= limit:
-                errors = trial
-                break
-            c.set(was)
-    return errors
+        _, i, j, keys, new, pair = best
+        members = sets[i][1] + sets[j][1]
+        old = [p.keep for p in members]
+        for p in members:
+            p.keep = keys
+        if errors_of(plans).max() > limit:
+            for p, k in zip(members, old, strict=True):
+                p.keep = k
+            refused.add(pair)
+            continue
+        sets[j] = [keys, members]
+        cost[j] = new
+        del sets[i], cost[i]
+        merges += 1
+    return merges
