@@ -205,7 +205,9 @@ def choose_levels(
        keys, not the bits, make the error), every channel goes back to its own
        storage, which the key search made meet it.
     3. Each channel, costliest first, takes the cheapest level that keeps the
-       bound (a bisection over its levels; the error is measured each time).
+       bound (measured each time; a second pass lowered nothing on the shared
+       captures and a bisection over the levels found costlier ones: the error
+       is not monotone in the bits once other channels round too).
 
     `errors_of(plans)` is the (F, J) shell error of the plans as a reader
     decodes them; `distance(path, values, stored)` the per-key distance.
@@ -226,16 +228,15 @@ def choose_levels(
             c.set(i)
         errors = errors_of(plans)
     for c in sorted(choices, key=lambda c: -c.cost):
-        lo, hi = 0, c.at  # hi keeps the bound
-        while lo < hi:
-            mid = (lo + hi) // 2
-            c.set(mid)
+        was = c.at
+        for i in range(was):  # cheapest first: the first that keeps the bound
+            c.set(i)
             trial = errors_of(plans)
             if trial.max() <= limit:
-                hi, errors = mid, trial
-            else:
-                lo = mid + 1
-        c.set(hi)
+                errors = trial
+                break
+        else:
+            c.set(was)
     return errors
 
 
