@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..storage import as_stored
+from .search import _distance, candidate_pose
 
 #: meshopt's bitstream versions: 0 for EXT_meshopt_compression, 1 for KHR (a v1 stream is
 #: valid only under the KHR extension).
@@ -336,3 +337,17 @@ def share_key_times(plans: list, frames: NDArray[np.float64], version: int, prec
         del sets[i], cost[i]
         merges += 1
     return merges
+
+
+def choose_storage(skeleton: Any, plans: list, frames: NDArray[np.float64], evaluator: Any,
+                   precision: float, compression: str) -> NDArray[np.float64]:
+    """Levels for every keyed channel, then shared key times, for a ``compression`` of
+    :data:`CODEC_VERSION`; the final (F, J) shell errors (within `precision`)."""
+    version = CODEC_VERSION[compression]
+
+    def errors_of(pl: list) -> NDArray[np.float64]:
+        return evaluator.errors(candidate_pose(skeleton, pl, frames))
+
+    choose_levels(skeleton, plans, precision, version, errors_of=errors_of, distance=_distance)
+    share_key_times(plans, frames, version, precision, errors_of=errors_of)
+    return errors_of(plans)
