@@ -7,6 +7,9 @@ TEST_VENV ?= .venv-test
 
 NODE_DIR ?= .node
 GLTF_VALIDATOR ?= gltf-validator@2.0.0-dev.3.10
+# The peers of the meshopt tests: gltfpack and glTF-Transform write meshopt files for the
+# reader to decode, three.js (GLTFLoader + MeshoptDecoder) reads the files quatbatch writes.
+MESHOPT_PEERS ?= gltfpack@1.3.0 @gltf-transform/cli@4.5.1 three@0.188.0
 
 .PHONY: demo test lint clean clean-cache node-tools
 
@@ -25,13 +28,14 @@ $(TEST_VENV)/.installed: pyproject.toml
 demo: $(DEMO_VENV)/.installed
 	$(DEMO_VENV)/bin/quatbatch demo
 
-# The Khronos glTF-Validator (npm) for the tests that validate what quatbatch writes;
-# without Node/npm those tests skip with the reason.
-$(NODE_DIR)/.installed:
+# The Khronos glTF-Validator (npm) for the tests that validate what quatbatch writes, and
+# the meshopt peers; without Node/npm those tests skip with the reason.
+$(NODE_DIR)/.installed: Makefile
 	@if command -v npm >/dev/null 2>&1; then \
-		npm install --silent --no-audit --no-fund --prefix $(NODE_DIR) $(GLTF_VALIDATOR) && touch $@ \
-		|| echo "npm install failed: the glTF-Validator tests will skip"; \
-	else echo "npm not found: the glTF-Validator tests will skip"; fi
+		npm install --silent --no-audit --no-fund --prefix $(NODE_DIR) $(GLTF_VALIDATOR) $(MESHOPT_PEERS) \
+		&& touch $@ \
+		|| echo "npm install failed: the glTF-Validator and meshopt peer tests will skip"; \
+	else echo "npm not found: the glTF-Validator and meshopt peer tests will skip"; fi
 
 node-tools: $(NODE_DIR)/.installed
 

@@ -10,13 +10,17 @@ in the same or the other container; :func:`save_scene` writes a new scene;
 :func:`load_nodes` reads the node hierarchy.
 
 Reading validates the JSON strictly and decodes accessors with NumPy (float,
-normalized integer, sparse, strided); it needs nothing beyond NumPy. A
-malformed file is a ``ValueError`` that names the file and the problem.
+normalized integer, sparse, strided); it needs nothing beyond NumPy, except
+for bufferViews compressed with EXT_meshopt_compression or
+KHR_meshopt_compression, decoded by the ``meshopt`` package (the ``[meshopt]``
+extra). A malformed file is a ``ValueError`` that names the file and the
+problem; so is one that requires an extension quatbatch cannot decode.
 Writing builds the new glTF objects with pygltflib (the ``[gltf]`` extra).
 
-The layers, from the bottom: :mod:`.container` (JSON, GLB chunks, buffers,
-accessors), :mod:`.model` (channels, animations, nodes), :mod:`.read`,
-:mod:`.pack` (byte layout per container), :mod:`.write`, :mod:`.scene`.
+The layers, from the bottom: :mod:`.compression` (the meshopt codec),
+:mod:`.container` (JSON, GLB chunks, buffers, accessors), :mod:`.model`
+(channels, animations, nodes), :mod:`.read`, :mod:`.pack` (byte layout per
+container), :mod:`.write`, :mod:`.scene`.
 """
 
 from .model import Animation, Channel, Node

@@ -22,6 +22,13 @@ import numpy as np
 
 from ...storage import decode_normalized
 from .._atomic import ShortFile, read_regular
+from .compression import (
+    codec_available,
+    decode_view,
+    is_fallback,
+    meshopt_extension,
+    unsupported_required,
+)
 
 BYTE, UBYTE, SHORT, USHORT, UINT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
 _COMPONENT_DTYPES = {
@@ -81,6 +88,11 @@ class Document:
             raise self.error(f"the JSON must be an object, got {type(doc).__name__}")
         self.json = doc
         self._buffers: dict[int, memoryview] = {}
+        self._decoded: dict[int, memoryview] = {}
+        refused = unsupported_required(doc)
+        if refused is not None:
+            raise self.error(f"it requires the glTF extension {refused}, which quatbatch "
+                             "cannot decode")  # fmt: skip
 
     @classmethod
     def new(cls, doc: dict, path: Path, bin_chunk: bytes | None) -> Document:
@@ -93,6 +105,7 @@ class Document:
         self.extra_chunks = []
         self.json = doc
         self._buffers = {}
+        self._decoded = {}
         return self
 
     def error(self, msg: str) -> ValueError:
@@ -240,6 +253,11 @@ class Document:
         length = self.typed(buf, "byteLength", "int>=0", here, REQUIRED)
         uri = self.typed(buf, "uri", "str", here)
         if uri is None:
+            if is_fallback(buf):
+                raise self.error(
+                    f"{where} reads {here}, a meshopt fallback buffer that holds no data "
+                    "(only a compressed bufferView may refer to it)"
+                )
             if not (self.is_glb and index == 0 and self.bin_chunk is not None):
                 raise self.error(f"{here} has no `uri` and no GLB BIN chunk holds it")
             data = self.bin_chunk
@@ -321,6 +339,11 @@ class Document:
         stride = self.typed(bv, "byteStride", "int>=1", here)
         if stride is not None and not 4 <= stride <= 252:
             raise self.error(f"{here}.byteStride must be in [4, 252], got {stride}")
+        compressed = meshopt_extension(bv)
+        # (a fallback that holds real data may be read as it is where the codec is absent)
+        if compressed is not None and (is_fallback(self.item("buffers", buf_index, here))
+                                       or codec_available()):  # fmt: skip
+            return self._decoded_view(view_index, length, *compressed), stride
         buf = self.buffer(buf_index, here)
         if offset + length > len(buf):
             raise self.error(
@@ -328,6 +351,26 @@ class Document:
                 f"buffers[{buf_index}] ({len(buf)} bytes)"
             )
         return buf[offset : offset + length], stride
+
+    def _decoded_view(self, view_index: int, length: int, name: str, ext: Any) -> memoryview:
+        """The bytes of a meshopt-compressed bufferView, decoded once."""
+        if view_index not in self._decoded:
+            here = f"bufferViews[{view_index}]"
+
+            def stream(buffer: int, offset: int, size: int) -> memoryview:
+                data = self.buffer(buffer, f"{here}.extensions.{name}")
+                if offset + size > len(data):
+                    raise self.error(
+                        f"{here}.extensions.{name} (bytes {offset}..{offset + size}) runs past "
+                        f"the end of buffers[{buffer}] ({len(data)} bytes)"
+                    )
+                return data[offset : offset + size]
+
+            def error(msg: str) -> ValueError:
+                return self.error(f"{here}.extensions.{msg}")
+
+            self._decoded[view_index] = memoryview(decode_view(name, ext, length, stream, error))
+        return self._decoded[view_index]
 
     def _strided(self, view_index, offset, count, width, dtype, where, packed=False):
         data, stride = self._view(view_index, where)

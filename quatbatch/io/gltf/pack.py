@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import read_regular
+from .compression import is_fallback, meshopt_extension
 from .container import DATA_URI_HEADER, REQUIRED, Document, is_int, short
 
 #: Hex digits of the content hash in a sidecar's name (64 bits).
@@ -141,7 +142,11 @@ def embedded(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]
         return start
 
     buffers = doc.array("buffers")
-    base = [put(bytes(doc.buffer(i, f"buffers[{i}]"))) for i in range(len(buffers))]
+    # A meshopt fallback buffer without data stays a buffer of its own, after the BIN one.
+    kept = [i for i, b in enumerate(buffers) if _is_empty_fallback(b)]
+    place = {i: 1 + k for k, i in enumerate(kept)}
+    base = {i: put(bytes(doc.buffer(i, f"buffers[{i}]")))
+            for i in range(len(buffers)) if i not in place}  # fmt: skip
     views = []
     for v, view in enumerate(doc.array("bufferViews")):
         where = f"bufferViews[{v}]"
@@ -149,8 +154,12 @@ def embedded(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]
             raise doc.error(f"{where} must be an object")
         b = doc.typed(view, "buffer", "int>=0", where, REQUIRED)
         doc.item("buffers", b, where)
-        offset = base[b] + doc.typed(view, "byteOffset", "int>=0", where, 0)
-        views.append({**view, "buffer": 0, "byteOffset": offset})
+        offset = doc.typed(view, "byteOffset", "int>=0", where, 0)
+        if b in place:
+            moved = {"buffer": place[b]}
+        else:
+            moved = {"buffer": 0, "byteOffset": base[b] + offset}
+        views.append(_stream_moved({**view, **moved}, lambda eb: (0, base.get(eb, 0))))
     new["bufferViews"] = views
     if data:
         _new_view(new, 0, put(data), len(data))
@@ -167,11 +176,27 @@ def embedded(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]
         images.append({**rest, "bufferView": len(new["bufferViews"]) - 1, "mimeType": kind[0]})
     if images:
         new["images"] = images
-    if not size:
+    fallbacks = [buffers[i] for i in kept]
+    if not size and not fallbacks:
         new.pop("buffers", None)
         return new, None
-    new["buffers"] = [{"byteLength": size}]
+    new["buffers"] = [{"byteLength": size}, *fallbacks]
     return new, b"".join(parts)
+
+
+def _is_empty_fallback(buffer: Any) -> bool:
+    return is_fallback(buffer) and "uri" not in buffer
+
+
+def _stream_moved(view: dict, where_now) -> dict:
+    """`view` with its meshopt stream's buffer and offset moved: ``where_now(buffer)``."""
+    found = meshopt_extension(view)
+    if found is None or not isinstance(found[1], dict) or not is_int(found[1].get("buffer")):
+        return view  # (a malformed extension is the reader's to report)
+    name, ext = found
+    buffer, shift = where_now(ext["buffer"])
+    ext = {**ext, "buffer": buffer, "byteOffset": ext.get("byteOffset", 0) + shift}
+    return {**view, "extensions": {**view["extensions"], name: ext}}
 
 
 def _image_bytes(doc: Document, uri: str, where: str) -> bytes | None:
@@ -268,16 +293,13 @@ def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> 
     counts: dict[int, int] = {}
     _view_refs(new, counts)
     table = new["bufferViews"]
-    spans = [
-        (v.get("byteOffset", 0), v.get("byteOffset", 0) + v.get("byteLength", 0))
-        if v.get("buffer") == 0
-        else None
-        for v in table
-    ]
+    spans = [_span(v) if v.get("buffer") == 0 else None for v in table]
+    streams = [_stream_span(v) for v in table]  # meshopt streams held in buffer 0
     gone = {v for v in views if not counts.get(v)}
     for v in sorted(gone, key=lambda v: spans[v][0]):  # type: ignore[index]
         start, end = spans[v]  # type: ignore[misc]
         others = [s for u, s in enumerate(spans) if s is not None and u not in gone]
+        others += [s for s in streams if s is not None]
         length = -(-(end - start) // 8) * 8
         if any(s[0] < start + length and s[1] > start for s in others):
             length = (end - start) // 8 * 8
@@ -296,11 +318,28 @@ def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> 
         if spans[u] is not None:
             shift = sum(n for start, n in cuts if start + n <= spans[u][0])  # type: ignore[index]
             view = {**view, "byteOffset": spans[u][0] - shift}  # type: ignore[index]
+        if streams[u] is not None:
+            lost = sum(n for start, n in cuts if start + n <= streams[u][0])  # type: ignore[index]
+            view = _stream_moved(view, lambda b, lost=lost: (b, -lost))
         kept.append(view)
     number[len(table)] = len(kept)  # the view of the new keys, appended next
     new.update(_renumbered({k: v for k, v in new.items() if k != "bufferViews"}, number))
     new["bufferViews"] = kept
     return b"".join(out)
+
+
+def _span(view: dict) -> tuple[int, int]:
+    start = view.get("byteOffset", 0)
+    return start, start + view.get("byteLength", 0)
+
+
+def _stream_span(view: dict) -> tuple[int, int] | None:
+    """The bytes of buffer 0 that a bufferView's meshopt stream holds, None if none."""
+    found = meshopt_extension(view)
+    ext = found[1] if found is not None else None
+    if not isinstance(ext, dict) or ext.get("buffer") != 0:
+        return None
+    return _span(ext)
 
 
 def _renumbered(obj: Any, number: dict[int, int]) -> Any:

@@ -1,0 +1,378 @@
+"""EXT_meshopt_compression and KHR_meshopt_compression, read and written.
+
+* Reading: every ``gltfpack -c`` / ``-cc`` packing of the shared glTF scenes
+  loads with the channels and key times of gltfpack's uncompressed packing of
+  the same scene (``-c`` is lossless: equal values; ``-cc``'s filters within
+  their rounding), and glTF-Transform's ``meshopt`` output within its
+  quantization of the source. The files are made by the npm tools in a
+  temporary folder (``make node-tools``); without them the tests skip.
+* A file that requires an extension quatbatch cannot decode is refused by
+  name; a corrupt stream is a one-line ValueError naming the bufferView.
+* Every mode and filter decodes what meshoptimizer's encoder made, and every
+  command that reads glTF reads a compressed file.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA
+
+import quatbatch as qb
+from quatbatch import cli
+from quatbatch.io import gltf
+
+meshopt = pytest.importorskip("meshopt", reason="the meshopt package (the [meshopt] extra)")
+pytest.importorskip("pygltflib", reason="pygltflib (the [gltf] extra) is not installed")
+
+ROOT = Path(__file__).resolve().parents[1]
+NODE_MODULES = ROOT / ".node" / "node_modules"
+GLTFPACK = NODE_MODULES / ".bin" / "gltfpack"
+GLTF_TRANSFORM = NODE_MODULES / ".bin" / "gltf-transform"
+NODE = shutil.which("node")
+GLTF_DIR = SHARED_DATA / "gltf"
+
+needs_data = pytest.mark.skipif(not GLTF_DIR.is_dir(), reason="the shared/data folder is absent")
+needs_gltfpack = pytest.mark.skipif(
+    NODE is None or not GLTFPACK.exists(),
+    reason="gltfpack needs Node and `make node-tools` (npm install into .node/)",
+)
+needs_gltf_transform = pytest.mark.skipif(
+    NODE is None or not GLTF_TRANSFORM.exists(),
+    reason="glTF-Transform needs Node and `make node-tools` (npm install into .node/)",
+)
+
+
+def scenes() -> list[Path]:
+    if not GLTF_DIR.is_dir():
+        return []
+    return sorted(p for p in GLTF_DIR.rglob("*") if p.suffix in (".gltf", ".glb"))
+
+
+def run_tool(*args) -> None:
+    subprocess.run([str(a) for a in args], check=True, capture_output=True, timeout=120)
+
+
+def glb_json(path: Path) -> dict:
+    data = path.read_bytes()
+    if data[:4] != b"glTF":
+        return json.loads(data)
+    n = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20 : 20 + n])
+
+
+def channels(path: Path) -> dict:
+    """(animation, node, path) -> channel, of every animation of a file."""
+    return {
+        (a, ch.node, ch.path): ch
+        for a, anim in enumerate(gltf.load_animations(path))
+        for ch in anim.channels
+    }
+
+
+# --------------------------------------------------------------------------- reading
+
+
+@pytest.fixture(scope="module")
+def gltfpack_outputs(tmp_path_factory) -> dict[Path, dict[str, Path]]:
+    """Each shared scene packed by gltfpack: plain (uncompressed), ``-c`` and ``-cc``."""
+    out = tmp_path_factory.mktemp("gltfpack")
+    made = {}
+    for i, src in enumerate(scenes()):
+        paths = {}
+        for kind, flags in (("plain", []), ("c", ["-c"]), ("cc", ["-cc"])):
+            paths[kind] = out / f"{i}_{src.stem}.{kind}.glb"
+            run_tool(GLTFPACK, "-i", src, "-o", paths[kind], *flags)
+        made[src] = paths
+    return made
+
+
+def _max_rows_error(a: np.ndarray, b: np.ndarray, path: str) -> float:
+    """The largest difference of two channels' values; rotations as rotations (q = -q)."""
+    a, b = a.astype(np.float64), b.astype(np.float64)
+    err = np.abs(a - b).reshape(len(a), -1).max(axis=1, initial=0.0)
+    if path == "rotation":  # the QUATERNION filter stores one sign of each
+        err = np.minimum(err, np.abs(a + b).reshape(len(a), -1).max(axis=1, initial=0.0))
+    return float(np.max(err, initial=0.0))
+
+
+@needs_data
+@needs_gltfpack
+def test_every_gltfpack_packing_loads_as_the_uncompressed_one(gltfpack_outputs):
+    """``-c`` equals the uncompressed packing; ``-cc`` within its filters' rounding."""
+    assert len(gltfpack_outputs) >= 12
+    loaded = 0
+    for src, paths in gltfpack_outputs.items():
+        plain = channels(paths["plain"])
+        for kind in ("c", "cc"):
+            doc = glb_json(paths[kind])
+            assert "EXT_meshopt_compression" in doc["extensionsRequired"], src
+            got = channels(paths[kind])
+            assert got.keys() == plain.keys(), (src, kind)
+            for key, ch in plain.items():
+                other = got[key]
+                assert other.interpolation == ch.interpolation
+                np.testing.assert_array_equal(other.times, ch.times)
+                err = _max_rows_error(other.values, ch.values, ch.path)
+                # -c: the same bytes, losslessly coded. -cc: QUATERNION (12-bit components
+                # of the smallest three, a step of 2^-11 / sqrt 2 each) and EXPONENTIAL
+                # (gltfpack keeps 16-bit mantissas: a relative step of 2^-15) filters.
+                scale = max(1.0, float(np.max(np.abs(ch.values), initial=0.0)))
+                bound = 0.0 if kind == "c" else 1e-3 * scale
+                assert err <= bound, (src.name, kind, key, err)
+            loaded += 1
+    assert loaded == 2 * len(gltfpack_outputs)
+
+
+@needs_data
+@needs_gltf_transform
+@pytest.mark.parametrize("name", ["CesiumMan/CesiumMan.glb", "BoxAnimated/BoxAnimated.glb",
+                                  "InterpolationTest/InterpolationTest.gltf"])  # fmt: skip
+def test_gltf_transform_meshopt_output_loads_as_its_source(tmp_path, name):
+    src = GLTF_DIR / name
+    out = tmp_path / "meshopt.glb"
+    run_tool(GLTF_TRANSFORM, "meshopt", src, out)
+    assert "EXT_meshopt_compression" in glb_json(out)["extensionsRequired"]
+    want, got = channels(src), channels(out)
+    assert got.keys() == want.keys()
+    for key, ch in want.items():
+        np.testing.assert_allclose(got[key].times, ch.times, rtol=0, atol=1e-6)
+        # glTF-Transform quantizes rotations to int16 and keeps floats otherwise.
+        err = _max_rows_error(got[key].values, ch.values, ch.path)
+        assert err <= 1e-3 * max(1.0, float(np.max(np.abs(ch.values)))), (key, err)
+
+
+def _stream_file(tmp_path: Path, name: str, views: list[tuple[bytes, dict, int]]) -> Path:
+    """A .gltf whose bufferViews are the given streams (bytes, extension fields, decoded size)."""
+    data = b"".join(stream + b"\0" * (-len(stream) % 4) for stream, _, _ in views)
+    doc = {"asset": {"version": "2.0"}, "extensionsUsed": [name], "extensionsRequired": [name],
+           "buffers": [{"byteLength": len(data),
+                        "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(data).decode()},
+                       {"byteLength": sum(n for _, _, n in views),
+                        "extensions": {name: {"fallback": True}}}],
+           "bufferViews": []}  # fmt: skip
+    at = fallback_at = 0
+    for stream, fields, size in views:
+        doc["bufferViews"].append({"buffer": 1, "byteOffset": fallback_at, "byteLength": size,
+                                   "extensions": {name: {"buffer": 0, "byteOffset": at,
+                                                         "byteLength": len(stream),
+                                                         **fields}}})  # fmt: skip
+        at += len(stream) + (-len(stream) % 4)
+        fallback_at += size
+    path = tmp_path / "streams.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _meshopt_file(tmp_path: Path) -> Path:
+    """A .gltf with one translation channel, its times and values compressed by meshoptimizer's
+    encoder (EXT, codec version 0) into a data URI, its bufferViews in a fallback buffer."""
+    t = np.linspace(0.0, 1.0, 11, dtype=np.float32)
+    v = np.c_[t, -t, 2 * t].astype(np.float32)
+    streams = [meshopt.encode_gltf_buffer(x.reshape(11, -1), "ATTRIBUTES") for x in (t, v)]
+    path = _stream_file(tmp_path, "EXT_meshopt_compression", [
+        (streams[0], {"mode": "ATTRIBUTES", "byteStride": 4, "count": 11}, t.nbytes),
+        (streams[1], {"mode": "ATTRIBUTES", "byteStride": 12, "count": 11}, v.nbytes),
+    ])  # fmt: skip
+    doc = json.loads(path.read_text())
+    doc["nodes"] = [{"name": "box"}]
+    doc["accessors"] = [
+        {"bufferView": 0, "componentType": 5126, "count": 11, "type": "SCALAR", "min": [0.0],
+         "max": [1.0]},
+        {"bufferView": 1, "componentType": 5126, "count": 11, "type": "VEC3"},
+    ]  # fmt: skip
+    target = {"node": 0, "path": "translation"}
+    doc["animations"] = [{"channels": [{"sampler": 0, "target": target}],
+                          "samplers": [{"input": 0, "output": 1}]}]  # fmt: skip
+    path.write_text(json.dumps(doc))
+    [anim] = gltf.load_animations(path)  # as made: it reads
+    np.testing.assert_array_equal(anim.channels[0].values, v)
+    return path
+
+
+def test_every_mode_and_filter_decodes_to_what_was_encoded(tmp_path):
+    """Streams made by meshoptimizer's encoder, read back through a file's bufferViews: each
+    equals its source data (the lossless modes) or lies within its filter's rounding."""
+    rng = np.random.default_rng(7)
+    triangles = rng.integers(0, 300, 3 * 200).astype(np.uint32)
+    sequence = np.sort(rng.integers(0, 70000, 500)).astype(np.uint32)
+    floats = rng.normal(size=(64, 3)).astype(np.float32)
+    q = qb.normalize(rng.normal(size=(64, 4)))
+    normals = rng.normal(size=(64, 3))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    colors = rng.random((64, 4)).astype(np.float32)
+
+    def attributes(rows: np.ndarray, version: int = 0) -> bytes:
+        return meshopt.encode_vertex_buffer_level(rows, 2, version)
+
+    ext_views = [
+        (meshopt.encode_index_buffer(triangles), {"mode": "TRIANGLES", "byteStride": 4,
+                                                  "count": triangles.size}, triangles.nbytes),
+        (meshopt.encode_index_sequence(sequence), {"mode": "INDICES", "byteStride": 4,
+                                                   "count": sequence.size}, sequence.nbytes),
+        (attributes(floats.view(np.uint8).reshape(64, 12)),
+         {"mode": "ATTRIBUTES", "byteStride": 12, "count": 64}, floats.nbytes),
+        (attributes(meshopt.encode_filter_quat(qb.to_xyzw(q), 8, 12)),
+         {"mode": "ATTRIBUTES", "byteStride": 8, "count": 64, "filter": "QUATERNION"}, 64 * 8),
+        (attributes(meshopt.encode_filter_oct(np.c_[normals, np.ones(64)], 8, 12)),
+         {"mode": "ATTRIBUTES", "byteStride": 8, "count": 64, "filter": "OCTAHEDRAL"}, 64 * 8),
+        (attributes(meshopt.encode_filter_exp(floats, 15, "Separate")),
+         {"mode": "ATTRIBUTES", "byteStride": 12, "count": 64, "filter": "EXPONENTIAL"}, 64 * 12),
+    ]  # fmt: skip
+    doc = gltf.container.Document(_stream_file(tmp_path, "EXT_meshopt_compression", ext_views))
+
+    def view(i: int, dtype) -> np.ndarray:
+        return np.frombuffer(bytes(doc._view(i, "test")[0]), dtype)
+
+    decoded = view(0, "<u4").reshape(-1, 3)  # the codec may rotate a triangle's corners
+    assert sorted(map(tuple, np.sort(decoded, axis=1))) == sorted(
+        map(tuple, np.sort(triangles.reshape(-1, 3), axis=1))
+    )
+    np.testing.assert_array_equal(view(1, "<u4"), sequence)
+    np.testing.assert_array_equal(view(2, "<f4").reshape(64, 3), floats)
+    got_q = qb.from_xyzw(view(3, "<i2").reshape(64, 4) / 32767.0)
+    angle = qb.angle_between(got_q, q)  # 12-bit smallest three: ~1e-3 rad at most
+    assert np.max(angle) < 2e-3
+    got_n = view(4, "<i2").reshape(64, 4)[:, :3] / 32767.0
+    assert np.max(np.abs(got_n - normals)) < 2e-3
+    got_f = view(5, "<f4").reshape(64, 3)
+    assert np.max(np.abs(got_f - floats) / np.maximum(np.abs(floats), 1e-3)) < 2.0**-13
+
+    # KHR: codec version 1 streams and the COLOR filter (8-bit YCoCg with alpha)
+    khr_views = [
+        (attributes(floats.view(np.uint8).reshape(64, 12), 1),
+         {"mode": "ATTRIBUTES", "byteStride": 12, "count": 64}, floats.nbytes),
+        (attributes(meshopt.encode_filter_color(colors, 4, 8), 1),
+         {"mode": "ATTRIBUTES", "byteStride": 4, "count": 64, "filter": "COLOR"}, 64 * 4),
+    ]  # fmt: skip
+    doc = gltf.container.Document(_stream_file(tmp_path, "KHR_meshopt_compression", khr_views))
+    np.testing.assert_array_equal(view(0, "<f4").reshape(64, 3), floats)
+    got_c = view(1, "u1").reshape(64, 4) / 255.0
+    assert np.max(np.abs(got_c - colors)) < 3.0 / 255.0
+    # EXT allows codec version 0 only; COLOR is KHR's
+    bad = [khr_views[0]]
+    doc = gltf.container.Document(_stream_file(tmp_path, "EXT_meshopt_compression", bad))
+    with pytest.raises(ValueError, match=r"bufferViews\[0\].*version 0"):
+        view(0, "<f4")
+    doc = gltf.container.Document(_stream_file(tmp_path, "EXT_meshopt_compression",
+                                               [khr_views[1]]))  # fmt: skip
+    with pytest.raises(ValueError, match=r"bufferViews\[0\].*filter must be one of"):
+        view(0, "u1")
+
+
+@needs_data
+@needs_gltfpack
+def test_every_compressed_buffer_view_of_gltfpack_decodes(gltfpack_outputs):
+    """Meshes too: ``-c``'s views equal the uncompressed packing's bytes (triangles up to the
+    rotation of their corners, which the index codec may change); ``-cc``'s all decode."""
+    modes, compared = set(), 0
+    for paths in gltfpack_outputs.values():
+        plain = gltf.container.Document(paths["plain"])
+        for kind in ("c", "cc"):
+            doc = gltf.container.Document(paths[kind])
+            for i, view in enumerate(doc.json["bufferViews"]):
+                ext = view.get("extensions", {}).get("EXT_meshopt_compression")
+                if ext is None:
+                    continue
+                got = bytes(doc._view(i, "test")[0])
+                modes.add((ext["mode"], ext.get("filter", "NONE")))
+                if kind == "cc" or len(plain.json["bufferViews"]) != len(doc.json["bufferViews"]):
+                    assert len(got) == view["byteLength"]
+                    continue
+                want = bytes(plain._view(i, "test")[0])
+                if ext["mode"] == "TRIANGLES":
+                    dtype = "<u2" if ext["byteStride"] == 2 else "<u4"
+                    a = np.sort(np.frombuffer(got, dtype).reshape(-1, 3), axis=1)
+                    b = np.sort(np.frombuffer(want, dtype).reshape(-1, 3), axis=1)
+                    assert sorted(map(tuple, a)) == sorted(map(tuple, b))
+                else:
+                    assert got == want, (paths[kind].name, i)
+                compared += 1
+    assert compared >= 100
+    assert {("ATTRIBUTES", "NONE"), ("TRIANGLES", "NONE"), ("ATTRIBUTES", "QUATERNION"),
+            ("ATTRIBUTES", "OCTAHEDRAL"), ("ATTRIBUTES", "EXPONENTIAL")} <= modes  # fmt: skip
+
+
+
+@needs_data
+@needs_gltfpack
+def test_every_command_that_reads_gltf_reads_a_meshopt_file(tmp_path, capsys):
+    packed = tmp_path / "cesium.glb"
+    run_tool(GLTFPACK, "-i", GLTF_DIR / "CesiumMan" / "CesiumMan.glb", "-o", packed, "-c")
+    assert cli.main(["info", str(packed)]) == 0
+    assert "25 channels" in capsys.readouterr().out
+    for command, extra in (("convert", []), ("resample", ["--fps", "10"]),
+                           ("reduce", ["--tolerance", "0.1"]),
+                           ("compress", ["--precision", "1e-4", "--shell", "0.03"])):  # fmt: skip
+        out = tmp_path / f"{command}.gltf"
+        assert cli.main([command, str(packed), "-o", str(out), *extra]) == 0, command
+        assert len(gltf.load_animations(out)[0].channels) > 0
+    assert cli.main(["convert", str(packed), "-o", str(tmp_path / "walk.bvh")]) == 0
+
+
+def test_an_unsupported_required_extension_is_refused_by_name(tmp_path):
+    path = tmp_path / "x.gltf"
+    doc = {"asset": {"version": "2.0"}, "nodes": [{}], "extensionsUsed": ["KHR_future_thing"],
+           "extensionsRequired": ["KHR_future_thing"]}  # fmt: skip
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="requires the glTF extension KHR_future_thing"):
+        gltf.load_animations(path)
+    assert cli.main(["info", str(path)]) != 0
+    doc["extensionsRequired"] = ["KHR_mesh_quantization"]  # a mesh-only one: read
+    path.write_text(json.dumps(doc))
+    assert gltf.load_animations(path) == []
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (lambda e, v: e.update(byteLength=e["byteLength"] - 3), "cannot decode"),  # truncated
+        (lambda e, v: e.update(count=e["count"] + 1), "count"),
+        (lambda e, v: e.update(byteStride=e["byteStride"] + 4), "byteStride"),
+        (lambda e, v: e.update(filter="ZIGZAG"), "filter must be one of"),
+        (lambda e, v: e.update(mode="STRIPS"), "mode must be one of"),
+        (lambda e, v: e.update(byteOffset=10**9), "runs past the end"),
+        (lambda e, v: e.update(count="many"), "count must be an integer"),
+    ],
+)
+def test_a_corrupt_stream_is_a_one_line_error_naming_the_buffer_view(tmp_path, change, words):
+    path = _meshopt_file(tmp_path)
+    doc = json.loads(path.read_text())
+    v = doc["accessors"][doc["animations"][0]["samplers"][0]["output"]]["bufferView"]
+    ext = doc["bufferViews"][v]["extensions"]["EXT_meshopt_compression"]
+    change(ext, doc["bufferViews"][v])
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError) as info:
+        gltf.load_animations(path)
+    message = str(info.value)
+    assert "\n" not in message and f"bufferViews[{v}]" in message and words in message, message
+
+
+def test_a_stream_of_garbage_bytes_is_an_error_not_a_crash(tmp_path):
+    path = _meshopt_file(tmp_path)
+    doc = json.loads(path.read_text())
+    buffer = doc["buffers"][-2]  # the data URI that holds the streams
+    head, _, payload = buffer["uri"].partition(",")
+    data = bytearray(base64.b64decode(payload))
+    data[1:] = bytes((b * 7 + 13) % 256 for b in data[1:])
+    buffer["uri"] = head + "," + base64.b64encode(bytes(data)).decode()
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"bufferViews\[\d+\]"):
+        gltf.load_animations(path)
+
+
+def test_reading_a_compressed_file_without_the_codec_names_the_extra(tmp_path, monkeypatch):
+    import sys
+
+    path = _meshopt_file(tmp_path)
+    monkeypatch.setitem(sys.modules, "meshopt", None)
+    with pytest.raises(ImportError, match=r"pip install 'quatbatch\[meshopt\]'"):
+        gltf.load_animations(path)
