@@ -529,13 +529,13 @@ def test_failed_bound_leaves_no_output(tmp_path, monkeypatch):
 def _corrupt_encoder(monkeypatch, turn):
     """Route the writer's integer encoder of rotation keys through one that stores the
     middle key of every channel as ``turn`` instead (the plan is made with the real one)."""
-    from quatbatch.compress import write
+    from quatbatch.io.gltf import layout as write  # the one glTF writer, compress's too
 
     encode = write.encode_normalized
     corrupted = []
 
-    def corrupt(values, storage):
-        data = encode(values, storage)
+    def corrupt(values, storage, where="`values`"):
+        data = encode(values, storage, where)
         k = len(data) // 2
         data[k] = encode(qb.to_xyzw(turn)[None], storage)[0]
         corrupted.append(k)
@@ -565,24 +565,24 @@ def test_file_worse_than_planned_is_refused_on_its_shell_error(tmp_path, monkeyp
 def test_file_whose_weights_are_worse_than_planned_is_refused(tmp_path, monkeypatch):
     from conftest import write_morph_gltf
 
-    from quatbatch.compress import write
+    from quatbatch.io.gltf import write  # the one glTF writer, compress's too
 
     t = np.linspace(0.0, 2.0, 61)
     src = write_morph_gltf(tmp_path / "morph.gltf", t, np.stack([0.5 + 0.5 * np.sin(3 * t),
                                                               0.5 - 0.5 * np.cos(2 * t)], 1))
-    layout = write._layout
+    layout = write.with_animations
 
-    def corrupt(doc, animations):  # one stored weight off by 0.01 (the tolerance is 0.001)
-        new, data = layout(doc, animations)
+    def corrupt(doc, animations, storages, **options):  # one weight off by 0.01 (tol 0.001)
+        new, data, laid = layout(doc, animations, storages, **options)
         [sampler] = new["animations"][0]["samplers"]
         out = new["accessors"][sampler["output"]]
         at = out["byteOffset"] + 4 * (out["count"] // 2)
         data = bytearray(data)
         value = np.frombuffer(bytes(data[at : at + 4]), "<f4")[0]
         data[at : at + 4] = np.float32(value + 0.01).tobytes()
-        return new, bytes(data)
+        return new, bytes(data), laid
 
-    monkeypatch.setattr(write, "_layout", corrupt)
+    monkeypatch.setattr(write, "with_animations", corrupt)
     with pytest.raises(ValueError, match=r"morph weights of node 0 exceed `weights_tolerance`"):
         compress(src, tmp_path / "out.glb", precision=1e-3, shell=0.1, weights_tolerance=1e-3)
     assert _left_in(tmp_path) == ["morph.gltf"]

@@ -1,10 +1,10 @@
-"""Writing the chosen keys as glTF, sharing time accessors, and checking what was written.
+"""Writing the chosen keys as glTF through the io.gltf writer, and checking what was written.
 
-The animations are laid out here (each channel with its own storage: int8 or
-int16 normalized rotations, float32 otherwise; channels with the same key
-times share one input accessor) and handed to the container layers of
-:mod:`quatbatch.io.gltf` (:mod:`~quatbatch.io.gltf.pack`), which place the
-bytes for a ``.glb`` or ``.gltf`` as every other writer does. The main file is
+Each plan becomes a :class:`~quatbatch.io.gltf.Channel` with its storage (int8
+or int16 normalized rotations, float32 otherwise; a source channel kept
+unchanged is float32) and goes to :func:`quatbatch.io.gltf.write.write_document`,
+the writer of every command, with channels of the same key times sharing one
+input accessor. The main file is
 first written to a temporary file beside the target, read back with
 :func:`quatbatch.io.gltf.load_animations` and checked by the caller; only then
 is it moved into place (the commit of :func:`quatbatch.io._atomic.commit_files`).
@@ -18,17 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from ..convert import to_xyzw
+from ..io.gltf import Animation, Channel
 from ..io.gltf import container as _container
-from ..io.gltf.write import commit_document
-from ..storage import encode_normalized
+from ..io.gltf.write import write_document
 from .search import Plan
 
 __all__ = ["animation_bytes", "write_verified"]
 
-_FLOAT, _SHORT, _BYTE = 5126, 5122, 5120
 _COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
-_OUTPUT_TYPE = {"rotation": "VEC4", "translation": "VEC3", "scale": "VEC3", "weights": "SCALAR"}
 
 
 def animation_bytes(doc: dict) -> int:
@@ -49,116 +46,27 @@ def animation_bytes(doc: dict) -> int:
     return total
 
 
-class _Blob:
-    def __init__(self) -> None:
-        self.parts: list[bytes] = []
-        self.size = 0
-
-    def add(self, data: bytes) -> int:
-        pad = -self.size % 4
-        self.parts.append(b"\0" * pad)
-        self.size += pad
-        offset = self.size
-        self.parts.append(data)
-        self.size += len(data)
-        return offset
-
-
-def _layout(doc: _container.Document, animations: list[tuple[str | None, list[Plan], np.ndarray]]):
-    """`doc`'s JSON with the planned animations in place of its own, and their bytes."""
-    new = dict(doc.json)
-    accessors = list(doc.array("accessors"))
-    view = len(doc.array("bufferViews"))
-    blob = _Blob()
-    inputs: dict[bytes, int] = {}
-    out_anims = []
+def _channels(
+    animations: list[tuple[str | None, list[Plan], np.ndarray]],
+) -> tuple[list[Animation], list[list[str]]]:
+    """The planned animations as channels, each with its storage (dropped channels left out)."""
+    out, storages = [], []
     for name, plans, frames in animations:
-        channels, samplers = [], []
+        channels, kinds = [], []
         for p in plans:
             if p.n_keys == 0:
                 continue
-            if p.source is not None:
-                _source_channel(p, accessors, view, blob, inputs, samplers, channels)
+            if p.source is not None:  # written unchanged: its interpolation, keys and tangents
+                channels.append(p.source)
+                kinds.append("float32")
                 continue
-            time_acc = _time_accessor(frames[p.keep].astype("<f4"), accessors, view, blob, inputs)
-            vals = p.values[p.keep]
-            acc: dict[str, Any] = {"bufferView": view, "count": int(vals.shape[0])}
-            if p.path == "rotation":
-                vals = to_xyzw(vals)
-            if p.path == "rotation" and p.storage in ("int16", "int8"):
-                data = encode_normalized(vals, p.storage)  # type: ignore[arg-type]
-                acc["componentType"] = _SHORT if p.storage == "int16" else _BYTE
-                acc["normalized"] = True
-            else:
-                data = vals.astype("<f4")
-                acc["componentType"] = _FLOAT
-            if p.path == "weights":
-                data = data.reshape(-1, 1)
-                acc["count"] = int(data.shape[0])
-            acc["byteOffset"] = blob.add(data.tobytes())
-            acc["type"] = _OUTPUT_TYPE[p.path]
-            accessors.append(acc)
-            samplers.append(
-                {
-                    "input": time_acc,
-                    "output": len(accessors) - 1,
-                    "interpolation": p.interpolation,
-                }
-            )
-            channels.append({"sampler": len(samplers) - 1,
-                             "target": {"node": int(p.node), "path": p.path}})  # fmt: skip
+            channels.append(Channel(int(p.node), None, p.path, p.interpolation,
+                                    frames[p.keep], p.values[p.keep]))  # fmt: skip
+            kinds.append(p.storage if p.path == "rotation" else "float32")
         if channels:
-            entry: dict[str, Any] = {"channels": channels, "samplers": samplers}
-            if name is not None:
-                entry = {"name": str(name), **entry}
-            out_anims.append(entry)
-    if out_anims:
-        new["animations"] = out_anims
-    else:
-        new.pop("animations", None)
-    new["accessors"] = accessors
-    return new, b"".join(blob.parts)
-
-
-def _time_accessor(t32, accessors, view, blob, inputs) -> int:
-    key = t32.tobytes()
-    if key not in inputs:
-        inputs[key] = len(accessors)
-        accessors.append(
-            {
-                "bufferView": view,
-                "byteOffset": blob.add(key),
-                "componentType": _FLOAT,
-                "count": int(t32.shape[0]),
-                "type": "SCALAR",
-                "min": [float(t32[0])],
-                "max": [float(t32[-1])],
-            }
-        )
-    return inputs[key]
-
-
-def _source_channel(p: Plan, accessors, view, blob, inputs, samplers, channels) -> None:
-    """A source channel written unchanged: its interpolation, times, values and tangents."""
-    ch = p.source
-    t32 = np.asarray(ch.times).astype("<f4")
-    keys = [ch.values] if ch.interpolation != "CUBICSPLINE" else [ch.in_tangents, ch.values,
-                                                                   ch.out_tangents]  # fmt: skip
-    if p.path == "rotation":
-        keys = [to_xyzw(np.asarray(k)) for k in keys]
-    k = t32.shape[0]
-    data = np.stack([np.asarray(x) for x in keys], axis=1).reshape(k * len(keys), -1)
-    data = data.astype("<f4")
-    if p.path == "weights":
-        data = data.reshape(-1, 1)
-    tid = _time_accessor(t32, accessors, view, blob, inputs)
-    accessors.append({"bufferView": view, "byteOffset": blob.add(data.tobytes()),
-                      "componentType": _FLOAT, "count": int(data.shape[0]),
-                      "type": _OUTPUT_TYPE[p.path]})  # fmt: skip
-    samplers.append({"input": tid, "output": len(accessors) - 1,
-                     "interpolation": ch.interpolation})  # fmt: skip
-    channels.append({"sampler": len(samplers) - 1,
-                     "target": {"node": int(p.node), "path": p.path}})  # fmt: skip
+            out.append(Animation(name, channels))
+            storages.append(kinds)
+    return out, storages
 
 
 def write_verified(
@@ -171,8 +79,9 @@ def write_verified(
 ) -> tuple[Any, dict]:
     """Write `base` with `animations` as `dst` once ``check(written_path)`` has passed.
 
-    The files are laid out and committed as :func:`quatbatch.io.gltf.save_animations`
-    does (:func:`~quatbatch.io.gltf.write.commit_document`): the resource files
+    The files are laid out and committed by the writer of
+    :func:`quatbatch.io.gltf.save_animations`
+    (:func:`~quatbatch.io.gltf.write.write_document`): the resource files
     first, under names no old file uses, then `dst` written to a temporary
     file beside it, which `check` reads back (raising if the bound fails),
     and only then renamed into place. On any failure the files this call
@@ -184,7 +93,17 @@ def write_verified(
     doc = _container.Document(base, allow_outside_paths)
     if dst.resolve() == base.resolve():
         raise ValueError(f"`dst` must differ from the source ({base}).")
-    new, data = _layout(doc, animations)
+    anims, storages = _channels(animations)
     dst.parent.mkdir(parents=True, exist_ok=True)
-    result = commit_document(doc, dst, new, data, check)
-    return result, new
+    written: dict[str, Any] = {}
+
+    def check_and_keep(path: Path) -> Any:
+        written["json"] = _written_json(path)
+        return check(path)
+
+    result = write_document(doc, dst, anims, storages, share_times=True, check=check_and_keep)
+    return result, written["json"]
+
+
+def _written_json(path: Path) -> dict:
+    return _container.Document(path, allow_outside_paths=True).json

@@ -15,12 +15,13 @@ for bufferViews compressed with EXT_meshopt_compression or
 KHR_meshopt_compression, decoded by the ``meshopt`` package (the ``[meshopt]``
 extra). A malformed file is a ``ValueError`` that names the file and the
 problem; so is one that requires an extension quatbatch cannot decode.
-Writing builds the new glTF objects with pygltflib (the ``[gltf]`` extra).
+Writing needs pygltflib (the ``[gltf]`` extra).
 
 The layers, from the bottom: :mod:`.compression` (the meshopt codec),
 :mod:`.container` (JSON, GLB chunks, buffers, accessors), :mod:`.model`
 (channels, animations, nodes), :mod:`.read`, :mod:`.pack` (byte layout per
-container), :mod:`.write`, :mod:`.scene`.
+container), :mod:`.layout` (the new animations' accessors and bytes, for every
+writer), :mod:`.write`, :mod:`.scene`.
 """
 
 from .model import Animation, Channel, Node

@@ -12,9 +12,10 @@ import numpy as np
 
 from ...convert import to_xyzw
 from ...storage import check_quantize
-from .container import FLOAT, UINT, USHORT, Document, is_int
+from .container import DATA_URI_HEADER, FLOAT, UINT, USHORT, Document, is_int
+from .layout import Blob, channel_storages
 from .model import Animation, Node, real_array
-from .write import Blob, load_pygltflib, write_document
+from .write import load_pygltflib, write_document
 
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
@@ -203,7 +204,7 @@ def save_scene(
     >>> [(n.name, n.parent, n.mesh) for n in load_nodes(out)]   # bone meshes on the parents
     [('shoulder', -1, 0), ('elbow', 0, 1), ('hand', 1, None)]
     """
-    pg = load_pygltflib()
+    load_pygltflib()
     check_quantize(quantize)
     if isinstance(nodes, (str, bytes)) or not hasattr(nodes, "__iter__"):
         raise TypeError("`nodes` must be a sequence of Node.")
@@ -282,10 +283,11 @@ def save_scene(
     if data:
         buffer: dict[str, Any] = {"byteLength": len(data)}
         if not is_glb:
-            buffer["uri"] = pg.DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
+            buffer["uri"] = DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
         doc["buffers"] = [buffer]
     elif is_glb and has_keys:
         doc["buffers"] = [{"byteLength": 0}]  # becomes the BIN chunk the keys go to
     bin_chunk = data if (data or has_keys) else None
-    write_document(Document.new(doc, target, bin_chunk), target, animations, quantize, pg)
+    storages = channel_storages(animations, quantize)
+    write_document(Document.new(doc, target, bin_chunk), target, animations, storages)
     return target

@@ -1,11 +1,14 @@
 """Writing: a copy of a glTF file with new animations, in either container.
 
-The new glTF objects are built with `pygltflib <https://pypi.org/project/pygltflib/>`_
-(the ``[gltf]`` extra) and spliced into the file's own JSON, so that everything
-else (meshes, skins, materials, images, extensions, unknown properties) keeps
-its exact values; pygltflib's reader and serializer are not used (the reader
+The new animations' JSON and bytes come from :mod:`.layout` (each channel in
+its storage) and are spliced into the file's own
+JSON, so that everything else (meshes, skins, materials, images, extensions,
+unknown properties) keeps its exact values; :mod:`.pack` lays the bytes out for
+the container of the output, and :func:`~quatbatch.io._atomic.commit_files`
+writes the files atomically. pygltflib (the ``[gltf]`` extra) is required to
+write, as it has been; its reader and serializer are not used (the reader
 silently coerces wrong types, the serializer adds default properties and drops
-empty ones). :mod:`.pack` lays the bytes out for the container of the output.
+empty ones).
 """
 
 from __future__ import annotations
@@ -15,13 +18,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Literal, TypeVar
 
-import numpy as np
-
-from ...convert import to_xyzw
-from ...storage import check_quantize, encode_normalized
+from ...storage import check_quantize
 from .._atomic import commit_files
-from .container import BYTE, OUTPUT_TYPE, SHORT, TYPE_WIDTHS, Document, glb_bytes, is_int
-from .model import Animation, Channel, checked_channel
+from .container import Document, glb_bytes
+from .layout import channel_storages, with_animations
+from .model import Animation
 from .pack import (
     appended_to_bin,
     as_data_uri,
@@ -35,9 +36,6 @@ from .read import node_parents
 
 T = TypeVar("T")
 
-#: glTF componentType of each normalized-integer storage (``quatbatch.storage``).
-_QUANTIZED_TYPE = {"int16": SHORT, "int8": BYTE}
-
 
 def load_pygltflib():
     try:
@@ -45,107 +43,6 @@ def load_pygltflib():
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("Saving glTF needs pygltflib: pip install 'quatbatch[gltf]'.") from exc
     return pygltflib
-
-
-def as_dict(obj) -> dict:
-    """A pygltflib object as a JSON dict without its empty/None properties.
-
-    (pygltflib's ``to_dict`` and ``delete_empty_keys`` give the same dict for
-    the accessors, samplers and channels written here, at fifty times the cost:
-    most of a 10,000-joint ``convert``.)
-    """
-    out = {}
-    for name, value in vars(obj).items():  # (a pygltflib object's attributes are its fields)
-        if isinstance(value, (list, dict, str)):
-            if not value:
-                continue
-        elif value is None:
-            continue
-        elif hasattr(value, "__dataclass_fields__"):
-            value = as_dict(value)
-        out[name] = value
-    return out
-
-
-class Blob:
-    """Accumulates new accessors' bytes (4-byte aligned) in one bufferView."""
-
-    def __init__(self):
-        self.parts: list[bytes] = []
-        self.size = 0
-
-    def add(self, arr: np.ndarray) -> int:
-        pad = -self.size % 4
-        if pad:
-            self.parts.append(b"\0" * pad)
-            self.size += pad
-        offset = self.size
-        data = arr.tobytes()
-        self.parts.append(data)
-        self.size += len(data)
-        return offset
-
-    def bytes(self) -> bytes:
-        return b"".join(self.parts)
-
-
-def _encode_channel(
-    ch: Channel, where: str, quantize: str | None, blob: Blob, view: int, first_accessor: int, pg
-) -> tuple[list[dict], dict]:
-    """Append the channel's input/output data; return (two accessor dicts, sampler dict)."""
-    times, values, a, b = checked_channel(ch, where)
-    if ch.interpolation == "CUBICSPLINE" and times.shape[0] < 2:
-        raise ValueError(f"{where}: a CUBICSPLINE channel needs at least 2 keys.")
-    k = times.shape[0]
-    keys = [values] if a is None else [a, values, b]
-    if ch.path == "rotation":
-        keys = [to_xyzw(x) for x in keys]
-    out = np.stack(keys, axis=1).reshape(k * len(keys), -1)  # (K*3, C): a_k, v_k, b_k per key
-    t32 = times.astype("<f4")
-    if not np.all(np.diff(t32) > 0):
-        raise ValueError(f"{where}: `times` are not strictly increasing once rounded to float32.")
-    normalized = False
-    ctype = pg.FLOAT
-    if quantize is not None and ch.path == "rotation":
-        ctype = _QUANTIZED_TYPE[quantize]
-        out = encode_normalized(out, quantize, f"{where}: rotation values")  # type: ignore[arg-type]
-        keys_as_stored = out if a is None else out[1::3]  # (tangents may be zero)
-        zero = ~np.any(keys_as_stored != 0, axis=1)
-        if zero.any():
-            raise ValueError(
-                f"{where}: rotation key {int(np.flatnonzero(zero)[0])} rounds to the zero "
-                f"quaternion as {quantize}: a key must be a rotation (normalize the keys first)."
-            )
-        normalized = True
-    else:
-        out = out.astype("<f4")
-    if ch.path == "weights":
-        out = out.reshape(-1, 1)
-    in_acc = pg.Accessor(
-        bufferView=view,
-        byteOffset=blob.add(t32),
-        componentType=pg.FLOAT,
-        count=k,
-        type=pg.SCALAR,
-        min=[float(t32[0])],
-        max=[float(t32[-1])],
-    )
-    out_acc = pg.Accessor(
-        bufferView=view,
-        byteOffset=blob.add(out),
-        componentType=ctype,
-        normalized=normalized,
-        count=out.size // TYPE_WIDTHS[OUTPUT_TYPE[ch.path]],
-        type=OUTPUT_TYPE[ch.path],
-    )
-    sampler = pg.AnimationSampler(
-        input=first_accessor, output=first_accessor + 1, interpolation=ch.interpolation
-    )
-    accessors = [as_dict(in_acc), as_dict(out_acc)]
-    for acc in accessors:
-        if not acc.get("normalized"):
-            acc.pop("normalized", None)
-    return accessors, as_dict(sampler)
 
 
 def save_animations(
@@ -212,9 +109,12 @@ def save_animations(
     ------
     ValueError
         For a malformed `src` (its nodes included: children that are not
-        another node's index, a node with two parents, a cycle), an invalid
+        another node's index, a node with two parents, a cycle; an extension
+        in ``extensionsRequired`` that quatbatch cannot decode), an invalid
         channel, a bad `quantize`, a URI outside `src`'s folder, or `dst`
         equal to `src`.
+    ImportError
+        pygltflib (the ``[gltf]`` extra) is not installed.
 
     Examples
     --------
@@ -234,70 +134,44 @@ def save_animations(
     array([[1.    , 0.    , 0.    , 0.    ],
            [0.7071, 0.    , 0.    , 0.7071]], dtype=float32)
     """
-    pg = load_pygltflib()
+    load_pygltflib()
     check_quantize(quantize)
     src_path, dst_path = Path(src), Path(dst)
     doc = Document(src_path, allow_outside_paths)
     if dst_path.resolve() == src_path.resolve():
         raise ValueError(f"`dst` must differ from `src` ({src_path}): src is never modified.")
     node_parents(doc)  # a copy holds a node forest that load_nodes reads
-    write_document(doc, dst_path, animations, quantize, pg)
-
-
-def _with_animations(
-    doc: Document, animations: Sequence[Animation], quantize: str | None, pg
-) -> tuple[dict, bytes]:
-    """`doc`'s JSON with `animations` in place of its own, and the new key bytes.
-
-    The new accessors refer to one new bufferView, index ``len(bufferViews)``,
-    which the container writer appends (where its bytes go depends on it).
-    """
-    new = dict(doc.json)
-    accessors = list(doc.array("accessors"))
-    nodes = doc.array("nodes")
-    blob = Blob()
-    view = len(doc.array("bufferViews"))
-    anims = []
-    for a, anim in enumerate(animations):
-        if not isinstance(anim, Animation):
-            raise TypeError(f"`animations[{a}]` must be an Animation, got {type(anim).__name__}.")
-        if not anim.channels:
-            raise ValueError(f"`animations[{a}]` has no channels (glTF needs at least one).")
-        channels, samplers = [], []
-        for c, ch in enumerate(anim.channels):
-            where = f"`animations[{a}].channels[{c}]`"
-            if not is_int(ch.node) or not 0 <= ch.node < len(nodes):
-                raise ValueError(
-                    f"{where}: node {ch.node!r} is not in {doc.path} ({len(nodes)} nodes)."
-                )
-            accs, sampler = _encode_channel(ch, where, quantize, blob, view, len(accessors), pg)
-            accessors += accs
-            samplers.append(sampler)
-            target = pg.AnimationChannelTarget(node=ch.node, path=ch.path)
-            channels.append(as_dict(pg.AnimationChannel(sampler=c, target=target)))
-        entry = {"channels": channels, "samplers": samplers}
-        if anim.name is not None:
-            entry = {"name": str(anim.name), **entry}
-        anims.append(entry)
-    if anims:
-        new["animations"] = anims
-    else:
-        new.pop("animations", None)
-    if blob.size:
-        new["accessors"] = accessors
-    return new, blob.bytes()
+    storages = channel_storages(animations, quantize)
+    write_document(doc, dst_path, animations, storages)
 
 
 def write_document(
-    doc: Document, dst_path: Path, animations: Sequence[Animation], quantize: str | None, pg
-) -> None:
-    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically."""
-    new, data = _with_animations(doc, animations, quantize, pg)
-    commit_document(doc, dst_path, new, data)
+    doc: Document,
+    dst_path: Path,
+    animations: Sequence[Animation],
+    storages: Sequence[Sequence[str]],
+    *,
+    share_times: bool = False,
+    check: Callable[[Path], T] | None = None,
+) -> T | None:
+    """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically.
+
+    ``storages[a][c]`` is the storage of channel `c` of animation `a`
+    (:data:`.layout.STORAGES`); `share_times` lets channels with the same
+    float32 key times share one input accessor. ``check(temporary dst)``
+    runs before the commit (see :func:`commit_document`); its result is
+    returned.
+    """
+    new, data, _ = with_animations(doc, animations, storages, share_times=share_times)
+    return commit_document(doc, dst_path, new, data, check)
 
 
 def commit_document(
-    doc: Document, dst: Path, new: dict, data: bytes, check: Callable[[Path], T] | None = None
+    doc: Document,
+    dst: Path,
+    new: dict,
+    data: bytes,
+    check: Callable[[Path], T] | None = None,
 ) -> T | None:
     """Write the JSON `new` (with the new bytes `data`) of `doc`'s copy as `dst`, with its files.
 

@@ -1,0 +1,187 @@
+"""The new animations' JSON and bytes: each channel in its storage.
+
+Every glTF writer of quatbatch (:func:`~.write.save_animations`,
+:func:`~.scene.save_scene`, ``compress``) lays its animations out here. A
+channel comes with its *storage* (:data:`STORAGES`: ``"float32"``, or
+``"int16"`` / ``"int8"`` normalized integers for rotations); channels with the
+same float32 key times may share one input accessor (``share_times``).
+
+Every new accessor lies in one new bufferView, which the container layer
+(:mod:`.pack`) appends where the container wants it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ...convert import to_xyzw
+from ...storage import encode_normalized
+from .container import BYTE, FLOAT, OUTPUT_TYPE, SHORT, TYPE_WIDTHS, Document, is_int
+from .model import Animation, Channel, checked_channel
+
+#: Each storage a channel may be written in: its glTF componentType and whether normalized.
+#: (Only rotations take integers here; a filtered meshopt storage would be one more entry.)
+STORAGES = {"float32": (FLOAT, False), "int16": (SHORT, True), "int8": (BYTE, True)}
+
+
+class Blob:
+    """Accumulates new accessors' bytes (4-byte aligned) in one bufferView."""
+
+    def __init__(self):
+        self.parts: list[bytes] = []
+        self.size = 0
+
+    def add(self, arr: np.ndarray | bytes) -> int:
+        pad = -self.size % 4
+        if pad:
+            self.parts.append(b"\0" * pad)
+            self.size += pad
+        offset = self.size
+        data = arr if isinstance(arr, bytes) else arr.tobytes()
+        self.parts.append(data)
+        self.size += len(data)
+        return offset
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def channel_storages(animations: Sequence[Any], quantize: str | None) -> list[list[str]]:
+    """The storage of every channel when `quantize` applies to all rotations (the default)."""
+    def storage(ch: Any) -> str:
+        rotation = getattr(ch, "path", None) == "rotation"
+        return quantize if quantize is not None and rotation else "float32"
+
+    return [[storage(ch) for ch in getattr(anim, "channels", ())] for anim in animations]
+
+
+class Layout:
+    """New accessors appended to a document's, and their bytes.
+
+    Accessors refer to bufferView `view`, the one the container appends.
+    """
+
+    def __init__(self, doc: Document, share_times: bool):
+        self.accessors = list(doc.array("accessors"))
+        self.first = len(self.accessors)
+        self.view = len(doc.array("bufferViews"))
+        self.blob = Blob()
+        self.share_times = share_times
+        self._inputs: dict[bytes, int] = {}
+
+    def _add(self, rows: np.ndarray, acc: dict[str, Any], offset_first: bool) -> int:
+        """Append accessor `acc` holding `rows` (count, ...); return its index."""
+        offset = self.blob.add(rows)
+        head = {"bufferView": self.view}
+        if offset_first:
+            head["byteOffset"] = offset
+        acc = {**head, **acc}
+        if not offset_first:
+            acc = {**{k: v for k, v in acc.items() if k != "type"}, "byteOffset": offset,
+                   "type": acc["type"]}  # fmt: skip
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def times(self, t32: np.ndarray) -> int:
+        """The input accessor of float32 key times `t32` (shared when `share_times`)."""
+        key = t32.tobytes()
+        if self.share_times and key in self._inputs:
+            return self._inputs[key]
+        index = self._add(t32, {"componentType": FLOAT, "count": int(t32.shape[0]),
+                                "type": "SCALAR", "min": [float(t32[0])],
+                                "max": [float(t32[-1])]}, offset_first=True)  # fmt: skip
+        self._inputs[key] = index
+        return index
+
+    def output(self, out: np.ndarray, path: str, storage: str) -> int:
+        ctype, normalized = STORAGES[storage]
+        acc: dict[str, Any] = {"count": out.size // TYPE_WIDTHS[OUTPUT_TYPE[path]],
+                               "componentType": ctype}  # fmt: skip
+        if normalized:
+            acc["normalized"] = True
+        acc["type"] = OUTPUT_TYPE[path]
+        return self._add(out, acc, offset_first=False)
+
+
+def _stored_keys(ch: Channel, where: str, storage: str) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's float32 key times and its output rows as `storage` stores them."""
+    times, values, a, b = checked_channel(ch, where)
+    if ch.interpolation == "CUBICSPLINE" and times.shape[0] < 2:
+        raise ValueError(f"{where}: a CUBICSPLINE channel needs at least 2 keys.")
+    if storage not in STORAGES or (storage != "float32" and ch.path != "rotation"):
+        raise ValueError(
+            f"{where}: storage {storage!r} is not one of a {ch.path} channel's: "
+            f"{sorted(STORAGES) if ch.path == 'rotation' else ['float32']}."
+        )
+    k = times.shape[0]
+    keys = [values] if a is None else [a, values, b]
+    if ch.path == "rotation":
+        keys = [to_xyzw(x) for x in keys]
+    out = np.stack(keys, axis=1).reshape(k * len(keys), -1)  # (K*3, C): a_k, v_k, b_k per key
+    t32 = times.astype("<f4")
+    if not np.all(np.diff(t32) > 0):
+        raise ValueError(f"{where}: `times` are not strictly increasing once rounded to float32.")
+    if storage == "float32":
+        out = out.astype("<f4")
+    else:
+        out = encode_normalized(out, storage, f"{where}: rotation values")  # type: ignore[arg-type]
+        keys_as_stored = out if a is None else out[1::3]  # (tangents may be zero)
+        zero = ~np.any(keys_as_stored != 0, axis=1)
+        if zero.any():
+            raise ValueError(
+                f"{where}: rotation key {int(np.flatnonzero(zero)[0])} rounds to the zero "
+                f"quaternion as {storage}: a key must be a rotation (normalize the keys first)."
+            )
+    if ch.path == "weights":
+        out = out.reshape(-1, 1)
+    return t32, out
+
+
+def with_animations(
+    doc: Document,
+    animations: Sequence[Animation],
+    storages: Sequence[Sequence[str]],
+    *,
+    share_times: bool = False,
+) -> tuple[dict, bytes, Layout]:
+    """`doc`'s JSON with `animations` in place of its own, the new bytes, and the layout.
+
+    ``storages[a][c]`` is the storage of ``animations[a].channels[c]``. The
+    new accessors refer to one new bufferView, index ``len(bufferViews)``,
+    which the container writer appends (where its bytes go depends on it).
+    """
+    new = dict(doc.json)
+    nodes = doc.array("nodes")
+    layout = Layout(doc, share_times)
+    anims = []
+    for a, anim in enumerate(animations):
+        if not isinstance(anim, Animation):
+            raise TypeError(f"`animations[{a}]` must be an Animation, got {type(anim).__name__}.")
+        if not anim.channels:
+            raise ValueError(f"`animations[{a}]` has no channels (glTF needs at least one).")
+        channels, samplers = [], []
+        for c, ch in enumerate(anim.channels):
+            where = f"`animations[{a}].channels[{c}]`"
+            if not is_int(ch.node) or not 0 <= ch.node < len(nodes):
+                raise ValueError(
+                    f"{where}: node {ch.node!r} is not in {doc.path} ({len(nodes)} nodes)."
+                )
+            t32, out = _stored_keys(ch, where, storages[a][c])
+            inp = layout.times(t32)
+            samplers.append({"input": inp, "output": layout.output(out, ch.path, storages[a][c]),
+                             "interpolation": ch.interpolation})  # fmt: skip
+            channels.append({"sampler": c, "target": {"node": int(ch.node), "path": ch.path}})
+        entry = {"channels": channels, "samplers": samplers}
+        if anim.name is not None:
+            entry = {"name": str(anim.name), **entry}
+        anims.append(entry)
+    if anims:
+        new["animations"] = anims
+    else:
+        new.pop("animations", None)
+    if layout.blob.size:
+        new["accessors"] = layout.accessors
+    return new, layout.blob.bytes(), layout
