@@ -196,6 +196,24 @@ def check_demo_minutes(command, text, parsed, tmp_path, monkeypatch):
     assert parsed == 3.0 and 3.0 * 60.0 * demo.FPS == 21_600
 
 
+def check_meshopt(command, text, parsed, tmp_path, monkeypatch):
+    import json
+
+    pytest.importorskip("meshopt", reason="the meshopt package (the [meshopt] extra)")
+    assert "ext (default) as EXT_meshopt_compression" in text
+    assert parsed is None  # left out: no compression, as the library's default
+    for function in (gltf.save_animations, gltf.save_scene, compress):
+        assert library_default(function, "compression") is None, function.__name__
+    args = build_parser().parse_args([command, *COMMAND_ARGS[command], "--meshopt"])
+    assert args.meshopt == "ext"  # given alone: EXT, the file the command writes says so
+    src = _two_animations(tmp_path)
+    out = tmp_path / "out.gltf"
+    extra = {"resample": ["--fps", "10"], "reduce": ["--tolerance", "0.1"],
+             "compress": ["--precision", "1e-3", "--shell", "0.1"]}.get(command, [])  # fmt: skip
+    assert cli.main([command, str(src), "-o", str(out), *extra, "--meshopt"]) == 0
+    assert json.loads(out.read_text())["extensionsRequired"] == ["EXT_meshopt_compression"]
+
+
 def _batch(check):
     return {c: check for c in ("info", "resample", "reduce", "convert", "compress")}
 
@@ -208,6 +226,7 @@ CHECKS = {
     **{(c, "--dask"): check_dask_workers for c in ("resample", "reduce", "convert", "compress")},
     **{(c, "--scale"): check_scale for c in ("reduce", "convert", "compress")},
     ("compress", "--weights-tolerance"): check_weights_tolerance,
+    **{(c, "--meshopt"): check_meshopt for c in ("resample", "reduce", "convert", "compress")},
     ("convert", "--fps"): check_fps,
     ("convert", "--animation"): check_animation,
     ("convert", "epilog"): check_order,

@@ -8,8 +8,11 @@
   temporary folder (``make node-tools``); without them the tests skip.
 * A file that requires an extension quatbatch cannot decode is refused by
   name; a corrupt stream is a one-line ValueError naming the bufferView.
-* Every mode and filter decodes what meshoptimizer's encoder made, and every
-  command that reads glTF reads a compressed file.
+* Writing (``compression="meshopt"`` / ``"meshopt-khr"``, ``--meshopt``): the
+  values read back equal those of the same file written uncompressed, three.js
+  (GLTFLoader with its MeshoptDecoder) reads the same values, the layout is one
+  bufferView per accessor in a fallback buffer, and compress's bound holds on
+  the compressed file.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SHARED_DATA
+from test_file_validity import needs_validator, problems, validate
 
 import quatbatch as qb
 from quatbatch import cli
@@ -36,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NODE_MODULES = ROOT / ".node" / "node_modules"
 GLTFPACK = NODE_MODULES / ".bin" / "gltfpack"
 GLTF_TRANSFORM = NODE_MODULES / ".bin" / "gltf-transform"
+THREE = NODE_MODULES / "three"
 NODE = shutil.which("node")
 GLTF_DIR = SHARED_DATA / "gltf"
 
@@ -47,6 +52,11 @@ needs_gltfpack = pytest.mark.skipif(
 needs_gltf_transform = pytest.mark.skipif(
     NODE is None or not GLTF_TRANSFORM.exists(),
     reason="glTF-Transform needs Node and `make node-tools` (npm install into .node/)",
+)
+MESHOPT_DECODER = THREE / "examples" / "jsm" / "libs" / "meshopt_decoder.module.js"
+needs_three = pytest.mark.skipif(
+    NODE is None or not MESHOPT_DECODER.exists(),
+    reason="three.js needs Node and `make node-tools` (npm install into .node/)",
 )
 
 
@@ -376,3 +386,203 @@ def test_reading_a_compressed_file_without_the_codec_names_the_extra(tmp_path, m
     monkeypatch.setitem(sys.modules, "meshopt", None)
     with pytest.raises(ImportError, match=r"pip install 'quatbatch\[meshopt\]'"):
         gltf.load_animations(path)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _animations() -> list:
+    """Every kind of channel: float and quantized rotations, cubic, STEP, weights."""
+    t = np.linspace(0.0, 2.0, 41)
+    q = qb.from_axis_angle(np.c_[np.sin(t), np.cos(t), t + 0.5], t)
+    cubic_t = np.array([0.0, 0.5, 1.5])
+    tangents = np.full((3, 3), 0.25)
+    return [
+        gltf.Animation("walk", [
+            gltf.Channel(1, "b", "rotation", "LINEAR", t, q),
+            gltf.Channel(1, "b", "translation", "STEP", t, np.c_[t, -t, 2 * t]),
+            gltf.Channel(2, "c", "scale", "CUBICSPLINE", cubic_t, 1.0 + np.c_[cubic_t, cubic_t,
+                         cubic_t], tangents, -tangents),
+            gltf.Channel(0, "a", "rotation", "LINEAR", t, q[::-1]),
+        ]),
+        gltf.Animation(None, [gltf.Channel(2, "c", "translation", "LINEAR", t, np.c_[t, t, t])]),
+    ]  # fmt: skip
+
+
+def _nodes():
+    return [gltf.Node("a"), gltf.Node("b", 0, translation=[0, 1, 0]),
+            gltf.Node("c", 1, translation=[0, 1, 0])]  # fmt: skip
+
+
+@pytest.mark.parametrize("compression", ["meshopt", "meshopt-khr"])
+@pytest.mark.parametrize("quantize", [None, "int16", "int8"])
+@pytest.mark.parametrize("pair", [(".glb", ".glb"), (".gltf", ".gltf"), (".gltf", ".glb"),
+                                  (".glb", ".gltf")])  # fmt: skip
+def test_a_compressed_file_reads_back_as_the_uncompressed_one(tmp_path, compression, quantize,
+                                                              pair):  # fmt: skip
+    src = gltf.save_scene(tmp_path / f"src{pair[0]}", _nodes(), [])
+    plain, packed = tmp_path / f"plain{pair[1]}", tmp_path / f"packed{pair[1]}"
+    gltf.save_animations(src, plain, _animations(), quantize=quantize)
+    gltf.save_animations(src, packed, _animations(), quantize=quantize, compression=compression)
+    want, got = channels(plain), channels(packed)
+    assert got.keys() == want.keys()
+    for key, ch in want.items():
+        for field in ("times", "values", "in_tangents", "out_tangents"):
+            a, b = getattr(ch, field), getattr(got[key], field)
+            assert (a is None) == (b is None)
+            if a is not None:
+                np.testing.assert_array_equal(a, b)  # lossless: bit for bit
+    doc = glb_json(packed)
+    name = {"meshopt": "EXT_meshopt_compression", "meshopt-khr": "KHR_meshopt_compression"}[
+        compression
+    ]
+    assert name in doc["extensionsUsed"] and name in doc["extensionsRequired"]
+    fallback = doc["buffers"][-1]
+    assert "uri" not in fallback and fallback["extensions"] == {name: {"fallback": True}}
+    used = [doc["accessors"][i] for a in doc["animations"] for s in a["samplers"]
+            for i in (s["input"], s["output"])]  # fmt: skip
+    views = [acc["bufferView"] for acc in used]
+    assert len(set(views)) == len(used)  # one tight bufferView per accessor
+    for acc in used:
+        view = doc["bufferViews"][acc["bufferView"]]
+        ext = view["extensions"][name]
+        assert view["buffer"] == len(doc["buffers"]) - 1 and "byteOffset" not in acc
+        assert ext["count"] == acc["count"] and ext["mode"] == "ATTRIBUTES"
+        assert view["byteLength"] == ext["count"] * ext["byteStride"]
+    # the codec version each extension allows: EXT only 0 (stream header 0xA0), KHR 1 (0xA1)
+    reader = gltf.container.Document(packed)
+    first = doc["bufferViews"][views[0]]["extensions"][name]
+    head = reader.buffer(first["buffer"], "test")[first.get("byteOffset", 0)]
+    assert head == (0xA0 if compression == "meshopt" else 0xA1)
+
+
+def test_a_meshopt_file_converts_between_containers(tmp_path):
+    """A compressed .glb to .gltf and back: the streams move with the buffers."""
+    src = gltf.save_scene(tmp_path / "src.glb", _nodes(), [])
+    a = tmp_path / "a.glb"
+    gltf.save_animations(src, a, _animations(), compression="meshopt")
+    want = channels(a)
+    b, c = tmp_path / "b.gltf", tmp_path / "c.glb"
+    assert cli.main(["convert", str(a), str(b)]) == 0
+    assert cli.main(["convert", str(b), str(c)]) == 0
+    for path in (b, c):
+        got = channels(path)
+        for key, ch in want.items():
+            np.testing.assert_array_equal(got[key].values, ch.values)
+
+
+@needs_data
+@needs_gltfpack
+def test_a_gltfpack_file_converts_to_gltf_and_back(tmp_path):
+    """Mesh streams and fallback buffers of a gltfpack file survive either container."""
+    packed = tmp_path / "cesium.glb"
+    run_tool(GLTFPACK, "-i", GLTF_DIR / "CesiumMan" / "CesiumMan.glb", "-o", packed, "-cc")
+    want = channels(packed)
+    b, c = tmp_path / "b.gltf", tmp_path / "c.glb"
+    assert cli.main(["convert", str(packed), str(b), "--meshopt"]) == 0
+    assert cli.main(["convert", str(b), str(c), "--meshopt", "khr"]) == 0
+    for path in (b, c):
+        got = channels(path)
+        assert got.keys() == want.keys()
+        for key, ch in want.items():
+            np.testing.assert_array_equal(got[key].values, ch.values)
+    doc = glb_json(c)  # the mesh views of gltfpack keep their streams, now in buffer 0
+    meshes = [v for v in doc["bufferViews"] if "EXT_meshopt_compression" in v.get("extensions", {})]
+    assert meshes and all(v["extensions"]["EXT_meshopt_compression"]["buffer"] == 0
+                          for v in meshes)  # fmt: skip
+
+
+@needs_three
+@pytest.mark.parametrize("compression", ["meshopt", "meshopt-khr"])
+def test_three_js_reads_what_quatbatch_writes(tmp_path, compression):
+    """GLTFLoader + MeshoptDecoder decode the same times and values as quatbatch's reader."""
+    src = gltf.save_scene(tmp_path / "src.glb", _nodes(), [])
+    path = tmp_path / "out.glb"
+    gltf.save_animations(src, path, _animations(), quantize="int16", compression=compression)
+    done = subprocess.run(
+        [NODE, str(ROOT / "tests" / "node" / "three_tracks.mjs"), str(THREE), str(path)],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    [report] = [json.loads(line) for line in done.stdout.splitlines()]
+    ours = gltf.load_animations(path)
+    prop = {"rotation": "quaternion", "translation": "position", "scale": "scale"}
+    assert len(report["animations"]) == len(ours)
+    for anim, clip in zip(ours, report["animations"], strict=True):
+        tracks = {t["name"]: t for t in clip["tracks"]}
+        assert len(tracks) == len(anim.channels)
+        for ch in anim.channels:
+            track = tracks[f"{ch.node_name}.{prop[ch.path]}"]
+            np.testing.assert_array_equal(np.float32(track["times"]), ch.times)
+            keys = [ch.values] if ch.in_tangents is None else [ch.in_tangents, ch.values,
+                                                               ch.out_tangents]  # fmt: skip
+            if ch.path == "rotation":
+                keys = [qb.to_xyzw(k) for k in keys]
+            want = np.stack(keys, axis=1).reshape(-1)
+            np.testing.assert_array_equal(np.float32(track["values"]), want)
+
+
+@needs_data
+@pytest.mark.parametrize("kind", ["ext", "khr"])
+def test_compress_with_meshopt_holds_the_bound_on_the_written_file(tmp_path, kind):
+    src = GLTF_DIR / "CesiumMan" / "CesiumMan.glb"
+    from quatbatch.compress import compress
+
+    plain = compress(src, tmp_path / "plain.glb", precision=1e-4, shell=0.03)
+    packed = compress(src, tmp_path / "packed.glb", precision=1e-4, shell=0.03,
+                      compression={"ext": "meshopt", "khr": "meshopt-khr"}[kind])  # fmt: skip
+    assert packed["max_error"] <= 1e-4 and packed["max_error"] == plain["max_error"]
+    assert packed["keys_after"] == plain["keys_after"]
+    assert packed["bytes_after"] < plain["bytes_after"]  # the streams, counted as stored
+    doc = glb_json(tmp_path / "packed.glb")
+    views = doc["bufferViews"]
+    streams = {a["bufferView"] for a in doc["accessors"][len(glb_json(src)["accessors"]):]}
+    assert packed["bytes_after"] == sum(
+        next(iter(views[v]["extensions"].values()))["byteLength"] for v in streams
+    )
+
+
+def test_the_command_line_option(tmp_path):
+    src = gltf.save_scene(tmp_path / "src.glb", _nodes(), _animations())
+    for command, extra in (("convert", []), ("resample", ["--fps", "10"]),
+                           ("reduce", ["--tolerance", "0.1"]),
+                           ("compress", ["--precision", "1e-3", "--shell", "0.1"])):  # fmt: skip
+        for choice, name in (([], "EXT"), (["khr"], "KHR")):
+            out = tmp_path / f"{command}{name}.glb"
+            assert cli.main([command, str(src), "-o", str(out), *extra, "--meshopt", *choice]) == 0
+            assert glb_json(out)["extensionsRequired"] == [f"{name}_meshopt_compression"]
+            assert gltf.load_animations(out)
+
+
+def test_without_the_codec_the_error_names_the_extra(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "meshopt", None)
+    src = gltf.save_scene(tmp_path / "src.glb", _nodes(), [])
+    with pytest.raises(ImportError, match=r"quatbatch\[meshopt\]"):
+        gltf.save_animations(src, tmp_path / "x.glb", _animations(), compression="meshopt")
+    assert not (tmp_path / "x.glb").exists()
+    with pytest.raises(ValueError, match="`compression` must be"):
+        gltf.save_animations(src, tmp_path / "x.glb", _animations(), compression="zstd")
+
+
+
+@needs_validator
+def test_the_khronos_validator_finds_no_error_or_warning(tmp_path):
+    """What quatbatch writes with meshopt, in every container pair, validates clean.
+
+    The validator checks the JSON, the fallback buffer and the bufferViews'
+    layout, but it cannot check meshopt content: it knows the extensions'
+    schema, not their codec, so it never decodes a stream (the reading and
+    three.js tests above do).
+    """
+    written = []
+    for pair in ((".glb", ".glb"), (".gltf", ".gltf"), (".gltf", ".glb"), (".glb", ".gltf")):
+        src = gltf.save_scene(tmp_path / f"src{pair[0]}", _nodes(), [])
+        for compression in ("meshopt", "meshopt-khr"):
+            out = tmp_path / f"{pair[0][1:]}_{compression}{pair[1]}"
+            gltf.save_animations(src, out, _animations(), quantize="int16",
+                                 compression=compression)  # fmt: skip
+            written.append(out)
+    reports = validate(written)
+    for path in written:
+        assert problems(reports[path]) == {}, (path.name, reports[path]["messages"])

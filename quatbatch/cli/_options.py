@@ -179,6 +179,31 @@ def gltf_out() -> argparse.ArgumentParser:
     return group
 
 
+#: ``--meshopt`` choices and the writers' ``compression=`` for each.
+MESHOPT = {"ext": "meshopt", "khr": "meshopt-khr"}
+
+
+def meshopt() -> argparse.ArgumentParser:
+    """``--meshopt [ext|khr]``: a written glTF's key data compressed with meshoptimizer."""
+    group = argparse.ArgumentParser(add_help=False)
+    group.add_argument(
+        "--meshopt",
+        nargs="?",
+        const="ext",
+        choices=sorted(MESHOPT),
+        help="compress the written key data losslessly with meshoptimizer: ext (default) as "
+        "EXT_meshopt_compression, khr as KHR_meshopt_compression (smaller; fewer readers "
+        "yet); needs quatbatch[meshopt]",
+    )
+    return group
+
+
+def compression(opts: dict) -> str | None:
+    """The writers' ``compression=`` for the parsed ``--meshopt`` (None without it)."""
+    choice = opts.get("meshopt")
+    return MESHOPT[choice] if choice is not None else None
+
+
 def scene() -> argparse.ArgumentParser:
     """BVH to glTF: ``--no-bones``, ``--scale``."""
     group = argparse.ArgumentParser(add_help=False)

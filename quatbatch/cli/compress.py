@@ -32,7 +32,7 @@ EPILOG = (
     "examples:\n  quatbatch compress walk.bvh -o walk.glb --precision 0.01 --shell 3\n"
     "  quatbatch compress mocap/ -o small/ --precision 0.0018 --shell 0.54 --report"
 )
-OPTIONS = (_options.writes, _options.scene, _options.cluster)
+OPTIONS = (_options.writes, _options.meshopt, _options.scene, _options.cluster)
 
 #: The options :func:`compress_file` hands to ``compress`` only when they are set (else the
 #: library's defaults hold); each ``dest`` name is the parameter's.
@@ -93,10 +93,11 @@ def compress_file(src: Path, dst: Path, opts: dict) -> list[str]:
 
     `opts` holds the parsed options by ``dest`` name: ``precision``,
     ``shell``, and optionally ``weights_tolerance``, ``scale``, ``bones``,
-    ``allow_outside_paths`` (the library's defaults where absent) and
-    ``report`` (also write ``<dst stem>.report.json``). The values are
-    checked by :func:`quatbatch.compress.compress`, which writes the file
-    (atomically, after the bound was checked on it).
+    ``meshopt`` (``"ext"`` or ``"khr"``), ``allow_outside_paths`` (the
+    library's defaults where absent) and ``report`` (also write
+    ``<dst stem>.report.json``). The values are checked by
+    :func:`quatbatch.compress.compress`, which writes the file (atomically,
+    after the bound was checked on it).
 
     Examples
     --------
@@ -120,6 +121,8 @@ def compress_file(src: Path, dst: Path, opts: dict) -> list[str]:
     from quatbatch.io._atomic import atomic_write
 
     given = {k: opts[k] for k in _PASSED if opts.get(k) is not None}
+    if opts.get("meshopt") is not None:
+        given["compression"] = _options.compression(opts)
     r = compress(src, dst, precision=opts.get("precision"), shell=opts.get("shell"), **given)
     lines = [_summary(src, dst, r)]
     if opts.get("report"):

@@ -26,7 +26,7 @@ EPILOG = (
     "  quatbatch convert mocap/ -o gltf/ --to glb --jobs 2\n"
     "  quatbatch convert mocap/ -o gltf/ --scheduler tcp://10.0.0.5:8786"
 )
-OPTIONS = (_options.batch, _options.gltf_out, _options.scene, _options.cluster)
+OPTIONS = (_options.batch, _options.gltf_out, _options.meshopt, _options.scene, _options.cluster)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +74,8 @@ def convert_file(src: Path, dst: Path, opts: dict) -> list[str]:
         m = bvh.load(src)
         nodes, anim, st = skeleton.motion_to_scene(m, src.stem, scale=opts.get("scale") or 1.0)
         gltf.save_scene(dst, nodes, [anim], bones=opts.get("bones", True),
-                        quantize=opts.get("quantize"))  # fmt: skip
+                        quantize=opts.get("quantize"),
+                        compression=_options.compression(opts))  # fmt: skip
         return [
             f"{src} -> {dst}: {m.n_joints} joints (+{len(m.end_site_parents)} end sites), "
             f"{fmt_int(m.n_frames)} frames at {fmt_num(m.fps)} fps -> {st.rotation_channels} "
@@ -110,6 +111,7 @@ def convert_file(src: Path, dst: Path, opts: dict) -> list[str]:
         ]
     anims = gltf.load_animations(src, allow_outside_paths=outside)
     gltf.save_animations(src, dst, anims, quantize=opts.get("quantize"),
+                         compression=_options.compression(opts),
                          allow_outside_paths=outside)  # fmt: skip
     n_ch = sum(len(x.channels) for x in anims)
     return [

@@ -22,7 +22,7 @@ EPILOG = (
     "  quatbatch reduce walk.bvh --tolerance 0.25 -o walk.glb\n"
     "  quatbatch reduce mocap/ --tolerance 0.5 -o reduced/ --dask"
 )
-OPTIONS = (_options.writes, _options.gltf_out, _options.scene, _options.cluster)
+OPTIONS = (_options.writes, _options.gltf_out, _options.meshopt, _options.scene, _options.cluster)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,7 +56,8 @@ def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
         nodes, anim, st = skeleton.motion_to_scene(
             m, src.stem, scale=opts.get("scale") or 1.0, tolerance=tol, quantize=quantize
         )
-        gltf.save_scene(dst, nodes, [anim], bones=opts.get("bones", True), quantize=quantize)
+        gltf.save_scene(dst, nodes, [anim], bones=opts.get("bones", True), quantize=quantize,
+                        compression=_options.compression(opts))  # fmt: skip
         return [
             f"{src} -> {dst}: BVH {m.n_joints} joints x {fmt_int(m.n_frames)} frames -> glTF; "
             f"rotation keys {fmt_int(st.keys_before)} -> {fmt_int(st.keys_after)} "
@@ -70,7 +71,9 @@ def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
     if not anims:
         raise CliError(f"{src}: the file has no animations")
     out, st = animation.reduce_animations(anims, tol, quantize=quantize)
-    gltf.save_animations(src, dst, out, quantize=quantize, allow_outside_paths=outside)
+    gltf.save_animations(src, dst, out, quantize=quantize,
+                         compression=_options.compression(opts),
+                         allow_outside_paths=outside)  # fmt: skip
     before, after = st.keys_before, st.keys_after
     left = ", ".join(f"{v} {k}" for k, v in st.kinds.items())
     return [

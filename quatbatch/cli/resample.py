@@ -21,7 +21,7 @@ EPILOG = (
     "  quatbatch resample mocap/ --fps 30 -o baked/ --dask --jobs 4\n"
     "  quatbatch resample mocap/ --fps 30 -o baked/ --scheduler tcp://10.0.0.5:8786"
 )
-OPTIONS = (_options.writes, _options.gltf_out, _options.cluster)
+OPTIONS = (_options.writes, _options.gltf_out, _options.meshopt, _options.cluster)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,6 +56,7 @@ def resample_file(src: Path, dst: Path, opts: dict) -> list[str]:
         raise CliError(f"{src}: the file has no animations to resample")
     baked, st = animation.resample_animations(anims, fps)
     gltf.save_animations(src, dst, baked, quantize=opts.get("quantize"),
+                         compression=_options.compression(opts),
                          allow_outside_paths=outside)  # fmt: skip
     note = "".join(f", {v} {k} sampled and now LINEAR" for k, v in st.kinds.items())
     return [

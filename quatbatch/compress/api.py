@@ -15,6 +15,7 @@ from .._validate import is_real
 from ..io import bvh
 from ..io import gltf as _gltf
 from ..io.gltf import container as _container
+from ..io.gltf.compression import check_compression
 from ..io.skeleton import motion_to_scene
 from ..reduction import sign_aligned_angle
 from ..skeleton import Skeleton, local_pose
@@ -119,6 +120,7 @@ def compress(
     weights_tolerance: float = 1e-3,
     scale: float = 1.0,
     bones: bool = True,
+    compression: str | None = None,
     allow_outside_paths: bool = False,
 ) -> dict[str, Any]:
     """Write `dst`, a compact glTF of `src`'s animations whose shell error stays under `precision`.
@@ -155,6 +157,10 @@ def compress(
         For a BVH: a factor on its lengths (as ``convert --scale``).
     bones : bool, default True
         For a BVH: stick-figure bone meshes, as ``convert`` writes them.
+    compression : {"meshopt", "meshopt-khr"} or None
+        Compress the written key data losslessly with meshoptimizer, as
+        :func:`quatbatch.io.gltf.save_animations` does (the same keys and
+        storage; the bound is measured on the written file, decoded).
     allow_outside_paths : bool, default False
         As for :func:`quatbatch.io.gltf.load_animations`.
 
@@ -163,7 +169,8 @@ def compress(
     dict
         ``bytes_before`` (the input's animation data: accessor bytes of a
         glTF, the MOTION section of a BVH), ``bytes_after`` (the accessor
-        bytes the new animations use), ``raw_bytes`` (40 bytes per animated
+        bytes the new animations use; a meshopt-compressed accessor counts
+        as its stream), ``raw_bytes`` (40 bytes per animated
         joint per source frame) and the ratios ``ratio_vs_raw``,
         ``ratio_vs_input``; ``keys_before`` / ``keys_after`` by path;
         ``rotation_storage`` (channels per storage); ``max_error``,
@@ -209,16 +216,19 @@ def compress(
         raise ValueError(f"Expected `weights_tolerance` to be finite and >= 0, got {wtol!r}.")
     _check_suffix(src_path, "src", (".bvh", ".gltf", ".glb"))
     _check_suffix(dst_path, "dst", (".gltf", ".glb"))
+    check_compression(compression)
     # serial kernels: the clips are small and a batch of files is parallel already
     with tempfile.TemporaryDirectory(prefix="quatbatch-compress-") as tmp, serial_only():
         if src_path.suffix.lower() == ".bvh":
             source = _bvh_source(src_path, Path(tmp), dst_path, float(scale), bones)
         else:
             source = _gltf_source(src_path, allow_outside_paths)
-        return _compress(source, src_path, dst_path, prec, d, wtol, allow_outside_paths)
+        return _compress(source, src_path, dst_path, prec, d, wtol, compression,
+                         allow_outside_paths)  # fmt: skip
 
 
-def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, outside) -> dict[str, Any]:
+def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, compression, outside
+              ) -> dict[str, Any]:  # fmt: skip
     sk = source.skeleton
     planned = []
     evaluators = []
@@ -241,7 +251,8 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, outside) -> 
     def check(path: Path) -> dict[str, Any]:
         return _measure(path, source, planned, evaluators, prec, wtol, outside)
 
-    measured, new = write_verified(source.base, dst, planned, check, allow_outside_paths=outside)
+    measured, new = write_verified(source.base, dst, planned, check, compression=compression,
+                                   allow_outside_paths=outside)  # fmt: skip
     raw = sum(RAW_BYTES_PER_JOINT_FRAME * c.joints * c.source_frames for c in source.clips)
     after = animation_bytes(new)
     storage: dict[str, int] = {}

@@ -4,7 +4,7 @@ Each plan becomes a :class:`~quatbatch.io.gltf.Channel` with its storage (int8
 or int16 normalized rotations, float32 otherwise; a source channel kept
 unchanged is float32) and goes to :func:`quatbatch.io.gltf.write.write_document`,
 the writer of every command, with channels of the same key times sharing one
-input accessor. The main file is
+input accessor and, with `compression`, meshopt-compressed. The main file is
 first written to a temporary file beside the target, read back with
 :func:`quatbatch.io.gltf.load_animations` and checked by the caller; only then
 is it moved into place (the commit of :func:`quatbatch.io._atomic.commit_files`).
@@ -20,6 +20,7 @@ import numpy as np
 
 from ..io.gltf import Animation, Channel
 from ..io.gltf import container as _container
+from ..io.gltf.compression import meshopt_extension
 from ..io.gltf.write import write_document
 from .search import Plan
 
@@ -29,16 +30,30 @@ _COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 
 
 def animation_bytes(doc: dict) -> int:
-    """Bytes of the accessors the animations of a glTF JSON refer to (each counted once)."""
+    """Bytes of the accessors the animations of a glTF JSON refer to (each counted once).
+
+    An accessor in a meshopt-compressed bufferView counts as its stream: the
+    stream's bytes, once per bufferView.
+    """
     accessors = doc.get("accessors") or []
+    views = doc.get("bufferViews") or []
     used: set[int] = set()
     for anim in doc.get("animations") or []:
         for s in anim.get("samplers") or []:
             used.update(i for i in (s.get("input"), s.get("output")) if isinstance(i, int))
     total = 0
+    streams: set[int] = set()
     for i in used:
         if 0 <= i < len(accessors):
             acc = accessors[i]
+            v = acc.get("bufferView")
+            found = meshopt_extension(views[v]) if isinstance(v, int) and 0 <= v < len(views) \
+                else None  # fmt: skip
+            if found is not None and isinstance(found[1], dict):
+                if v not in streams:
+                    streams.add(v)
+                    total += int(found[1].get("byteLength", 0))
+                continue
             width = _container.TYPE_WIDTHS.get(acc.get("type"), 1)
             total += (
                 int(acc.get("count", 0)) * width * _COMPONENT_BYTES.get(acc.get("componentType"), 4)
@@ -75,6 +90,7 @@ def write_verified(
     animations: list[tuple[str | None, list[Plan], np.ndarray]],
     check: Callable[[Path], Any],
     *,
+    compression: str | None = None,
     allow_outside_paths: bool = False,
 ) -> tuple[Any, dict]:
     """Write `base` with `animations` as `dst` once ``check(written_path)`` has passed.
@@ -101,7 +117,8 @@ def write_verified(
         written["json"] = _written_json(path)
         return check(path)
 
-    result = write_document(doc, dst, anims, storages, share_times=True, check=check_and_keep)
+    result = write_document(doc, dst, anims, storages, share_times=True,
+                            compression=compression, check=check_and_keep)  # fmt: skip
     return result, written["json"]
 
 

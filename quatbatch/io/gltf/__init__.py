@@ -15,7 +15,7 @@ for bufferViews compressed with EXT_meshopt_compression or
 KHR_meshopt_compression, decoded by the ``meshopt`` package (the ``[meshopt]``
 extra). A malformed file is a ``ValueError`` that names the file and the
 problem; so is one that requires an extension quatbatch cannot decode.
-Writing needs pygltflib (the ``[gltf]`` extra).
+Writing needs pygltflib (the ``[gltf]`` extra), and ``meshopt`` to compress.
 
 The layers, from the bottom: :mod:`.compression` (the meshopt codec),
 :mod:`.container` (JSON, GLB chunks, buffers, accessors), :mod:`.model`

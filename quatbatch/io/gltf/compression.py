@@ -1,4 +1,4 @@
-"""EXT_meshopt_compression and KHR_meshopt_compression: bufferViews decoded.
+"""EXT_meshopt_compression and KHR_meshopt_compression: bufferViews decoded and encoded.
 
 The codec is meshoptimizer's, through the ``meshopt`` package from PyPI (the
 ``[meshopt]`` extra), imported on first use. A compressed bufferView holds the
@@ -24,6 +24,8 @@ import numpy as np
 
 EXT, KHR = "EXT_meshopt_compression", "KHR_meshopt_compression"
 MESHOPT_EXTENSIONS = (EXT, KHR)
+#: ``compression=`` of the writers: the extension each writes and its vertex codec version.
+COMPRESSIONS = {"meshopt": (EXT, 0), "meshopt-khr": (KHR, 1)}
 _MODES = ("ATTRIBUTES", "TRIANGLES", "INDICES")
 _FILTERS = {EXT: ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL"),
             KHR: ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL", "COLOR")}  # fmt: skip
@@ -164,3 +166,17 @@ def decode_view(
     except ValueError as exc:  # the codec's own checks and its "Malformed buffer data"
         raise error(f"{name}: cannot decode the {mode} stream ({exc})") from None
     return np.ascontiguousarray(out).tobytes()
+
+
+def encode_rows(rows: np.ndarray, version: int) -> bytes:
+    """`rows` (count, stride bytes, a multiple of 4) as an ATTRIBUTES stream of codec `version`."""
+    codec = load_meshopt()
+    return codec.encode_vertex_buffer_level(np.ascontiguousarray(rows), 2, version)
+
+
+def check_compression(compression: Any) -> None:
+    """A ValueError for a `compression` argument that is not None or a known name."""
+    if compression is not None and compression not in COMPRESSIONS:
+        raise ValueError(
+            f"`compression` must be None, 'meshopt' or 'meshopt-khr', got {compression!r}."
+        )

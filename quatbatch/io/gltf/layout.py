@@ -1,4 +1,4 @@
-"""The new animations' JSON and bytes: each channel in its storage.
+"""The new animations' JSON and bytes: each channel in its storage, plain or meshopt-compressed.
 
 Every glTF writer of quatbatch (:func:`~.write.save_animations`,
 :func:`~.scene.save_scene`, ``compress``) lays its animations out here. A
@@ -6,8 +6,13 @@ channel comes with its *storage* (:data:`STORAGES`: ``"float32"``, or
 ``"int16"`` / ``"int8"`` normalized integers for rotations); channels with the
 same float32 key times may share one input accessor (``share_times``).
 
-Every new accessor lies in one new bufferView, which the container layer
-(:mod:`.pack`) appends where the container wants it.
+Without compression every new accessor lies in one new bufferView, which the
+container layer (:mod:`.pack`) appends where the container wants it. With
+``compression="meshopt"`` (EXT_meshopt_compression, vertex codec version 0) or
+``"meshopt-khr"`` (KHR_meshopt_compression, version 1) each accessor gets a
+bufferView of its own, exactly its size, in a *fallback* buffer that holds no
+data; the new bytes are the encoded streams, and :func:`place_streams` points
+each bufferView's extension at its stream once the container has placed them.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import numpy as np
 
 from ...convert import to_xyzw
 from ...storage import encode_normalized
+from .compression import COMPRESSIONS, encode_rows
 from .container import BYTE, FLOAT, OUTPUT_TYPE, SHORT, TYPE_WIDTHS, Document, is_int
 from .model import Animation, Channel, checked_channel
 
@@ -59,27 +65,36 @@ def channel_storages(animations: Sequence[Any], quantize: str | None) -> list[li
 
 
 class Layout:
-    """New accessors appended to a document's, and their bytes.
+    """New accessors appended to a document's, their bytes, and (meshopt) their streams.
 
-    Accessors refer to bufferView `view`, the one the container appends.
+    Accessors refer to bufferView `view` (the one the container appends) until
+    :func:`place_streams` gives each compressed one its own.
     """
 
-    def __init__(self, doc: Document, share_times: bool):
+    def __init__(self, doc: Document, share_times: bool, compression: str | None):
         self.accessors = list(doc.array("accessors"))
         self.first = len(self.accessors)
         self.view = len(doc.array("bufferViews"))
         self.blob = Blob()
         self.share_times = share_times
+        self.version = COMPRESSIONS[compression][1] if compression is not None else None
+        self.streams: list[tuple[int, int, int, int]] = []  # (offset, length, count, stride)
         self._inputs: dict[bytes, int] = {}
 
     def _add(self, rows: np.ndarray, acc: dict[str, Any], offset_first: bool) -> int:
         """Append accessor `acc` holding `rows` (count, ...); return its index."""
-        offset = self.blob.add(rows)
+        if self.version is None:
+            offset = self.blob.add(rows)
+        else:
+            raw = np.ascontiguousarray(rows).view(np.uint8).reshape(rows.shape[0], -1)
+            stream = encode_rows(raw, self.version)
+            self.streams.append((self.blob.add(stream), len(stream), *raw.shape))
+            offset = None
         head = {"bufferView": self.view}
-        if offset_first:
+        if offset is not None and offset_first:
             head["byteOffset"] = offset
         acc = {**head, **acc}
-        if not offset_first:
+        if offset is not None and not offset_first:
             acc = {**{k: v for k, v in acc.items() if k != "type"}, "byteOffset": offset,
                    "type": acc["type"]}  # fmt: skip
         self.accessors.append(acc)
@@ -146,6 +161,7 @@ def with_animations(
     storages: Sequence[Sequence[str]],
     *,
     share_times: bool = False,
+    compression: str | None = None,
 ) -> tuple[dict, bytes, Layout]:
     """`doc`'s JSON with `animations` in place of its own, the new bytes, and the layout.
 
@@ -155,7 +171,7 @@ def with_animations(
     """
     new = dict(doc.json)
     nodes = doc.array("nodes")
-    layout = Layout(doc, share_times)
+    layout = Layout(doc, share_times, compression)
     anims = []
     for a, anim in enumerate(animations):
         if not isinstance(anim, Animation):
@@ -185,3 +201,43 @@ def with_animations(
     if layout.blob.size:
         new["accessors"] = layout.accessors
     return new, layout.blob.bytes(), layout
+
+
+def place_streams(new: dict, layout: Layout, compression: str | None) -> dict:
+    """`new` (laid out by the container) with each compressed accessor in its own bufferView.
+
+    The container placed the streams as the bufferView the first new accessor
+    refers to (buffer B from byte S): that view becomes the first accessor's,
+    the others are appended; each lies in one new fallback buffer, its
+    extension pointing at its stream in B. The extension is declared used and
+    required. Without compression (or streams) `new` is returned as it is.
+    """
+    if compression is None or not layout.streams:
+        return new
+    name = COMPRESSIONS[compression][0]
+    accessors = list(new["accessors"])
+    views = list(new["bufferViews"])
+    first_view = accessors[layout.first]["bufferView"]
+    placed = views[first_view]
+    fallback = len(new.get("buffers", []))
+    at = 0
+    for i, (offset, length, count, stride) in enumerate(layout.streams):
+        ext = {"buffer": placed["buffer"], "byteOffset": placed.get("byteOffset", 0) + offset,
+               "byteLength": length, "byteStride": stride, "mode": "ATTRIBUTES",
+               "count": count}  # fmt: skip
+        view = {"buffer": fallback, "byteOffset": at, "byteLength": count * stride,
+                "extensions": {name: ext}}  # fmt: skip
+        at += count * stride  # (strides are multiples of 4: every view stays aligned)
+        if i == 0:
+            views[first_view] = view
+        else:
+            views.append(view)
+        index = first_view if i == 0 else len(views) - 1
+        accessors[layout.first + i] = {**accessors[layout.first + i], "bufferView": index}
+    buffer = {"byteLength": at, "extensions": {name: {"fallback": True}}}
+    new = {**new, "accessors": accessors, "bufferViews": views,
+           "buffers": [*new.get("buffers", []), buffer]}  # fmt: skip
+    for key in ("extensionsUsed", "extensionsRequired"):
+        names = list(new.get(key, []))
+        new[key] = names if name in names else [*names, name]
+    return new

@@ -12,6 +12,7 @@ import numpy as np
 
 from ...convert import to_xyzw
 from ...storage import check_quantize
+from .compression import check_compression
 from .container import DATA_URI_HEADER, FLOAT, UINT, USHORT, Document, is_int
 from .layout import Blob, channel_storages
 from .model import Animation, Node, real_array
@@ -145,6 +146,7 @@ def save_scene(
     *,
     bones: bool = True,
     quantize: Literal["int16", "int8"] | None = None,
+    compression: Literal["meshopt", "meshopt-khr"] | None = None,
 ) -> Path:
     """Write a new glTF 2.0 file: a node hierarchy and its animations.
 
@@ -170,6 +172,9 @@ def save_scene(
         shade them flat).
     quantize : {"int16", "int8"} or None
         As for :func:`save_animations`.
+    compression : {"meshopt", "meshopt-khr"} or None
+        As for :func:`save_animations` (the key data is compressed, the
+        bone meshes are not).
 
     Returns
     -------
@@ -184,7 +189,8 @@ def save_scene(
         zero norm, an invalid channel (as for :func:`save_animations`: keys
         that are not finite as float32, rotation keys of zero norm as stored).
     ImportError
-        pygltflib (the ``[gltf]`` extra) is not installed.
+        pygltflib (the ``[gltf]`` extra) is not installed, or `compression`
+        is given without the ``meshopt`` package (the ``[meshopt]`` extra).
 
     Examples
     --------
@@ -206,6 +212,7 @@ def save_scene(
     """
     load_pygltflib()
     check_quantize(quantize)
+    check_compression(compression)
     if isinstance(nodes, (str, bytes)) or not hasattr(nodes, "__iter__"):
         raise TypeError("`nodes` must be a sequence of Node.")
     nodes = list(nodes)
@@ -289,5 +296,6 @@ def save_scene(
         doc["buffers"] = [{"byteLength": 0}]  # becomes the BIN chunk the keys go to
     bin_chunk = data if (data or has_keys) else None
     storages = channel_storages(animations, quantize)
-    write_document(Document.new(doc, target, bin_chunk), target, animations, storages)
+    write_document(Document.new(doc, target, bin_chunk), target, animations, storages,
+                   compression=compression)  # fmt: skip
     return target

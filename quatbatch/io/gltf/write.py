@@ -1,7 +1,7 @@
 """Writing: a copy of a glTF file with new animations, in either container.
 
 The new animations' JSON and bytes come from :mod:`.layout` (each channel in
-its storage) and are spliced into the file's own
+its storage, plain or meshopt-compressed) and are spliced into the file's own
 JSON, so that everything else (meshes, skins, materials, images, extensions,
 unknown properties) keeps its exact values; :mod:`.pack` lays the bytes out for
 the container of the output, and :func:`~quatbatch.io._atomic.commit_files`
@@ -20,8 +20,9 @@ from typing import Literal, TypeVar
 
 from ...storage import check_quantize
 from .._atomic import commit_files
+from .compression import check_compression
 from .container import Document, glb_bytes
-from .layout import channel_storages, with_animations
+from .layout import channel_storages, place_streams, with_animations
 from .model import Animation
 from .pack import (
     appended_to_bin,
@@ -51,6 +52,7 @@ def save_animations(
     animations: Sequence[Animation],
     *,
     quantize: Literal["int16", "int8"] | None = None,
+    compression: Literal["meshopt", "meshopt-khr"] | None = None,
     allow_outside_paths: bool = False,
 ) -> None:
     """Write `dst` as a copy of `src` whose animations are `animations`.
@@ -101,6 +103,17 @@ def save_animations(
         ``round(f * 127)``; all components, tangents included, must lie in
         [-1, 1]). Other paths stay float. Core glTF 2.0 allows these types for
         rotation outputs of animation samplers, so no extension is declared.
+    compression : {"meshopt", "meshopt-khr"} or None
+        Compress the new key data losslessly (the stored values are those
+        above) with meshoptimizer's codec: ``"meshopt"`` as
+        EXT_meshopt_compression (vertex codec version 0, which every
+        meshopt decoder reads), ``"meshopt-khr"`` as KHR_meshopt_compression
+        (codec version 1, smaller). Each new accessor gets a bufferView of its
+        own in a fallback buffer that holds no data (``fallback: true``, no
+        ``uri``); the encoded streams go where the new bytes go (above), and
+        the extension is added to ``extensionsUsed`` and
+        ``extensionsRequired``. Needs the ``meshopt`` package (the
+        ``[meshopt]`` extra).
     allow_outside_paths : bool, default False
         Read buffer and image URIs of `src` that lead outside its folder
         (``../shared/x.bin``); by default they are refused.
@@ -111,10 +124,11 @@ def save_animations(
         For a malformed `src` (its nodes included: children that are not
         another node's index, a node with two parents, a cycle; an extension
         in ``extensionsRequired`` that quatbatch cannot decode), an invalid
-        channel, a bad `quantize`, a URI outside `src`'s folder, or `dst`
-        equal to `src`.
+        channel, a bad `quantize` or `compression`, a URI outside `src`'s
+        folder, or `dst` equal to `src`.
     ImportError
-        pygltflib (the ``[gltf]`` extra) is not installed.
+        pygltflib (the ``[gltf]`` extra) is not installed, or `compression`
+        is given without the ``meshopt`` package (the ``[meshopt]`` extra).
 
     Examples
     --------
@@ -136,13 +150,14 @@ def save_animations(
     """
     load_pygltflib()
     check_quantize(quantize)
+    check_compression(compression)
     src_path, dst_path = Path(src), Path(dst)
     doc = Document(src_path, allow_outside_paths)
     if dst_path.resolve() == src_path.resolve():
         raise ValueError(f"`dst` must differ from `src` ({src_path}): src is never modified.")
     node_parents(doc)  # a copy holds a node forest that load_nodes reads
     storages = channel_storages(animations, quantize)
-    write_document(doc, dst_path, animations, storages)
+    write_document(doc, dst_path, animations, storages, compression=compression)
 
 
 def write_document(
@@ -152,18 +167,23 @@ def write_document(
     storages: Sequence[Sequence[str]],
     *,
     share_times: bool = False,
+    compression: str | None = None,
     check: Callable[[Path], T] | None = None,
 ) -> T | None:
     """Write `doc` with its animations replaced by `animations` to `dst_path`, atomically.
 
     ``storages[a][c]`` is the storage of channel `c` of animation `a`
     (:data:`.layout.STORAGES`); `share_times` lets channels with the same
-    float32 key times share one input accessor. ``check(temporary dst)``
-    runs before the commit (see :func:`commit_document`); its result is
-    returned.
+    float32 key times share one input accessor; `compression` is None,
+    ``"meshopt"`` or ``"meshopt-khr"`` (:mod:`.layout`). ``check(temporary
+    dst)`` runs before the commit (see :func:`commit_document`); its result
+    is returned.
     """
-    new, data, _ = with_animations(doc, animations, storages, share_times=share_times)
-    return commit_document(doc, dst_path, new, data, check)
+    check_compression(compression)
+    new, data, layout = with_animations(doc, animations, storages, share_times=share_times,
+                                        compression=compression)  # fmt: skip
+    return commit_document(doc, dst_path, new, data, check,
+                           place=lambda laid: place_streams(laid, layout, compression))  # fmt: skip
 
 
 def commit_document(
@@ -172,6 +192,7 @@ def commit_document(
     new: dict,
     data: bytes,
     check: Callable[[Path], T] | None = None,
+    place: Callable[[dict], dict] = lambda laid: laid,
 ) -> T | None:
     """Write the JSON `new` (with the new bytes `data`) of `doc`'s copy as `dst`, with its files.
 
@@ -181,18 +202,21 @@ def commit_document(
     the old ``.gltf``'s own files removed; after a kill at any moment `dst`
     and its files are the old set or the new one. ``check(temporary dst)``
     runs before the commit (see ``commit_files``); its result is returned.
+    ``place(json)`` finishes the JSON once the container has placed `data`
+    (:func:`.layout.place_streams`).
     """
     to_glb = dst.suffix.lower() == ".glb"
     files: dict[Path, bytes] = {}
     if to_glb and doc.is_glb:
-        payload = glb_bytes(*appended_to_bin(doc, new, data), doc.extra_chunks)
+        laid, bin_chunk = appended_to_bin(doc, new, data)
+        payload = glb_bytes(place(laid), bin_chunk, doc.extra_chunks)
     elif to_glb:
-        payload = glb_bytes(*embedded(doc, new, data), [])
+        laid, bin_chunk = embedded(doc, new, data)
+        payload = glb_bytes(place(laid), bin_chunk, [])
     elif doc.is_glb:
-        new = externalized(doc, new, data, dst, files)
-        payload = json_bytes(new)
+        payload = json_bytes(place(externalized(doc, new, data, dst, files)))
     else:
-        payload = json_bytes(as_data_uri(new, data))
+        payload = json_bytes(place(as_data_uri(new, data)))
     copies = resource_copies(doc, dst)
     for target in (files.keys() & copies.keys()) | ({dst} & copies.keys()):
         raise ValueError(f"{target} would hold two different files; choose another `dst` name.")
