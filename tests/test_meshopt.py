@@ -586,3 +586,33 @@ def test_the_khronos_validator_finds_no_error_or_warning(tmp_path):
     reports = validate(written)
     for path in written:
         assert problems(reports[path]) == {}, (path.name, reports[path]["messages"])
+
+
+def test_compress_measures_the_bound_on_the_decoded_streams(tmp_path, monkeypatch):
+    """One rotation key corrupted inside the encoder (after the plan, before the codec): the
+    verification decodes the written streams, finds the error and leaves no file."""
+    from quatbatch.compress import compress
+    from quatbatch.io.gltf import layout
+
+    t = np.linspace(0.0, 1.0, 30)
+    q = qb.from_axis_angle([0.0, 0.0, 1.0], 0.5 * t**2)
+    nodes = [gltf.Node("root"), gltf.Node("arm", 0, translation=[0.0, 1.0, 0.0]),
+             gltf.Node("hand", 1, translation=[0.0, 1.0, 0.0])]  # fmt: skip
+    arm = gltf.Channel(1, "arm", "rotation", "LINEAR", t, q)
+    src = gltf.save_scene(tmp_path / "src.glb", nodes, [gltf.Animation("a", [arm])])
+    encode = layout.encode_rows
+    turned = np.round(qb.to_xyzw(qb.from_axis_angle([1.0, 0.0, 0.0], 0.5)) * 32767).astype("<i2")
+    corrupted = []
+
+    def corrupt(rows, version):
+        if rows.shape[1] == 8:  # int16 rotation keys: the middle one turned away
+            rows = rows.copy()
+            rows[len(rows) // 2] = turned.view(np.uint8)
+            corrupted.append(len(rows))
+        return encode(rows, version)
+
+    monkeypatch.setattr(layout, "encode_rows", corrupt)
+    out = tmp_path / "out" / "small.glb"
+    with pytest.raises(ValueError, match=r"the written file's shell error \S+ exceeds"):
+        compress(src, out, precision=1e-3, shell=0.1, compression="meshopt")
+    assert corrupted and not out.exists()

@@ -103,8 +103,9 @@ def write_verified(
     and only then renamed into place. On any failure the files this call
     made are removed and an old `dst` is untouched; after a kill at any
     moment `dst` is the old set of files or the new one, each complete. A
-    missing folder of `dst` is created. Returns `check`'s result and the
-    written JSON.
+    missing folder of `dst` is created. `compression` (None, ``"meshopt"``,
+    ``"meshopt-khr"``) is the writer's; `check` reads the file back through
+    the decoder. Returns `check`'s result and the written JSON.
     """
     doc = _container.Document(base, allow_outside_paths)
     if dst.resolve() == base.resolve():

@@ -81,22 +81,20 @@ class Layout:
         self.streams: list[tuple[int, int, int, int]] = []  # (offset, length, count, stride)
         self._inputs: dict[bytes, int] = {}
 
-    def _add(self, rows: np.ndarray, acc: dict[str, Any], offset_first: bool) -> int:
-        """Append accessor `acc` holding `rows` (count, ...); return its index."""
+    def _add(self, rows: np.ndarray, acc: dict[str, Any]) -> int:
+        """Append accessor `acc` holding `rows` (count, ...); return its index.
+
+        `acc` holds a ``byteOffset`` of None where the key goes (the key orders
+        are those compress has always written): the offset in the new bytes,
+        or for a compressed accessor none, its bufferView being its own.
+        """
         if self.version is None:
-            offset = self.blob.add(rows)
+            acc["byteOffset"] = self.blob.add(rows)
         else:
             raw = np.ascontiguousarray(rows).view(np.uint8).reshape(rows.shape[0], -1)
             stream = encode_rows(raw, self.version)
             self.streams.append((self.blob.add(stream), len(stream), *raw.shape))
-            offset = None
-        head = {"bufferView": self.view}
-        if offset is not None and offset_first:
-            head["byteOffset"] = offset
-        acc = {**head, **acc}
-        if offset is not None and not offset_first:
-            acc = {**{k: v for k, v in acc.items() if k != "type"}, "byteOffset": offset,
-                   "type": acc["type"]}  # fmt: skip
+            del acc["byteOffset"]
         self.accessors.append(acc)
         return len(self.accessors) - 1
 
@@ -105,20 +103,23 @@ class Layout:
         key = t32.tobytes()
         if self.share_times and key in self._inputs:
             return self._inputs[key]
-        index = self._add(t32, {"componentType": FLOAT, "count": int(t32.shape[0]),
+        index = self._add(t32, {"bufferView": self.view, "byteOffset": None,
+                                "componentType": FLOAT, "count": int(t32.shape[0]),
                                 "type": "SCALAR", "min": [float(t32[0])],
-                                "max": [float(t32[-1])]}, offset_first=True)  # fmt: skip
+                                "max": [float(t32[-1])]})  # fmt: skip
         self._inputs[key] = index
         return index
 
     def output(self, out: np.ndarray, path: str, storage: str) -> int:
         ctype, normalized = STORAGES[storage]
-        acc: dict[str, Any] = {"count": out.size // TYPE_WIDTHS[OUTPUT_TYPE[path]],
+        acc: dict[str, Any] = {"bufferView": self.view,
+                               "count": out.size // TYPE_WIDTHS[OUTPUT_TYPE[path]],
                                "componentType": ctype}  # fmt: skip
         if normalized:
             acc["normalized"] = True
+        acc["byteOffset"] = None
         acc["type"] = OUTPUT_TYPE[path]
-        return self._add(out, acc, offset_first=False)
+        return self._add(out, acc)
 
 
 def _stored_keys(ch: Channel, where: str, storage: str) -> tuple[np.ndarray, np.ndarray]:
