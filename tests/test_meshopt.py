@@ -143,20 +143,26 @@ def test_every_gltfpack_packing_loads_as_the_uncompressed_one(gltfpack_outputs):
 
 @needs_data
 @needs_gltf_transform
-@pytest.mark.parametrize("name", ["CesiumMan/CesiumMan.glb", "BoxAnimated/BoxAnimated.glb",
-                                  "InterpolationTest/InterpolationTest.gltf"])  # fmt: skip
-def test_gltf_transform_meshopt_output_loads_as_its_source(tmp_path, name):
-    src = GLTF_DIR / name
-    out = tmp_path / "meshopt.glb"
-    run_tool(GLTF_TRANSFORM, "meshopt", src, out)
-    assert "EXT_meshopt_compression" in glb_json(out)["extensionsRequired"]
-    want, got = channels(src), channels(out)
-    assert got.keys() == want.keys()
-    for key, ch in want.items():
-        np.testing.assert_allclose(got[key].times, ch.times, rtol=0, atol=1e-6)
-        # glTF-Transform quantizes rotations to int16 and keeps floats otherwise.
-        err = _max_rows_error(got[key].values, ch.values, ch.path)
-        assert err <= 1e-3 * max(1.0, float(np.max(np.abs(ch.values)))), (key, err)
+def test_every_gltf_transform_meshopt_output_loads_as_its_source(tmp_path):
+    """glTF-Transform's ``meshopt`` keeps every channel and key time; its quantization of the
+    values (measured: at most 2.7e-4 of the largest value, on SimpleSkin) stays within 1e-3."""
+    compressed = 0  # files whose animation outputs are compressed
+    for i, src in enumerate(scenes()):
+        out = tmp_path / f"{i}_{src.stem}.glb"
+        run_tool(GLTF_TRANSFORM, "meshopt", src, out)
+        doc = glb_json(out)
+        assert "EXT_meshopt_compression" in doc.get("extensionsUsed", []), src.name
+        outputs = [doc["accessors"][s["output"]] for a in doc.get("animations", [])
+                   for s in a["samplers"]]  # fmt: skip
+        compressed += any("extensions" in doc["bufferViews"][acc["bufferView"]]
+                          for acc in outputs)  # fmt: skip
+        want, got = channels(src), channels(out)
+        assert got.keys() == want.keys(), src.name
+        for key, ch in want.items():
+            np.testing.assert_array_equal(got[key].times, ch.times)
+            err = _max_rows_error(got[key].values, ch.values, ch.path)
+            assert err <= 1e-3 * max(1.0, float(np.max(np.abs(ch.values)))), (src.name, key, err)
+    assert compressed >= 15
 
 
 def _stream_file(tmp_path: Path, name: str, views: list[tuple[bytes, dict, int]]) -> Path:
@@ -616,3 +622,23 @@ def test_compress_measures_the_bound_on_the_decoded_streams(tmp_path, monkeypatc
     with pytest.raises(ValueError, match=r"the written file's shell error \S+ exceeds"):
         compress(src, out, precision=1e-3, shell=0.1, compression="meshopt")
     assert corrupted and not out.exists()
+
+
+def test_optional_compression_with_real_fallback_data_reads_without_codec(tmp_path, monkeypatch):
+    """Not required, and the fallback buffer holds the plain bytes: read those (the spec's
+    fallback), so such a file loads where meshopt is not installed."""
+    import sys
+
+    path = _meshopt_file(tmp_path)
+    doc = json.loads(path.read_text())
+    t = np.linspace(0.0, 1.0, 11, dtype=np.float32)
+    v = np.c_[t, -t, 2 * t].astype(np.float32)
+    plain = t.tobytes() + v.tobytes()
+    doc["buffers"][1] = {"byteLength": len(plain), "uri": "data:application/octet-stream;base64,"
+                         + base64.b64encode(plain).decode()}  # fmt: skip
+    doc["extensionsRequired"] = []
+    path.write_text(json.dumps(doc))
+    monkeypatch.setitem(sys.modules, "meshopt", None)
+    [anim] = gltf.load_animations(path)
+    np.testing.assert_array_equal(anim.channels[0].values, v)
+    np.testing.assert_array_equal(anim.channels[0].times, t)
