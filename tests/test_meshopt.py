@@ -33,7 +33,13 @@ import quatbatch as qb
 from quatbatch import cli
 from quatbatch.io import gltf
 
-meshopt = pytest.importorskip("meshopt", reason="the meshopt package (the [meshopt] extra)")
+try:
+    import meshopt
+except ImportError:  # the tests that need the codec skip; those of its absence run
+    meshopt = None
+needs_meshopt = pytest.mark.skipif(
+    meshopt is None, reason="the meshopt package (the [meshopt] extra) is not installed"
+)
 pytest.importorskip("pygltflib", reason="pygltflib (the [gltf] extra) is not installed")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,6 +119,7 @@ def _max_rows_error(a: np.ndarray, b: np.ndarray, path: str) -> float:
     return float(np.max(err, initial=0.0))
 
 
+@needs_meshopt
 @needs_data
 @needs_gltfpack
 def test_every_gltfpack_packing_loads_as_the_uncompressed_one(gltfpack_outputs):
@@ -141,6 +148,7 @@ def test_every_gltfpack_packing_loads_as_the_uncompressed_one(gltfpack_outputs):
     assert loaded == 2 * len(gltfpack_outputs)
 
 
+@needs_meshopt
 @needs_data
 @needs_gltf_transform
 def test_every_gltf_transform_meshopt_output_loads_as_its_source(tmp_path):
@@ -214,6 +222,7 @@ def _meshopt_file(tmp_path: Path) -> Path:
     return path
 
 
+@needs_meshopt
 def test_every_mode_and_filter_decodes_to_what_was_encoded(tmp_path):
     """Streams made by meshoptimizer's encoder, read back through a file's bufferViews: each
     equals its source data (the lossless modes) or lies within its filter's rounding."""
@@ -284,6 +293,7 @@ def test_every_mode_and_filter_decodes_to_what_was_encoded(tmp_path):
         view(0, "u1")
 
 
+@needs_meshopt
 @needs_data
 @needs_gltfpack
 def test_every_compressed_buffer_view_of_gltfpack_decodes(gltfpack_outputs):
@@ -318,6 +328,7 @@ def test_every_compressed_buffer_view_of_gltfpack_decodes(gltfpack_outputs):
 
 
 
+@needs_meshopt
 @needs_data
 @needs_gltfpack
 def test_every_command_that_reads_gltf_reads_a_meshopt_file(tmp_path, capsys):
@@ -359,6 +370,7 @@ def test_an_unsupported_required_extension_is_refused_by_name(tmp_path):
         (lambda e, v: e.update(count="many"), "count must be an integer"),
     ],
 )
+@needs_meshopt
 def test_a_corrupt_stream_is_a_one_line_error_naming_the_buffer_view(tmp_path, change, words):
     path = _meshopt_file(tmp_path)
     doc = json.loads(path.read_text())
@@ -372,6 +384,7 @@ def test_a_corrupt_stream_is_a_one_line_error_naming_the_buffer_view(tmp_path, c
     assert "\n" not in message and f"bufferViews[{v}]" in message and words in message, message
 
 
+@needs_meshopt
 def test_a_stream_of_garbage_bytes_is_an_error_not_a_crash(tmp_path):
     path = _meshopt_file(tmp_path)
     doc = json.loads(path.read_text())
@@ -385,6 +398,7 @@ def test_a_stream_of_garbage_bytes_is_an_error_not_a_crash(tmp_path):
         gltf.load_animations(path)
 
 
+@needs_meshopt
 def test_reading_a_compressed_file_without_the_codec_names_the_extra(tmp_path, monkeypatch):
     import sys
 
@@ -420,6 +434,7 @@ def _nodes():
             gltf.Node("c", 1, translation=[0, 1, 0])]  # fmt: skip
 
 
+@needs_meshopt
 @pytest.mark.parametrize("compression", ["meshopt", "meshopt-khr"])
 @pytest.mark.parametrize("quantize", [None, "int16", "int8"])
 @pytest.mark.parametrize("pair", [(".glb", ".glb"), (".gltf", ".gltf"), (".gltf", ".glb"),
@@ -462,6 +477,7 @@ def test_a_compressed_file_reads_back_as_the_uncompressed_one(tmp_path, compress
     assert head == (0xA0 if compression == "meshopt" else 0xA1)
 
 
+@needs_meshopt
 def test_a_meshopt_file_converts_between_containers(tmp_path):
     """A compressed .glb to .gltf and back: the streams move with the buffers."""
     src = gltf.save_scene(tmp_path / "src.glb", _nodes(), [])
@@ -477,6 +493,7 @@ def test_a_meshopt_file_converts_between_containers(tmp_path):
             np.testing.assert_array_equal(got[key].values, ch.values)
 
 
+@needs_meshopt
 @needs_data
 @needs_gltfpack
 def test_a_gltfpack_file_converts_to_gltf_and_back(tmp_path):
@@ -498,6 +515,7 @@ def test_a_gltfpack_file_converts_to_gltf_and_back(tmp_path):
                           for v in meshes)  # fmt: skip
 
 
+@needs_meshopt
 @needs_three
 @pytest.mark.parametrize("compression", ["meshopt", "meshopt-khr"])
 def test_three_js_reads_what_quatbatch_writes(tmp_path, compression):
@@ -527,6 +545,7 @@ def test_three_js_reads_what_quatbatch_writes(tmp_path, compression):
             np.testing.assert_array_equal(np.float32(track["values"]), want)
 
 
+@needs_meshopt
 @needs_data
 @pytest.mark.parametrize("kind", ["ext", "khr"])
 def test_compress_with_meshopt_holds_the_bound_on_the_written_file(tmp_path, kind):
@@ -547,6 +566,7 @@ def test_compress_with_meshopt_holds_the_bound_on_the_written_file(tmp_path, kin
     )
 
 
+@needs_meshopt
 def test_the_command_line_option(tmp_path):
     src = gltf.save_scene(tmp_path / "src.glb", _nodes(), _animations())
     for command, extra in (("convert", []), ("resample", ["--fps", "10"]),
@@ -572,6 +592,7 @@ def test_without_the_codec_the_error_names_the_extra(tmp_path, monkeypatch):
 
 
 
+@needs_meshopt
 @needs_validator
 def test_the_khronos_validator_finds_no_error_or_warning(tmp_path):
     """What quatbatch writes with meshopt, in every container pair, validates clean.
@@ -594,6 +615,7 @@ def test_the_khronos_validator_finds_no_error_or_warning(tmp_path):
         assert problems(reports[path]) == {}, (path.name, reports[path]["messages"])
 
 
+@needs_meshopt
 def test_compress_measures_the_bound_on_the_decoded_streams(tmp_path, monkeypatch):
     """One rotation key corrupted inside the encoder (after the plan, before the codec): the
     verification decodes the written streams, finds the error and leaves no file."""
@@ -624,6 +646,7 @@ def test_compress_measures_the_bound_on_the_decoded_streams(tmp_path, monkeypatc
     assert corrupted and not out.exists()
 
 
+@needs_meshopt
 def test_optional_compression_with_real_fallback_data_reads_without_codec(tmp_path, monkeypatch):
     """Not required, and the fallback buffer holds the plain bytes: read those (the spec's
     fallback), so such a file loads where meshopt is not installed."""
