@@ -32,6 +32,7 @@ from test_file_validity import needs_validator, problems, validate
 import quatbatch as qb
 from quatbatch import cli
 from quatbatch.io import gltf
+from quatbatch.io.gltf.compression import meshopt_extension
 
 try:
     import meshopt
@@ -513,6 +514,23 @@ def test_a_gltfpack_file_converts_to_gltf_and_back(tmp_path):
     meshes = [v for v in doc["bufferViews"] if "EXT_meshopt_compression" in v.get("extensions", {})]
     assert meshes and all(v["extensions"]["EXT_meshopt_compression"]["buffer"] == 0
                           for v in meshes)  # fmt: skip
+    # every compressed view of the source (meshes too) decodes to the same bytes in the copies,
+    # whose streams moved (the image left the .bin of b.gltf; c.glb merged the buffers again)
+    source = decoded_views(packed)
+    for path in (b, c):
+        copy = decoded_views(path)
+        assert all(copy.count(x) >= source.count(x) for x in source), path.name
+    if NODE is not None and (NODE_MODULES / "gltf-validator").is_dir():
+        reports = validate([packed, b, c])
+        for path in (b, c):  # no error or warning that gltfpack's file did not have
+            assert problems(reports[path]) - problems(reports[packed]) == {}, path.name
+
+
+def decoded_views(path: Path) -> list[bytes]:
+    """The decoded bytes of every meshopt-compressed bufferView of a file."""
+    doc = gltf.container.Document(path)
+    return [bytes(doc._view(i, "test")[0]) for i, v in enumerate(doc.json["bufferViews"])
+            if meshopt_extension(v) is not None]  # fmt: skip
 
 
 @needs_meshopt
