@@ -114,7 +114,7 @@ def test_float32_and_int16_levels_are_the_plain_storages():
 def test_a_missing_codec_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "meshopt", None)
     with pytest.raises(ImportError, match=r"pip install 'quatbatch\[meshopt\]'"):
-        bitrate.codec()
+        bitrate.Level("quaternion", 12).stored(unit_quaternions(8), "rotation")
 
 
 @needs_data

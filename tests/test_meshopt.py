@@ -567,15 +567,16 @@ def test_three_js_reads_what_quatbatch_writes(tmp_path, compression):
 @needs_data
 @pytest.mark.parametrize("kind", ["ext", "khr"])
 def test_compress_with_meshopt_holds_the_bound_on_the_written_file(tmp_path, kind):
+    """Per-channel bit rates: the bound holds on the written, decoded file, in fewer bytes
+    than the same keys in core glTF, and the reported bytes are the streams' own."""
     src = GLTF_DIR / "CesiumMan" / "CesiumMan.glb"
     from quatbatch.compress import compress
 
     plain = compress(src, tmp_path / "plain.glb", precision=1e-4, shell=0.03)
     packed = compress(src, tmp_path / "packed.glb", precision=1e-4, shell=0.03,
                       compression={"ext": "meshopt", "khr": "meshopt-khr"}[kind])  # fmt: skip
-    assert packed["max_error"] <= 1e-4 and packed["max_error"] == plain["max_error"]
-    assert packed["keys_after"] == plain["keys_after"]
-    assert packed["bytes_after"] < plain["bytes_after"]  # the streams, counted as stored
+    assert packed["max_error"] <= 1e-4 and plain["max_error"] <= 1e-4
+    assert packed["bytes_after"] < 0.7 * plain["bytes_after"]  # the streams, counted as stored
     doc = glb_json(tmp_path / "packed.glb")
     views = doc["bufferViews"]
     streams = {a["bufferView"] for a in doc["accessors"][len(glb_json(src)["accessors"]):]}

@@ -19,6 +19,7 @@ from ..io.gltf.compression import check_compression
 from ..io.skeleton import motion_to_scene
 from ..reduction import sign_aligned_angle
 from ..skeleton import Skeleton, local_pose
+from .bitrate import choose_storage
 from .error import ShellEvaluator
 from .search import (
     SEGMENT_LIMIT,
@@ -158,9 +159,13 @@ def compress(
     bones : bool, default True
         For a BVH: stick-figure bone meshes, as ``convert`` writes them.
     compression : {"meshopt", "meshopt-khr"} or None
-        Compress the written key data losslessly with meshoptimizer, as
-        :func:`quatbatch.io.gltf.save_animations` does (the same keys and
-        storage; the bound is measured on the written file, decoded).
+        Write EXT_meshopt_compression (``"meshopt"``, codec version 0) or
+        KHR_meshopt_compression (``"meshopt-khr"``, version 1). Each channel
+        then gets its own bit rate (:mod:`quatbatch.compress.bitrate`): a
+        meshopt filter and its bits, or a plain storage, chosen for the fewest
+        encoded bytes with the shell error measured at every frame, and key
+        sets merged where one shared time accessor saves bytes. The bound is
+        measured on the written file, decoded, as always.
     allow_outside_paths : bool, default False
         As for :func:`quatbatch.io.gltf.load_animations`.
 
@@ -241,6 +246,8 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, compression,
         if swapped and not ev.errors(candidate_pose(sk, plans, clip.frames)).max() <= prec:
             for p in swapped:  # (a source equals itself: this is a safeguard)
                 p.source = None
+        if compression is not None:  # a meshopt level per channel, then shared key times
+            choose_storage(sk, plans, clip.frames, ev, prec, compression)
         planned.append((clip.name, plans, clip.frames))
         evaluators.append(ev)
 
@@ -257,7 +264,8 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, compression,
         for p in plans:
             keys_after[p.path] = keys_after.get(p.path, 0) + p.n_keys
             if p.path == "rotation" and p.n_keys:
-                kind = "float32 (source kept)" if p.source is not None else p.storage
+                kind = ("float32 (source kept)" if p.source is not None
+                        else p.level.name if p.level is not None else p.storage)  # fmt: skip
                 storage[kind] = storage.get(kind, 0) + 1
     return {
         "src": str(src),

@@ -21,7 +21,8 @@ budget, bits are added where the worst joint's ancestor chain gains most
 error per byte, then levels are lowered greedily while the bound holds.
 
 The codec is the ``meshopt`` package (``pip install quatbatch[meshopt]``),
-imported on first use.
+imported on first use (:func:`quatbatch.io.gltf.compression.load_meshopt`);
+the filters' encoders are the glTF writer's (:func:`~quatbatch.io.gltf.compression.encode_filter`).
 """
 
 from __future__ import annotations
@@ -32,23 +33,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..io.gltf.compression import encode_filter, load_meshopt
 from ..storage import as_stored
 from .search import _distance, candidate_pose
 
 #: meshopt's bitstream versions: 0 for EXT_meshopt_compression, 1 for KHR (a v1 stream is
 #: valid only under the KHR extension).
 CODEC_VERSION = {"meshopt": 0, "meshopt-khr": 1}
-
-
-def codec() -> Any:
-    """The ``meshopt`` module, or an ImportError that names the extra to install."""
-    try:
-        import meshopt
-    except ImportError:
-        raise ImportError(
-            "meshopt compression needs the meshopt package: pip install 'quatbatch[meshopt]'"
-        ) from None
-    return meshopt
 
 
 @dataclass(frozen=True)
@@ -58,6 +49,12 @@ class Level:
 
     kind: str
     bits: int = 0
+
+    @property
+    def name(self) -> str:
+        """The storage name the glTF writer takes (``"int16"``, ``"quaternion12"``, ...)."""
+        return f"{self.kind}{self.bits}" if self.kind in ("quaternion", "exponential") \
+            else self.kind  # fmt: skip
 
     @property
     def filter(self) -> str:
@@ -74,12 +71,9 @@ class Level:
 
     def filtered(self, values: NDArray[np.float64], path: str) -> NDArray:
         """The rows the bufferView holds before the byte codec (file order: x, y, z, w)."""
-        mo = codec()
         rows = _file_order(values, path)
-        if self.kind == "quaternion":
-            return mo.encode_filter_quat(rows.astype(np.float32), 8, self.bits)
-        if self.kind == "exponential":
-            return mo.encode_filter_exp(rows.astype(np.float32), self.bits, "SharedComponent")
+        if self.kind in ("quaternion", "exponential"):
+            return encode_filter(self.kind, self.bits, rows)
         if self.kind in ("int16", "int8"):
             scale, kind = (32767.0, np.int16) if self.kind == "int16" else (127.0, np.int8)
             return np.ascontiguousarray(as_stored(rows, self.kind) * scale).round().astype(kind)
@@ -88,7 +82,8 @@ class Level:
     def encoded(self, values: NDArray[np.float64], path: str, version: int) -> bytes:
         """The bufferView's bytes: the filtered rows through meshopt's ATTRIBUTES codec."""
         rows = self.filtered(values, path)
-        return codec().encode_gltf_buffer(rows.reshape(rows.shape[0], -1), "ATTRIBUTES", version)
+        return load_meshopt().encode_gltf_buffer(rows.reshape(rows.shape[0], -1), "ATTRIBUTES",
+                                                 version)  # fmt: skip
 
     def cost(self, values: NDArray[np.float64], path: str, version: int) -> int:
         """Encoded bytes of `values` at this level."""
@@ -100,7 +95,7 @@ class Level:
             return as_stored(values, self.storage)
         rows = self.filtered(values, path)
         stride = rows.dtype.itemsize * (rows.size // rows.shape[0])
-        mo = codec()
+        mo = load_meshopt()
         data = mo.encode_gltf_buffer(rows.reshape(rows.shape[0], -1), "ATTRIBUTES", 0)
         raw = mo.decode_gltf_buffer(data, rows.shape[0], stride, "ATTRIBUTES", self.filter)
         raw = np.ascontiguousarray(raw).tobytes()
@@ -278,7 +273,7 @@ def _climb(skeleton: Any, choices: list[_Choice], plans: list, limit: float, err
 def time_cost(times: NDArray[np.float64], version: int) -> int:
     """Encoded bytes of a float32 time accessor holding `times`."""
     rows = np.ascontiguousarray(times, dtype=np.float32).reshape(-1, 1)
-    return len(codec().encode_gltf_buffer(rows, "ATTRIBUTES", version))
+    return len(load_meshopt().encode_gltf_buffer(rows, "ATTRIBUTES", version))
 
 
 def _group_cost(members: list, keys: NDArray[np.intp], frames, version: int) -> int:

@@ -77,7 +77,10 @@ def _channels(
                 continue
             channels.append(Channel(int(p.node), None, p.path, p.interpolation,
                                     frames[p.keep], p.values[p.keep]))  # fmt: skip
-            kinds.append(p.storage if p.path == "rotation" else "float32")
+            if p.level is not None:  # a meshopt level (compress.bitrate)
+                kinds.append(p.level.name)
+            else:
+                kinds.append(p.storage if p.path == "rotation" else "float32")
         if channels:
             out.append(Animation(name, channels))
             storages.append(kinds)

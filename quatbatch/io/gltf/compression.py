@@ -174,6 +174,43 @@ def encode_rows(rows: np.ndarray, version: int) -> bytes:
     return codec.encode_vertex_buffer_level(np.ascontiguousarray(rows), 2, version)
 
 
+#: The meshopt filters a channel's storage may name, ``"<kind><bits>"`` (``"quaternion12"``,
+#: ``"exponential20"``): the bufferView filter and the bits each allows. QUATERNION stores
+#: unit quaternions in three K-bit components (and the index of the fourth), as normalized
+#: int16; EXPONENTIAL stores floats as a K-bit mantissa with one exponent per component
+#: across the accessor (meshoptimizer's "SharedComponent" mode).
+FILTERS = {"quaternion": ("QUATERNION", 4, 16), "exponential": ("EXPONENTIAL", 1, 24)}
+
+
+def filtered_storage(storage: Any) -> tuple[str, int] | None:
+    """(filter kind, bits) of a filtered storage name, None for any other value.
+
+    Examples
+    --------
+    >>> filtered_storage("quaternion12"), filtered_storage("exponential20")
+    (('quaternion', 12), ('exponential', 20))
+    >>> filtered_storage("int16"), filtered_storage("quaternion17")
+    (None, None)
+    """
+    if not isinstance(storage, str):
+        return None
+    for kind, (_, low, high) in FILTERS.items():
+        digits = storage[len(kind):]
+        if storage.startswith(kind) and digits.isdigit() and low <= int(digits) <= high:
+            return kind, int(digits)
+    return None
+
+
+def encode_filter(kind: str, bits: int, rows: np.ndarray) -> np.ndarray:
+    """Float32 rows in file order through the encoder of filter `kind` at `bits`: the
+    bufferView's rows before the byte codec, (count, stride) bytes."""
+    codec = load_meshopt()
+    values = np.ascontiguousarray(rows, dtype=np.float32)
+    if kind == "quaternion":
+        return codec.encode_filter_quat(values, 8, bits)
+    return codec.encode_filter_exp(values, bits, "SharedComponent")
+
+
 def check_compression(compression: Any) -> None:
     """A ValueError for a `compression` argument that is not None or a known name."""
     if compression is not None and compression not in COMPRESSIONS:

@@ -22,15 +22,25 @@ from typing import Any
 
 import numpy as np
 
+from ...algebra import normalize
 from ...convert import to_xyzw
 from ...storage import encode_normalized
-from .compression import COMPRESSIONS, encode_rows
+from .compression import COMPRESSIONS, FILTERS, encode_filter, encode_rows, filtered_storage
 from .container import BYTE, FLOAT, OUTPUT_TYPE, SHORT, TYPE_WIDTHS, Document, is_int
 from .model import Animation, Channel, checked_channel
 
-#: Each storage a channel may be written in: its glTF componentType and whether normalized.
-#: (Only rotations take integers here; a filtered meshopt storage would be one more entry.)
+#: Each plain storage a channel may be written in: its glTF componentType and whether
+#: normalized (only rotations take integers). With meshopt compression a channel may also
+#: name a filter and its bits (:func:`.compression.filtered_storage`): ``"quaternionK"``
+#: (rotations; normalized int16 rows) or ``"exponentialK"`` (float rows, any TRS path).
 STORAGES = {"float32": (FLOAT, False), "int16": (SHORT, True), "int8": (BYTE, True)}
+_FILTERED_COMPONENTS = {"quaternion": (SHORT, True), "exponential": (FLOAT, False)}
+
+
+def _component(storage: str) -> tuple[int, bool]:
+    """The accessor's componentType and normalized flag of a storage."""
+    filtered = filtered_storage(storage)
+    return _FILTERED_COMPONENTS[filtered[0]] if filtered else STORAGES[storage]
 
 
 class Blob:
@@ -78,10 +88,11 @@ class Layout:
         self.blob = Blob()
         self.share_times = share_times
         self.version = COMPRESSIONS[compression][1] if compression is not None else None
-        self.streams: list[tuple[int, int, int, int]] = []  # (offset, length, count, stride)
+        #: (offset, length, count, stride, filter) of each compressed accessor's stream
+        self.streams: list[tuple[int, int, int, int, str]] = []
         self._inputs: dict[bytes, int] = {}
 
-    def _add(self, rows: np.ndarray, acc: dict[str, Any]) -> int:
+    def _add(self, rows: np.ndarray, acc: dict[str, Any], filt: str = "NONE") -> int:
         """Append accessor `acc` holding `rows` (count, ...); return its index.
 
         `acc` holds a ``byteOffset`` of None where the key goes (the key orders
@@ -93,7 +104,7 @@ class Layout:
         else:
             raw = np.ascontiguousarray(rows).view(np.uint8).reshape(rows.shape[0], -1)
             stream = encode_rows(raw, self.version)
-            self.streams.append((self.blob.add(stream), len(stream), *raw.shape))
+            self.streams.append((self.blob.add(stream), len(stream), *raw.shape, filt))
             del acc["byteOffset"]
         self.accessors.append(acc)
         return len(self.accessors) - 1
@@ -111,27 +122,61 @@ class Layout:
         return index
 
     def output(self, out: np.ndarray, path: str, storage: str) -> int:
-        ctype, normalized = STORAGES[storage]
-        acc: dict[str, Any] = {"bufferView": self.view,
-                               "count": out.size // TYPE_WIDTHS[OUTPUT_TYPE[path]],
+        """The output accessor of `out` (a filtered storage's rows: one per key)."""
+        ctype, normalized = _component(storage)
+        filtered = filtered_storage(storage)
+        count = out.shape[0] if filtered else out.size // TYPE_WIDTHS[OUTPUT_TYPE[path]]
+        acc: dict[str, Any] = {"bufferView": self.view, "count": int(count),
                                "componentType": ctype}  # fmt: skip
         if normalized:
             acc["normalized"] = True
         acc["byteOffset"] = None
         acc["type"] = OUTPUT_TYPE[path]
-        return self._add(out, acc)
+        return self._add(out, acc, FILTERS[filtered[0]][0] if filtered else "NONE")
 
 
-def _stored_keys(ch: Channel, where: str, storage: str) -> tuple[np.ndarray, np.ndarray]:
-    """A channel's float32 key times and its output rows as `storage` stores them."""
+def _check_storage(ch: Channel, where: str, storage: str, compressed: bool) -> None:
+    """A ValueError for a storage the channel cannot take (or a filter without meshopt)."""
+    filtered = filtered_storage(storage)
+    if filtered is None:
+        if storage not in STORAGES or (storage != "float32" and ch.path != "rotation"):
+            raise ValueError(
+                f"{where}: storage {storage!r} is not one of a {ch.path} channel's: "
+                f"{sorted(STORAGES) if ch.path == 'rotation' else ['float32']}."
+            )
+        return
+    kind = filtered[0]
+    if not compressed:
+        raise ValueError(f"{where}: storage {storage!r} is a meshopt filter: it needs "
+                         "compression='meshopt' or 'meshopt-khr'.")  # fmt: skip
+    if ch.interpolation == "CUBICSPLINE" or ch.path == "weights" or (
+        kind == "quaternion" and ch.path != "rotation"
+    ):
+        raise ValueError(
+            f"{where}: storage {storage!r} is not for a {ch.interpolation} {ch.path} channel "
+            "(filters store LINEAR and STEP keys of rotations, translations and scales; "
+            "quaternion only rotations)."
+        )
+
+
+def _stored_keys(
+    ch: Channel, where: str, storage: str, compressed: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's float32 key times and its output rows as `storage` stores them (a
+    filtered storage's rows as bytes, one row per key; its rotations normalized first)."""
     times, values, a, b = checked_channel(ch, where)
     if ch.interpolation == "CUBICSPLINE" and times.shape[0] < 2:
         raise ValueError(f"{where}: a CUBICSPLINE channel needs at least 2 keys.")
-    if storage not in STORAGES or (storage != "float32" and ch.path != "rotation"):
-        raise ValueError(
-            f"{where}: storage {storage!r} is not one of a {ch.path} channel's: "
-            f"{sorted(STORAGES) if ch.path == 'rotation' else ['float32']}."
-        )
+    _check_storage(ch, where, storage, compressed)
+    filtered = filtered_storage(storage)
+    if filtered is not None:
+        rows = to_xyzw(normalize(values)) if ch.path == "rotation" else values
+        t32 = times.astype("<f4")
+        if not np.all(np.diff(t32) > 0):
+            raise ValueError(
+                f"{where}: `times` are not strictly increasing once rounded to float32."
+            )
+        return t32, encode_filter(*filtered, rows)
     k = times.shape[0]
     keys = [values] if a is None else [a, values, b]
     if ch.path == "rotation":
@@ -186,7 +231,7 @@ def with_animations(
                 raise ValueError(
                     f"{where}: node {ch.node!r} is not in {doc.path} ({len(nodes)} nodes)."
                 )
-            t32, out = _stored_keys(ch, where, storages[a][c])
+            t32, out = _stored_keys(ch, where, storages[a][c], compression is not None)
             inp = layout.times(t32)
             samplers.append({"input": inp, "output": layout.output(out, ch.path, storages[a][c]),
                              "interpolation": ch.interpolation})  # fmt: skip
@@ -222,10 +267,12 @@ def place_streams(new: dict, layout: Layout, compression: str | None) -> dict:
     placed = views[first_view]
     fallback = len(new.get("buffers", []))
     at = 0
-    for i, (offset, length, count, stride) in enumerate(layout.streams):
+    for i, (offset, length, count, stride, filt) in enumerate(layout.streams):
         ext = {"buffer": placed["buffer"], "byteOffset": placed.get("byteOffset", 0) + offset,
                "byteLength": length, "byteStride": stride, "mode": "ATTRIBUTES",
                "count": count}  # fmt: skip
+        if filt != "NONE":
+            ext["filter"] = filt
         view = {"buffer": fallback, "byteOffset": at, "byteLength": count * stride,
                 "extensions": {name: ext}}  # fmt: skip
         at += count * stride  # (strides are multiples of 4: every view stays aligned)
