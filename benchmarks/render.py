@@ -2,7 +2,8 @@
 
 What the benchmarks measured is kept as data in ``benchmarks/results/`` (committed):
 ``report.json`` (``python -m benchmarks.report``), ``small_calls.json``
-(``python -m benchmarks.small_calls --write``), ``compile_cost.json``
+(``python -m benchmarks.small_calls --write``), ``compression.json``
+(``python -m benchmarks.compression --write``), ``compile_cost.json``
 (``python -m benchmarks.compile_cost --before ... --write``), and ``written.md``,
 the sections written by hand about a measurement (copied as they are). Each
 measuring command saves its file and renders the report again; this module is
@@ -25,7 +26,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import compile_cost, report, small_calls
+from . import compile_cost, compression, report, small_calls
 from .harness import REPO, REPORT, RESULTS
 
 PLOT = REPO / "benchmarks" / "bench.png"
@@ -43,6 +44,7 @@ def document(results: Path = RESULTS) -> str:
     parts = [
         report.markdown(report.from_json(load("report", results))),
         small_calls.markdown(load("small_calls", results)),
+        compression.markdown(load("compression", results)),
         (results / "written.md").read_text(encoding="utf-8"),
         compile_cost.section(load("compile_cost", results)),
     ]
