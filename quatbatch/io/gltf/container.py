@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import errno
 import json
 import os
 import struct
@@ -191,7 +192,7 @@ class Document:
         if not self.allow_outside_paths:
             folder = self.path.parent.resolve()
             try:
-                inside = file.resolve().is_relative_to(folder)
+                inside = _resolved(file).is_relative_to(folder)
             except (OSError, RuntimeError) as exc:  # a symbolic link loop (RuntimeError < 3.13)
                 raise self.error(f"{where}: cannot resolve uri {short(uri)} ({exc})") from None
             if not inside:
@@ -392,6 +393,22 @@ _KIND_WORDS = {
     "dict": "an object",
     "list": "an array",
 }
+
+
+def _resolved(file: Path) -> Path:
+    """`file` with every symbolic link followed; a link loop raises (OSError or RuntimeError).
+
+    Python 3.13's non-strict ``Path.resolve`` returns a looping path as it is
+    instead of raising, so the strict form is tried first; on any other error
+    (a missing file, a name too long) the non-strict form resolves as far as it
+    goes, and the file's read refuses it, by name, later.
+    """
+    try:
+        return file.resolve(strict=True)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise
+        return file.resolve()
 
 
 def _size(path: Path) -> str:
