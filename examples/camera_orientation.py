@@ -1,4 +1,5 @@
-"""The lecture's camera example: Euler angles -> quaternion -> the arguments of one glRotate call.
+"""The lecture's camera example: Euler angles -> quaternion -> the arguments of one glRotate call
+==============================================================================================
 
 The lecture's camera code calls ``glRotatef(angleX, 1, 0, 0)``, then Y, then Z:
 OpenGL post-multiplies, so that is the intrinsic sequence "XYZ" (the lecture's

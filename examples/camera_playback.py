@@ -1,4 +1,5 @@
-"""The lecture's use case: play back a keyframed camera orientation at 60 fps.
+"""The lecture's use case: play back a keyframed camera orientation at 60 fps
+==========================================================================
 
 A few camera keys are authored as fixed (extrinsic "xyz") angles, as in the
 lecture's slide "linearly interpolating fixed angles from (0,90,0) to

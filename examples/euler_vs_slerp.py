@@ -1,4 +1,5 @@
-"""The lecture's figure: interpolating fixed angles against slerp between the two quaternions.
+"""The lecture's figure: interpolating fixed angles against slerp between the two quaternions
+==========================================================================================
 
 The lecture's slide "Quaternion Interpolation" interpolates *fixed angles*
 linearly from (0, 90, 0) to (90, 0, 90) degrees, and next to it the

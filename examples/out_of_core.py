@@ -1,4 +1,5 @@
-"""Out of core: a Zarr store of Euler angles becomes a Zarr store of quaternions, chunk by chunk.
+"""Out of core: a Zarr store of Euler angles becomes a Zarr store of quaternions, chunk by chunk
+=============================================================================================
 
 quatbatch functions take Dask arrays and return lazy Dask arrays, so a data
 set larger than memory is converted by the same call as an in-memory one:
@@ -94,7 +95,8 @@ def in_memory(rows: int, seed: int = 0) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    # (sphinx-gallery runs the script with its docstring removed: __doc__ is "" there)
+    parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n", 1)[0])
     parser.add_argument("--rows", type=float, default=2e8, help="rows of Euler angles (2e8)")
     parser.add_argument("--chunk", type=float, default=1e6, help="rows per chunk (1e6)")
     parser.add_argument("--in-memory-rows", type=float, default=2e7, help="NumPy comparison")

@@ -1,4 +1,5 @@
-"""A third-person follow camera: slerp toward the target's orientation every frame.
+"""A third-person follow camera: slerp toward the target's orientation every frame
+===============================================================================
 
 Each frame the camera turns a fraction ``alpha`` of the way from its own
 orientation to the target's: ``cam = slerp(cam, target, alpha)``. With a fixed

@@ -75,7 +75,7 @@ def identity(
 
     Returns
     -------
-    ndarray, shape (*shape, 4)
+    ndarray, shape ``(*shape, 4)``
 
     Examples
     --------

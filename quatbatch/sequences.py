@@ -53,7 +53,7 @@ def _scan_rows(view: np.ndarray) -> int:
 
 @dask_dispatch
 def cumprod(q: ArrayLike, axis: int = 0) -> NDArray[np.floating]:
-    """Running Hamilton product ``q[0] q[1] ... q[k]`` along a leading axis.
+    """Running Hamilton product ``q[0] q[1] … q[k]`` along a leading axis.
 
     Each new factor multiplies on the right (post-multiplication): the
     incremental update, free of gimbal lock. With ``q[0]`` the starting

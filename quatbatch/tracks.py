@@ -229,7 +229,7 @@ def sample(
 
     Returns
     -------
-    ndarray, shape (*t.shape, ..., 4)
+    ndarray, shape ``(*t.shape, ..., 4)``
         Unit quaternions, dtype of ``values`` (float32 stays float32).
 
     Raises
@@ -289,7 +289,7 @@ def sample_tracks(
 
     Returns
     -------
-    ndarray, shape (*t.shape, len(tracks), 4)
+    ndarray, shape ``(*t.shape, len(tracks), 4)``
         Unit quaternions; float32 only when every ``values_i`` is float32.
 
     Examples
