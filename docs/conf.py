@@ -65,15 +65,3 @@ html_theme_options = {
     "show_toc_level": 2,
 }
 html_static_path = []
-
-
-def _readme_links(app, relative_path, parent_docname, content):
-    """The README's links to repository files, pointed at their place in this site."""
-    if Path(relative_path).name == "README.md":
-        content[0] = content[0].replace("](BENCHMARKS.md)", "](#quatbatch-benchmarks)").replace(
-            "[benchmarks/bench.png](benchmarks/bench.png)", "the plot (below)"
-        )
-
-
-def setup(app):
-    app.connect("include-read", _readme_links)

@@ -172,8 +172,8 @@ def package_files() -> list[Path]:
 
 
 def test_no_lecture_in_the_package():
-    # The docstrings speak for the library; the README's "Where the lecture is wrong or
-    # ambiguous" is the one place for what quatbatch does differently from the lecture.
+    # The docstrings speak for the library; the README's "Where the lecture is wrong" is the
+    # one place for what quatbatch does differently from the lecture.
     found = [
         f"{path.relative_to(PACKAGE.parent)}:{number}: {line.strip()}"
         for path in package_files()
@@ -528,15 +528,15 @@ def test_each_floor_imports_only_from_below():
     )
 
 
-# --------------------------------------------------------------------------- the README's map
+# --------------------------------------------------------------------------- the layout map (docs)
 
-README = PACKAGE.parent / "README.md"
+MAP = PACKAGE.parent / "docs" / "internals.md"  # the documentation's "How it is built"
 
 
-def readme_modules(text: str) -> list[str]:
-    """The modules the README's "How it is built" block lists, in its order, by dotted name
+def mapped_modules(text: str) -> list[str]:
+    """The modules the "How it is built" page's first block lists, in its order, by dotted name
     (``quatbatch/x/__init__.py`` as ``quatbatch.x``; the stub ``__init__.pyi`` is not a module)."""
-    section = text.split("\n## How it is built\n", 1)[1]
+    section = text.split("How it is built\n", 1)[1]
     block = section.split("```\n", 2)[1]
     names = []
     for line in block.splitlines():
@@ -558,23 +558,23 @@ def out_of_order(listed: list[str], graph: dict[str, set[str]]) -> list[str]:
     )
 
 
-def test_the_readme_map_reader_sees_order_and_gaps():
+def test_the_map_reader_sees_order_and_gaps():
     text = (
         "intro\n## How it is built\n\ntext\n```\nquatbatch/a.py  the a\nquatbatch/b/__init__.py"
         "  b\nquatbatch/__init__.pyi  stub\n  quatbatch/c.py continued line\ntests/  t\n```\n"
     )
-    assert readme_modules(text) == ["quatbatch.a", "quatbatch.b"]
+    assert mapped_modules(text) == ["quatbatch.a", "quatbatch.b"]
     graph = {"quatbatch.a": {"quatbatch.b"}, "quatbatch.b": set()}
     assert out_of_order(["quatbatch.a", "quatbatch.b"], graph) == ["quatbatch.a -> quatbatch.b"]
     assert out_of_order(["quatbatch.b", "quatbatch.a"], graph) == []
 
 
-def test_the_readme_lists_every_module_once_in_dependency_order():
-    listed = readme_modules(README.read_text(encoding="utf-8"))
+def test_the_layout_map_lists_every_module_once_in_dependency_order():
+    listed = mapped_modules(MAP.read_text(encoding="utf-8"))
     graph = import_graph()
     doubles = sorted({m for m in listed if listed.count(m) > 1})
-    assert not doubles, f"listed twice in the README's How it is built: {doubles}"
-    assert sorted(set(graph) - set(listed)) == [], "modules missing from the README's map"
-    assert sorted(set(listed) - set(graph)) == [], "README lists modules that do not exist"
+    assert not doubles, f"listed twice in docs/internals.md: {doubles}"
+    assert sorted(set(graph) - set(listed)) == [], "modules missing from docs/internals.md's map"
+    assert sorted(set(listed) - set(graph)) == [], "docs/internals.md lists modules that do not exist"
     found = out_of_order(listed, graph)
-    assert not found, "README's map lists a module above one it imports:\n" + "\n".join(found)
+    assert not found, "docs/internals.md lists a module above one it imports:\n" + "\n".join(found)
