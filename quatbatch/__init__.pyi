@@ -30,6 +30,12 @@ from .convert import to_scipy as to_scipy
 from .convert import to_xyzw as to_xyzw
 from .euler import from_euler as from_euler
 from .euler import to_euler as to_euler
+from .fitting import fit_rigid as fit_rigid
+from .fitting import fit_rotation as fit_rotation
+from .fitting import from_6d as from_6d
+from .fitting import from_two_vectors as from_two_vectors
+from .fitting import nearest_rotation as nearest_rotation
+from .fitting import to_6d as to_6d
 from .interp import angle_between as angle_between
 from .interp import nlerp as nlerp
 from .interp import power as power

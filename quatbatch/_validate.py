@@ -496,3 +496,41 @@ def _listed(x: list) -> Any:
         return np.asarray(x)
     except (ValueError, TypeError):
         return x
+
+
+def point_sets(src: Any, dst: Any, weights: Any) -> tuple[np.dtype, tuple[int, ...], list]:
+    """Corresponding sets ``(..., M, 3)`` and their weights ``(..., M)`` as kernel operands.
+
+    Returns the dtype, the broadcast leading shape and the flat operands
+    ``(rows, M, 3)``, ``(rows, M, 3)``, ``(rows, M)`` (one row each where
+    they broadcast; default weights are one row of ones).
+    """
+    s, d = same_dtype(float_array(src, "src", (3,)), float_array(dst, "dst", (3,)))
+    for name, a in (("src", s), ("dst", d)):
+        if a.ndim < 2:
+            raise ValueError(f"Expected `{name}` to have shape (..., M, 3), got {a.shape}.")
+    m = s.shape[-2]
+    if d.shape[-2] != m:
+        raise ValueError(
+            f"Expected `src` and `dst` to hold the same number of points per set, got "
+            f"`src` {s.shape} and `dst` {d.shape}."
+        )
+    if m == 0:
+        raise ValueError(f"Expected at least one point per set (M >= 1), got `src` {s.shape}.")
+    if weights is None:
+        w = np.ones(m, s.dtype)
+    else:
+        w = float_array(weights, "weights", (), dtype=s.dtype)
+        if w.ndim < 1 or w.shape[-1] != m:
+            raise ValueError(
+                f"Expected `weights` to have shape (..., M) with M = {m} (one weight per "
+                f"point), got {w.shape}."
+            )
+    lead, flat = broadcast_rows([(s, 2), (d, 2), (w, 1)], ["src", "dst", "weights"])
+    return s.dtype, lead, flat
+
+
+def vector_pairs(u: Any, v: Any) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """Two vector operands ``(..., 3)`` in one dtype, their leading axes broadcast and flat."""
+    a, b = same_dtype(float_array(u, "u", (3,)), float_array(v, "v", (3,)))
+    return broadcast_rows([(a, 1), (b, 1)], ["u", "v"])

@@ -177,6 +177,22 @@ def _kinematics(rows: int, dtype: np.dtype) -> None:
         qb.unwrap_euler(angles, seq)
 
 
+def _fitting(rows: int, dtype: np.dtype) -> None:
+    q = _unit(rows, dtype)
+    src = np.random.default_rng(2).normal(size=(rows, 4, 3)).astype(dtype)
+    dst = qb.rotate(q[:, None], src)
+    w = np.ones((rows, 4), dtype)
+    for full in (False, True):
+        qb.fit_rotation(src, dst, full=full)
+        qb.fit_rotation(src, dst, w, full=full)
+        for scale in (False, True):
+            qb.fit_rigid(src, dst, w, scale=scale, full=full)
+    qb.nearest_rotation(qb.to_matrix(q))
+    qb.from_two_vectors(src[:, 0], src[:, 1])
+    for layout in ("columns", "rows"):
+        qb.from_6d(qb.to_6d(q, layout=layout), layout=layout)
+
+
 def _commands(rows: int, dtype: np.dtype) -> None:
     """Every command on the files the demo writes: the loaders' arrays, ``compress``'s kernels.
 
@@ -224,6 +240,7 @@ GROUPS: dict[str, Callable[[int, np.dtype], None]] = {
     "interpolation": _interp,
     "tracks and key reduction": _tracks,
     "kinematics": _kinematics,
+    "fitting": _fitting,
     "commands and file I/O": _commands,
 }
 
@@ -350,8 +367,8 @@ def compile_all(
     Examples
     --------
     >>> from quatbatch.compile import warm_ups
-    >>> len(warm_ups())   # 5 groups x 2 dtypes x (1 row, a large batch), and the commands
-    21
+    >>> len(warm_ups())   # 6 groups x 2 dtypes x (1 row, a large batch), and the commands
+    25
     """
     check_jobs(jobs)
     from ._jit import CACHE

@@ -39,6 +39,7 @@ CALLS = textwrap.dedent(
         for n in (1, PARALLEL_THRESHOLD):
             q, p, v = unit(n, dtype), unit(n, dtype)[::-1].copy(), np.ones((n, 3), dtype)
             t = np.linspace(0.0, 1.0, n).astype(dtype)
+            s = np.random.default_rng(2).normal(size=(n, 3, 3)).astype(dtype)
             times, keys = np.arange(8.0), unit(8, dtype)
             calls = {
                 "angle_between": lambda: qb.angle_between(p, q),
@@ -49,18 +50,26 @@ CALLS = textwrap.dedent(
                 "cumprod": lambda: qb.cumprod(q),
                 "forward_kinematics": lambda: qb.forward_kinematics(
                     unit(2 * n, dtype).reshape(n, 2, 4), [-1, 0], offsets=np.ones((2, 3), dtype)),
+                "fit_rigid": lambda: [qb.fit_rigid(s, qb.rotate(q[:, None], s), np.ones((n, 3),
+                                      dtype), scale=c, full=f) for c in (0, 1) for f in (0, 1)],
+                "fit_rotation": lambda: [qb.fit_rotation(s, qb.rotate(q[:, None], s), w, full=f)
+                                         for f in (False, True) for w in (None, s[..., 0] ** 2)],
+                "from_6d": lambda: [qb.from_6d(qb.to_6d(q, layout=o), layout=o)
+                                    for o in ("columns", "rows")],
                 "from_axis_angle": lambda: qb.from_axis_angle(v, t),
                 "from_euler": lambda: [qb.from_euler(v, s) for s in ("xyz", "ZYX", "zxz")]
                 + [qb.from_euler(v * 1e9, "xyz")],  # half angles beyond the fast range
                 "from_matrix": lambda: qb.from_matrix(np.tile(np.eye(3, dtype=dtype), (n, 1, 1))),
                 "from_rotvec": lambda: (qb.from_rotvec(v), qb.from_rotvec(v * 1e9)),
                 "from_scipy": None,
+                "from_two_vectors": lambda: qb.from_two_vectors(v, s[:, 0]),
                 "from_xyzw": lambda: qb.from_xyzw(q),
                 "identity": lambda: qb.identity((n,), dtype=dtype),
                 "integrate_angular_velocity": lambda: qb.integrate_angular_velocity(q[0], v, 0.1),
                 "inverse": lambda: qb.inverse(q),
                 "mean": lambda: qb.mean(q),
                 "multiply": lambda: qb.multiply(p, q),
+                "nearest_rotation": lambda: qb.nearest_rotation(qb.to_matrix(q)),
                 "nlerp": lambda: qb.nlerp(p, q, t),
                 "norm": lambda: qb.norm(q),
                 "normalize": lambda: qb.normalize(q),
@@ -74,6 +83,7 @@ CALLS = textwrap.dedent(
                 "sample_tracks": lambda: qb.sample_tracks([(times, keys)], t),
                 "slerp": lambda: (qb.slerp(p, q, t), qb.slerp(p, q, 0.25),
                                   qb.slerp(q[0], p, 0.25), qb.slerp(p, q, t * 1e9)),
+                "to_6d": lambda: qb.to_6d(q),
                 "to_axis_angle": lambda: qb.to_axis_angle(q),
                 "to_euler": lambda: [qb.to_euler(q, s) for s in ("xyz", "ZYX", "zxz")],
                 "to_matrix": lambda: qb.to_matrix(q),
@@ -146,10 +156,10 @@ def test_after_compile_a_new_process_compiles_nothing(tmp_path):
         capture_output=True, text=True, env=_env(cache), timeout=1800, check=True,
     )  # fmt: skip
     summary = done.stdout.splitlines()[-1]
-    assert re.match(r"compiled \d+ specializations of \d+ kernels in 21 steps ", summary), summary
+    assert re.match(r"compiled \d+ specializations of \d+ kernels in 25 steps ", summary), summary
     assert "cache: " in summary and " MB" in summary and "(none found)" not in summary
     steps = [line for line in done.stdout.splitlines() if line.startswith("  ")]
-    assert len(steps) == 21 and steps[-1].split()[:4] == ["commands", "and", "file", "I/O"]
+    assert len(steps) == 25 and steps[-1].split()[:4] == ["commands", "and", "file", "I/O"]
     real = [str(p) for p in REAL_FILES if p.is_file()]  # (without them: the demo's files only)
     after = subprocess.run(
         [sys.executable, "-c", CALLS, *real], capture_output=True, text=True, env=_env(cache),
@@ -160,16 +170,16 @@ def test_after_compile_a_new_process_compiles_nothing(tmp_path):
     assert set(result["called"]) == set(qb.__all__)  # every public function was called
     assert result["commands"] == ["compress", "convert", "info", "reduce", "resample"]
     assert result["compiled"] == []  # and none of them compiled anything
-    # the command line's `quatbatch compile` on that cache: all 21 steps, nothing left to compile
+    # the command line's `quatbatch compile` on that cache: all 25 steps, nothing left to compile
     again = subprocess.run(
         [sys.executable, "-m", "quatbatch", "compile", "--quiet", "--verbose"],
         capture_output=True, text=True, env=_env(cache), timeout=900, check=True,
     )  # fmt: skip
     lines = again.stdout.splitlines()
     summary = [line for line in lines if line.startswith("compiled ")]
-    assert len(summary) == 1 and " in 21 steps " in summary[0] and "cache: " in summary[0]
+    assert len(summary) == 1 and " in 25 steps " in summary[0] and "cache: " in summary[0]
     assert summary[0].startswith("compiled 0 specializations of 0 kernels"), summary[0]
-    assert sum(line.startswith("  ") for line in lines) == 21
+    assert sum(line.startswith("  ") for line in lines) == 25
 
 
 def test_compile_options_are_checked():
@@ -177,7 +187,7 @@ def test_compile_options_are_checked():
         qc.compile_all(jobs=-1)
     with pytest.raises(ValueError, match=r"`jobs` must be an integer >= 0, got 1\.5"):
         qc.compile_all(jobs=1.5)  # type: ignore[arg-type]
-    assert len(qc.warm_ups()) == 21
+    assert len(qc.warm_ups()) == 25
     assert {g for g, _, _ in qc.warm_ups()} == set(qc.GROUPS)
 
 

@@ -76,11 +76,15 @@ def stand_in(x: Any) -> np.ndarray:
 
 
 def probe(core: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
-    """One harmless value of a core shape: a unit quaternion, the identity matrix, zeros."""
+    """One harmless value of a core shape: a unit quaternion, the identity, an axis, zeros."""
     if core == (4,):
         return np.array([1, 0, 0, 0], dtype=dtype)
     if core == (3, 3):
         return np.eye(3, dtype=dtype)
+    if core == (3,):  # a direction (from_two_vectors needs a non-zero one)
+        return np.array([1, 0, 0], dtype=dtype)
+    if core == (6,):  # a 6D rotation: the first two axes
+        return np.array([1, 0, 0, 0, 1, 0], dtype=dtype)
     return np.zeros(core, dtype=dtype)
 
 

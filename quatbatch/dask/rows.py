@@ -1,8 +1,9 @@
 """The element-wise functions on Dask arrays: every output row from the matching input rows.
 
 Each function is one ``dask.array.apply_gufunc`` call: the core shapes of its
-array parameters (``q`` is ``(4,)``, ``m`` is ``(3, 3)``, ``t`` is ``()``)
-make the signature, leading axes broadcast like NumPy, NumPy arrays and
+array parameters (``q`` is ``(4,)``, ``m`` is ``(3, 3)``, ``t`` is ``()``;
+a name, ``"M"``, is a size the operands share: the points of a set) make the
+signature, leading axes broadcast like NumPy, NumPy arrays and
 scalars mix with Dask ones, and several outputs (``to_axis_angle``) come back
 as a tuple of Dask arrays. Other parameters (``seq``, ``degrees``,
 ``shortest``) pass through. The output dtypes and core shapes, and any error
@@ -21,7 +22,7 @@ from typing import Any
 import dask.array as da
 import numpy as np
 
-from .. import algebra, convert, euler, interp
+from .. import algebra, convert, euler, fitting, interp
 from .._dispatch import register
 from .._validate import broadcast_rows
 from .blocks import as_dask, bind, check_meta, in_block, one_chunk, operand, probe, stand_in
@@ -29,7 +30,7 @@ from .blocks import as_dask, bind, check_meta, in_block, one_chunk, operand, pro
 __all__ = ["CORES", "elementwise"]
 
 #: The element-wise functions and the core shape of each of their array parameters.
-CORES: dict[Callable, dict[str, tuple[int, ...]]] = {
+CORES: dict[Callable, dict[str, tuple[int | str, ...]]] = {
     algebra.norm: {"q": (4,)},
     algebra.normalize: {"q": (4,)},
     algebra.conjugate: {"q": (4,)},
@@ -51,11 +52,17 @@ CORES: dict[Callable, dict[str, tuple[int, ...]]] = {
     interp.nlerp: {"q0": (4,), "q1": (4,), "t": ()},
     interp.power: {"q": (4,), "t": ()},
     interp.angle_between: {"p": (4,), "q": (4,)},
+    fitting.fit_rotation: {"src": ("M", 3), "dst": ("M", 3), "weights": ("M",)},
+    fitting.fit_rigid: {"src": ("M", 3), "dst": ("M", 3), "weights": ("M",)},
+    fitting.nearest_rotation: {"m": (3, 3)},
+    fitting.from_two_vectors: {"u": (3,), "v": (3,)},
+    fitting.to_6d: {"q": (4,)},
+    fitting.from_6d: {"x": (6,)},
 }
 
 
 def elementwise(
-    public: Callable, core: dict[str, tuple[int, ...]], *args: Any, **kwargs: Any
+    public: Callable, core: dict[str, tuple[int | str, ...]], *args: Any, **kwargs: Any
 ) -> Any:
     """``public(*args, **kwargs)`` with Dask arguments: a lazy Dask array (or a tuple of them)."""
     values = bind(public, args, kwargs)
@@ -67,10 +74,19 @@ def elementwise(
             "`out=` takes a NumPy array; with Dask input the result is a new Dask array."
         )
 
-    arrays = {}
+    arrays, cores = {}, {}
     for name, shape in core.items():
+        if values[name] is None:  # an optional operand left out (weights): passes as it is
+            continue
         arrays[name] = x = operand(values[name], name)
-        check_meta(x, name, shape)
+        fixed = tuple(d for d in shape if not isinstance(d, str))  # after any named size
+        check_meta(x, name, fixed)
+        cores[name] = tuple(x.shape[x.ndim - len(shape) + j] if isinstance(d, str) else d
+                            for j, d in enumerate(shape))  # fmt: skip
+    if any(x.ndim < len(core[n]) for n, x in arrays.items()):  # a named axis missing:
+        func(**{**values, **{n: stand_in(x) for n, x in arrays.items()}})  # NumPy's message
+    names = {n: core[n] for n in arrays}  # the core shapes as declared, sizes named
+    core = cores
     statics = {k: v for k, v in values.items() if k not in core}
     leads = {n: x.shape[: x.ndim - len(core[n])] for n, x in arrays.items()}
     try:
@@ -88,7 +104,8 @@ def elementwise(
     for n, x in arrays.items():
         nc = len(core[n])
         operands.append(one_chunk(as_dask(x), range(x.ndim - nc, x.ndim)))
-        signature.append("(" + ",".join(f"{n}_{j}" for j in range(nc)) + ")")
+        dims = [d if isinstance(d, str) else f"{n}_{j}" for j, d in enumerate(names[n])]
+        signature.append("(" + ",".join(dims) + ")")
     rows = _row_numbers(lead, operands, leads)
     signature += ["()"] * len(rows)
     out_dims = [[f"out{i}_{j}" for j in range(o.ndim)] for i, o in enumerate(outs)]
