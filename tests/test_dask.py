@@ -77,6 +77,10 @@ def inputs(dtype, seed=0):
         "angles": rng.uniform(-4, 4, (100, 10, 3)).astype(dtype),
         "angle": rng.uniform(-7, 7, (100, 10)).astype(dtype),
         "t": rng.uniform(-0.5, 1.5, (100, 10)).astype(dtype),
+        "src": rng.normal(size=(100, 10, 5, 3)).astype(dtype),  # point sets: 5 points each
+        "dst": rng.normal(size=(100, 10, 5, 3)).astype(dtype),
+        "w": rng.uniform(0.0, 2.0, (100, 10, 5)).astype(dtype),
+        "six": rng.normal(size=(100, 10, 6)).astype(dtype),
     }
 
 
@@ -104,6 +108,13 @@ ROWS = {
     "nlerp": (qb.nlerp, ["p", "q", "t"], {}),
     "power": (qb.power, ["q", "t"], {}),
     "angle_between": (qb.angle_between, ["p", "q"], {}),
+    "fit_rotation": (qb.fit_rotation, ["src", "dst"], {}),
+    "fit_rotation_full": (qb.fit_rotation, ["src", "dst", "w"], {"full": True}),
+    "fit_rigid": (qb.fit_rigid, ["src", "dst", "w"], {"scale": True, "full": True}),
+    "nearest_rotation": (qb.nearest_rotation, ["m"], {}),
+    "from_two_vectors": (qb.from_two_vectors, ["v", "angles"], {}),
+    "to_6d": (qb.to_6d, ["q"], {"layout": "rows"}),
+    "from_6d": (qb.from_6d, ["six"], {}),
 }
 
 
@@ -223,6 +234,14 @@ def test_mixed_dask_numpy_scalars_broadcast(dtype):
         (qb.from_euler(da.from_array(np.arange(30).reshape(10, 3), chunks=4), "xyz"),
          qb.from_euler(np.arange(30).reshape(10, 3), "xyz")),
     ]  # fmt: skip
+    src, dst, pw = x["src"][0, 0], x["dst"][:, 0], x["w"][0, 0]  # one set against many
+    dd = da.from_array(dst, chunks=(33, 5, 3))
+    checks[:0] = [  # (first: the last two are the integer angles and the mean)
+        (qb.fit_rotation(src, dd, pw), qb.fit_rotation(src, dst, pw)),
+        (qb.fit_rigid(da.from_array(src, chunks=2), dst, scale=True)[2],
+         qb.fit_rigid(src, dst, scale=True)[2]),
+        (qb.from_two_vectors(dv, v[0]), qb.from_two_vectors(v, v[0])),
+    ]  # fmt: skip
     w = x["t"][:, 0] ** 2
     clustered = qb.multiply(p[0], qb.power(q, 0.01)).astype(dtype)
     checks.append((qb.mean(clustered, da.from_array(w, chunks=30)), qb.mean(clustered, w)))
@@ -284,6 +303,24 @@ def test_nothing_is_computed_until_asked():
 SHAPE = r"Expected `{}` to have shape \(\.\.\., {}\), got \(100, 10, {}\)\."
 EAGER_ERRORS = [
     (lambda q: qb.norm(q[..., :3]), ValueError, SHAPE.format("q", 4, 3)),
+    (
+        lambda q: qb.fit_rotation(q[..., :3], q[:, :5, :3]),
+        ValueError,
+        # (checked on one set's probes: the shapes named are a set's)
+        r"Expected `src` and `dst` to hold the same number of points per set, got `src` "
+        r"\(10, 3\) and `dst` \(5, 3\)\.",
+    ),
+    (
+        lambda q: qb.fit_rigid(q[0, 0, :3], q[0, :, :3]),
+        ValueError,
+        r"Expected `src` to have shape \(\.\.\., M, 3\), got \(3,\)\.",
+    ),
+    (
+        lambda q: qb.fit_rotation(q[:, :, :3], q[:, :, :3], q[0, :4, 0]),
+        ValueError,
+        r"Expected `weights` to have shape \(\.\.\., M\) with M = 10",
+    ),
+    (lambda q: qb.to_6d(q, layout="x"), ValueError, r"Expected `layout` to be 'columns' or 'rows'"),
     (lambda q: qb.from_matrix(q), ValueError, SHAPE.format("m", "3, 3", 4)),
     (lambda q: qb.rotate(q, q), ValueError, SHAPE.format("v", 3, 4)),
     (
@@ -354,6 +391,15 @@ def test_value_errors_at_compute_name_the_whole_array_index():
     w[3, 3] = -1.0
     with pytest.raises(ValueError, match=r"Expected `weights` to be non-negative and finite\."):
         qb.mean(da.from_array(x["p"], chunks=(*CHUNKS, (4,))), w).compute()
+    pw = x["w"].copy()
+    pw[61, 8, 2] = -3.0
+    match = r"weight \(got -3\.0\) at point 2 of the set at index \(61, 8\): "
+    with pytest.raises(ValueError, match=match):
+        dask.compute(*qb.fit_rigid(x["src"], x["dst"], da.from_array(pw, chunks=(*CHUNKS, 5))))
+    six = x["six"].copy()
+    six[42, 4, :3] = 0.0
+    with pytest.raises(ValueError, match=r"6D vector with no rotation at index \(42, 4\): "):
+        qb.from_6d(da.from_array(six, chunks=(*CHUNKS, 6))).compute(scheduler="threads")
 
 
 def test_scans_across_many_uneven_chunks(dtype):
