@@ -20,6 +20,9 @@
 * :mod:`benchmarks.compile_cost` - what a fresh process compiles, kernel by kernel.
 * :mod:`benchmarks.threshold` - the serial-versus-threads crossover.
 * :mod:`benchmarks.memory` - peak extra memory of a call.
+* :mod:`benchmarks.fitting` - the fitting functions' targets in one run (timings
+  against scipy's loop and the NumPy formulas, float32, accuracy); ``--write``
+  writes its section of ``BENCHMARKS.md``.
 * ``pytest benchmarks/`` - the same comparisons under pytest-benchmark
   (``bench_*.py`` files; not part of the default test run).
 """

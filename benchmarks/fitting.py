@@ -105,7 +105,7 @@ def numpy_gram_schmidt(x: np.ndarray) -> np.ndarray:
 
 
 def scipy_loop(src: np.ndarray, dst: np.ndarray) -> list[Any]:
-    """One ``Rotation.align_vectors`` call per set (it rotates its second argument onto the first)."""
+    """One ``align_vectors`` call per set (it rotates its second argument onto its first)."""
     from scipy.spatial.transform import Rotation
 
     return [Rotation.align_vectors(dst[i], src[i])[0] for i in range(len(src))]
@@ -234,9 +234,11 @@ def time_rows(n: int, rounds: int) -> list[Row]:
     floor = floor_call(q.nbytes + six.nbytes, np.float64)
     floor32 = floor_call(q32.nbytes + six.astype(np.float32).nbytes, np.float32)
     t = best({
-        "nearest f64": lambda: qb.nearest_rotation(m), "nearest f32": lambda: qb.nearest_rotation(m32),
+        "nearest f64": lambda: qb.nearest_rotation(m),
+        "nearest f32": lambda: qb.nearest_rotation(m32),
         "svd": lambda: numpy_nearest(m),
-        "two f64": lambda: qb.from_two_vectors(u, v), "two f32": lambda: qb.from_two_vectors(u32, v32),
+        "two f64": lambda: qb.from_two_vectors(u, v),
+        "two f32": lambda: qb.from_two_vectors(u32, v32),
         "two numpy": lambda: numpy_two_vectors(u, v),
         "to_6d f64": lambda: qb.to_6d(q), "to_6d f32": lambda: qb.to_6d(q32),
         "floor": floor, "floor32": floor32,
@@ -255,7 +257,8 @@ def time_rows(n: int, rounds: int) -> list[Row]:
             t["to_6d f64"] / t["floor"] <= 1.2),
         Row(f"`from_6d`, {n:.0e}, vs the NumPy Gram-Schmidt (matrices only)", "≥ 2×",
             f"{t['gram-schmidt'] / t['from_6d f64']:.1f}× ({t['from_6d f64'] * 1e3:.1f} ms "
-            f"against {t['gram-schmidt'] * 1e3:.0f} ms)", t["gram-schmidt"] / t["from_6d f64"] >= 2),
+            f"against {t['gram-schmidt'] * 1e3:.0f} ms)",
+            t["gram-schmidt"] / t["from_6d f64"] >= 2),
         Row("float32 speed / float64: nearest_rotation, from_two_vectors, to_6d, from_6d",
             "≥ 1.5×", ", ".join(f"{t[k + ' f64'] / t[k + ' f32']:.2f}×"
                                 for k in ("nearest", "two", "to_6d", "from_6d")),
@@ -289,8 +292,9 @@ def q_method_50_digits(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 def accuracy(sets: int) -> list[Row]:
-    import quatbatch as qb
     from scipy.spatial.transform import Rotation
+
+    import quatbatch as qb
 
     rng = np.random.default_rng(2)
     src = rng.normal(size=(2000, 8, 3))

@@ -7,6 +7,11 @@ rotation). Each kernel fills a block of ``B``'s, runs the block's vectorized
 sweeps (``svd3.lanes``) and finishes each row (``svd3.finish``); the scratch
 arrays are allocated once per call, not per row.
 
+The thread threshold's ``scale`` (``_jit.PARALLEL_THRESHOLD`` times it) follows
+each kernel's serial cost (measured, 1e6 rows): fit_rotation 160 ns a set of
+16 points and nearest_rotation 130 ns (1), from_two_vectors 9.5 and from_6d
+7.2 ns (8), to_6d 1.9 ns (32): about 200 µs of serial work before the threads.
+
 Inputs are C-contiguous: sets ``(rows, M, 3)``, weights ``(rows, M)``,
 matrices ``(rows, 3, 3)``, vectors ``(rows, 3)``, 6D vectors ``(rows, 6)``. An
 operand with one row is reused for every row (stride 0). Kernels that meet
@@ -147,12 +152,12 @@ def fit_rigid(src, dst, w, with_scale, full, q, t, scale, rssd, gap):
                 sx = src[i * ss, k, 0] - csx
                 sy = src[i * ss, k, 1] - csy
                 sz = src[i * ss, k, 2] - csz
-                dx = wk * (dst[i * sd, k, 0] - cdx)
-                dy = wk * (dst[i * sd, k, 1] - cdy)
-                dz = wk * (dst[i * sd, k, 2] - cdz)
+                ex = dst[i * sd, k, 0] - cdx
+                ey = dst[i * sd, k, 1] - cdy
+                ez = dst[i * sd, k, 2] - cdz
                 var += wk * (sx * sx + sy * sy + sz * sz)
-                var_d += wk * (dst[i * sd, k, 0] - cdx) ** 2 + wk * (dst[i * sd, k, 1] - cdy) ** 2
-                var_d += wk * (dst[i * sd, k, 2] - cdz) ** 2
+                var_d += wk * (ex * ex + ey * ey + ez * ez)
+                dx, dy, dz = wk * ex, wk * ey, wk * ez
                 b00 += dx * sx
                 b01 += dx * sy
                 b02 += dx * sz
@@ -206,7 +211,7 @@ def fit_rigid(src, dst, w, with_scale, full, q, t, scale, rssd, gap):
     return nbad
 
 
-@row_twins(scale=2)
+@row_twins
 def nearest_rotation(m, q):
     """Per matrix: the quaternion of the proper rotation nearest in the Frobenius norm."""
     bs = np.empty((9, svd3.BLOCK), q.dtype)
@@ -237,7 +242,7 @@ def _two_vectors_lanes(xs, qs, n):
     return zeros
 
 
-@row_twins(scale=2)
+@row_twins(scale=8)
 def from_two_vectors(u, v, out):
     """Per row: the smallest rotation from ``u`` to ``v``. Returns whether a vector was zero.
 
@@ -281,7 +286,7 @@ def _to_6d_rows(q, rows, out):
     return zeros
 
 
-@row_twins(scale=16)
+@row_twins(scale=32)
 def to_6d(q, rows, out):
     """The first two columns (or rows) of each rotation matrix. Returns whether a ``q`` was zero."""
     n = out.shape[0]
@@ -314,7 +319,7 @@ def _from_6d_lanes(xs, qs, n, rows):
     return bad
 
 
-@row_twins(scale=4)
+@row_twins(scale=8)
 def from_6d(x, rows, out):
     """Per row: Gram-Schmidt on the two 3-vectors, then the quaternion of the matrix they make.
 

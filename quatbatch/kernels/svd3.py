@@ -3,12 +3,13 @@
 The SVD ``B = U Σ Vᵀ`` by one-sided (Hestenes) Jacobi rotations of the
 columns of ``B``, then ``R = U diag(1, 1, det(U Vᵀ)) Vᵀ``. Measured against a
 50-digit q-method reference on sets whose relative eigen-gap goes down to
-1e-8 (points nearly on a line), it stays at scipy's accuracy (1369 against
-scipy's 1909 eps at worst, at a gap of 1e-8), where the eigenvector of
+1e-8 (points nearly on a line), it stays at scipy's accuracy (1506 against
+scipy's 1909 eps at worst, 40 sets at a gap of 1e-8), where the eigenvector of
 Horn's 4x4 matrix by two-sided Jacobi lost ``eps / gap`` (2e7 eps): forming
 Horn's matrix adds the large and small entries of ``B``, the SVD keeps the
-small ones' own accuracy. (A characteristic-polynomial root, as in QCP, loses
-more still.)
+small ones' own accuracy. (A characteristic-polynomial root of Horn's matrix,
+as in QCP, was not tried: the matrix itself already holds the loss.) The SVD
+was also the faster: 163 against 477 ns a set of 16 points (serial, float64).
 
 Batches go through :func:`lanes` a block at a time: :data:`FIXED_SWEEPS`
 sweeps written out without a branch on the data, so that LLVM vectorizes the
@@ -28,10 +29,13 @@ import numpy as np
 from .._jit import inline, jit
 from . import scalar
 from . import vmath as vm
-from .vectors import two_vectors
+from .vectors import matrix_quaternion, two_vectors
 
-#: Sweeps of the vectorized stage; 4 to 6 reach rounding level (float64, 3x3).
-FIXED_SWEEPS = 5
+#: Sweeps of the vectorized stage, float64 and float32. Measured on 1e5 fitted, noisy-rotation
+#: and random matrices: in float64 the fourth or fifth sweep is the first that rotates nothing
+#: (65 % and 34 %; 6 in 1e5 need a sixth), in float32 the third or fourth (17-25 %, 75-82 %;
+#: 0.3-1.4 % the fifth): the few left go on in :func:`finish`.
+FIXED_SWEEPS = (5, 4)
 
 #: Sweeps :func:`finish` adds at most where the fixed ones did not converge.
 MAX_SWEEPS = 30
@@ -112,6 +116,7 @@ def lanes(bs, st, n):
     zero = vm.elem(bs, 0.0)
     eps = vm.by_type(one, 2.0**-52, 2.0**-23)
     eps2 = eps * eps
+    fifth = vm.by_type(one, float(FIXED_SWEEPS[0] - 4), float(FIXED_SWEEPS[1] - 4)) > zero
     for j in range(n):
         a, b, c = scaled_columns(bs[0, j], bs[1, j], bs[2, j], bs[3, j], bs[4, j], bs[5, j],
                                  bs[6, j], bs[7, j], bs[8, j])  # fmt: skip
@@ -119,8 +124,9 @@ def lanes(bs, st, n):
         a, b, c, pa, pb, pc, _ = sweep(a, b, c, pa, pb, pc, eps2)
         a, b, c, pa, pb, pc, _ = sweep(a, b, c, pa, pb, pc, eps2)
         a, b, c, pa, pb, pc, _ = sweep(a, b, c, pa, pb, pc, eps2)
-        a, b, c, pa, pb, pc, _ = sweep(a, b, c, pa, pb, pc, eps2)
         a, b, c, pa, pb, pc, more = sweep(a, b, c, pa, pb, pc, eps2)
+        if fifth:  # (a constant in each compiled version: no branch is left)
+            a, b, c, pa, pb, pc, more = sweep(a, b, c, pa, pb, pc, eps2)
         st[0, j], st[1, j], st[2, j] = a
         st[3, j], st[4, j], st[5, j] = b
         st[6, j], st[7, j], st[8, j] = c
@@ -176,11 +182,13 @@ def finish(bs, st, j):
         a, c, sa, sc, pa, pc = c, a, sc, sa, pc, pa
     if sc > sb:
         b, c, sb, sc, pb, pc = c, b, sc, sb, pc, pb
-    ux, uy, uz = a[0] / sa, a[1] / sa, a[2] / sa
+    ra = one / sa  # (one division, three products: this pass is scalar)
+    ux, uy, uz = a[0] * ra, a[1] * ra, a[2] * ra
     if sb <= vm.elem(bs, TIE_EPS) * eps * sa:  # rank one: the minimal rotation v1 -> u1
         w, x, y, z = two_vectors(pa[0], pa[1], pa[2], ux, uy, uz)
         return w, x, y, z, zero
-    tx, ty, tz = b[0] / sb, b[1] / sb, b[2] / sb
+    rb = one / sb
+    tx, ty, tz = b[0] * rb, b[1] * rb, b[2] * rb
     # u3 = u1 × u2 and v3 = v1 × v2: U and V proper, d = sign(det B) on σ3
     wx, wy, wz = uy * tz - uz * ty, uz * tx - ux * tz, ux * ty - uy * tx
     p0, p1, p2 = pa
@@ -188,7 +196,7 @@ def finish(bs, st, j):
     r0, r1, r2 = p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0
     d = one if c[0] * wx + c[1] * wy + c[2] * wz >= zero else -one
     gap = max((sb + d * sc) / (sa + sb), zero)
-    w, x, y, z = scalar.from_matrix(
+    w, x, y, z = matrix_quaternion(
         ux * p0 + tx * q0 + wx * r0, ux * p1 + tx * q1 + wx * r1, ux * p2 + tx * q2 + wx * r2,
         uy * p0 + ty * q0 + wy * r0, uy * p1 + ty * q1 + wy * r1, uy * p2 + ty * q2 + wy * r2,
         uz * p0 + tz * q0 + wz * r0, uz * p1 + tz * q1 + wz * r1, uz * p2 + tz * q2 + wz * r2,

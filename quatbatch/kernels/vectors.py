@@ -62,8 +62,9 @@ def two_vectors(ux, uy, uz, vx, vy, vz):
 def matrix_quaternion(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     """:func:`.scalar.from_matrix` (Shepperd/Markley, ``w >= 0``) with selects for its branches.
 
-    The same four candidates and the same choice among them, so the same
-    result; without a branch a loop over matrices vectorizes.
+    The same four candidates and the same choice among them (the result within
+    an ulp: one division by the norm, then products); without a branch a loop
+    over matrices vectorizes.
     """
     one = vm.like(m00, 1.0)
     tr = m00 + m11 + m22
@@ -76,6 +77,6 @@ def matrix_quaternion(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     x = dx if bt else (one - tr + (m00 + m00) if bx else (sxy if by else sxz))
     y = dy if bt else (sxy if bx else (one - tr + (m11 + m11) if by else syz))
     z = dz if bt else (sxz if bx else (syz if by else one - tr + (m22 + m22)))
-    n = sqrt(w * w + x * x + y * y + z * z)
+    n = one / sqrt(w * w + x * x + y * y + z * z)
     n = -n if w < vm.like(m00, 0.0) else n
-    return w / n, x / n, y / n, z / n
+    return w * n, x * n, y * n, z * n
