@@ -96,6 +96,7 @@ def fit_rotation(
     (array([0.70710678, 0.        , 0.        , 0.70710678]), 0.0)
     """
     dtype, lead, (s, d, w) = point_sets(src, dst, weights)
+    full = bool(full)  # (one compiled kernel: a 0 or 1 would be typed as an int)
     q = np.empty((*lead, 4), dtype)
     rows = q.reshape(-1, 4)
     rssd = np.empty(lead, dtype) if full else _NO_ROWS.astype(dtype)
@@ -154,6 +155,7 @@ def fit_rigid(
     (True, array([1., 2., 3.]), np.float64(2.0))
     """
     dtype, lead, (s, d, w) = point_sets(src, dst, weights)
+    full, scale = bool(full), bool(scale)  # (one compiled kernel: 0 and 1 are typed as ints)
     q = np.empty((*lead, 4), dtype)
     t = np.empty((*lead, 3), dtype)
     c = np.empty(lead, dtype)

@@ -328,6 +328,8 @@ def test_fit_rigid_matches_umeyama_and_recovers_a_similarity(rng):
     np.testing.assert_allclose(t2, t_true, atol=256 * EPS64 * 10)
     q3, _, s3 = qb.fit_rigid(src, qb.rotate(q[:, None], src) + t_true[:, None])
     assert np.all(s3 == 1.0) and rotation_error(q3, q).max() <= 16 * EPS64
+    for got, ref in zip(qb.fit_rigid(src, dst, w, scale=1, full=1), (q_got, t, s, rssd, gap)):
+        np.testing.assert_array_equal(got, ref)  # truthy flags are the flags
 
 
 # ------------------------------------------------------------------ nearest_rotation
@@ -351,6 +353,9 @@ def test_nearest_rotation_is_the_special_orthogonal_procrustes_solution(rng):
                          64 * EPS64)  # fmt: skip
     np.testing.assert_array_equal(qb.nearest_rotation(np.zeros((3, 3))), [1, 0, 0, 0])
     assert np.isnan(qb.nearest_rotation(np.full((3, 3), np.nan))).all()
+    f32 = qb.nearest_rotation(noisy.astype(np.float32))
+    assert f32.dtype == np.float32
+    assert rotation_error(f32, qb.nearest_rotation(noisy)).max() <= 16 * EPS32
 
 
 @settings(max_examples=100, deadline=None)
