@@ -132,7 +132,9 @@ def test_property_fit_recovers_the_rotation(seed, m):
     r = np.random.default_rng(seed)
     q = random_quaternions(1, seed)[0]
     src = r.normal(size=(m, 3)) * r.uniform(1e-3, 1e3)
-    assert_same_rotation(qb.fit_rotation(src, qb.rotate(q, src)), q, 64 * EPS64)
+    got, _, gap = qb.fit_rotation(src, qb.rotate(q, src), full=True)
+    assert gap > 0  # (random points: never all on one line)
+    assert_same_rotation(got, q, 16 * EPS64 / gap)  # the conditioning bound, eps / gap
 
 
 def test_float32_in_float32_out_within_16_eps(rng):

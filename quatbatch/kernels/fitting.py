@@ -4,7 +4,7 @@ The point-set fits and the nearest rotation share one core, :mod:`.svd3`: the
 rotation ``R`` maximizing ``tr(Rᵀ B)`` for a 3x3 "attitude profile" matrix
 ``B`` (``Σ w dst srcᵀ`` for a fit, the matrix itself for the nearest
 rotation). Each kernel fills a block of ``B``'s, runs the block's vectorized
-sweeps (``svd3.lanes``) and finishes each row (``svd3.finish``); the scratch
+sweeps (``svd3.lanes``) and their finish (``svd3.finish``, vectorized too); the scratch
 arrays are allocated once per call, not per row.
 
 The thread threshold's ``scale`` (``_jit.PARALLEL_THRESHOLD`` times it) follows
@@ -48,6 +48,7 @@ def fit_rotation(src, dst, w, full, q, rssd, gap):
     """
     bs = np.empty((9, svd3.BLOCK), q.dtype)
     st = np.empty((19, svd3.BLOCK), q.dtype)
+    qs = np.empty((5, svd3.BLOCK), q.dtype)
     n, m = q.shape[0], src.shape[1]
     ss = 1 if src.shape[0] > 1 else 0
     sd = 1 if dst.shape[0] > 1 else 0
@@ -78,9 +79,10 @@ def fit_rotation(src, dst, w, full, q, rssd, gap):
                 b22 += dz * sz
             _b_row(bs, j, b00, b01, b02, b10, b11, b12, b20, b21, b22)
         svd3.lanes(bs, st, nb)
+        svd3.finish(bs, st, qs, nb)
         for j in range(nb):
             i = lo + j
-            qw, qx, qy, qz, g = svd3.finish(bs, st, j)
+            qw, qx, qy, qz, g = qs[0, j], qs[1, j], qs[2, j], qs[3, j], qs[4, j]
             q[i, 0], q[i, 1], q[i, 2], q[i, 3] = qw, qx, qy, qz
             if full:
                 r = zero
@@ -116,6 +118,7 @@ def fit_rigid(src, dst, w, with_scale, full, q, t, scale, rssd, gap):
     inf = vm.elem(q, np.inf)
     bs = np.empty((9, svd3.BLOCK), q.dtype)
     st = np.empty((19, svd3.BLOCK), q.dtype)
+    qs = np.empty((5, svd3.BLOCK), q.dtype)
     cs = np.empty((7, svd3.BLOCK), q.dtype)  # the centroids and the source's spread
     lim = vm.by_type(zero, (svd3.TIE_EPS * 2.0**-52) ** 2, (svd3.TIE_EPS * 2.0**-23) ** 2)
     nbad = 0
@@ -175,9 +178,10 @@ def fit_rigid(src, dst, w, with_scale, full, q, t, scale, rssd, gap):
             cs[0, j], cs[1, j], cs[2, j], cs[3, j] = csx, csy, csz, cdx
             cs[4, j], cs[5, j], cs[6, j] = cdy, cdz, var
         svd3.lanes(bs, st, nb)
+        svd3.finish(bs, st, qs, nb)
         for j in range(nb):
             i = lo + j
-            qw, qx, qy, qz, g = svd3.finish(bs, st, j)
+            qw, qx, qy, qz, g = qs[0, j], qs[1, j], qs[2, j], qs[3, j], qs[4, j]
             b00, b01, b02, b10, b11 = bs[0, j], bs[1, j], bs[2, j], bs[3, j], bs[4, j]
             b12, b20, b21, b22 = bs[5, j], bs[6, j], bs[7, j], bs[8, j]
             csx, csy, csz, cdx = cs[0, j], cs[1, j], cs[2, j], cs[3, j]
@@ -216,6 +220,7 @@ def nearest_rotation(m, q):
     """Per matrix: the quaternion of the proper rotation nearest in the Frobenius norm."""
     bs = np.empty((9, svd3.BLOCK), q.dtype)
     st = np.empty((19, svd3.BLOCK), q.dtype)
+    qs = np.empty((5, svd3.BLOCK), q.dtype)
     n = q.shape[0]
     for lo in range(0, n, svd3.BLOCK):
         nb = min(svd3.BLOCK, n - lo)
@@ -224,9 +229,10 @@ def nearest_rotation(m, q):
             _b_row(bs, j, m[i, 0, 0], m[i, 0, 1], m[i, 0, 2], m[i, 1, 0], m[i, 1, 1], m[i, 1, 2],
                    m[i, 2, 0], m[i, 2, 1], m[i, 2, 2])  # fmt: skip
         svd3.lanes(bs, st, nb)
+        svd3.finish(bs, st, qs, nb)
         for j in range(nb):
             i = lo + j
-            q[i, 0], q[i, 1], q[i, 2], q[i, 3], _ = svd3.finish(bs, st, j)
+            q[i, 0], q[i, 1], q[i, 2], q[i, 3] = qs[0, j], qs[1, j], qs[2, j], qs[3, j]
 
 
 @inline

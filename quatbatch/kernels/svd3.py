@@ -137,69 +137,105 @@ def lanes(bs, st, n):
 
 
 @jit
-def finish(bs, st, j):
-    """The unit quaternion (``w >= 0``) of the rotation maximizing ``tr(Rᵀ B)``, and its gap.
-
-    For matrix ``j`` of a block after :func:`lanes`: more sweeps if needed,
-    then ``R = u1 v1ᵀ + u2 v2ᵀ + (u1 × u2)(v1 × v2)ᵀ`` from the two largest
-    singular pairs, which is ``U diag(1, 1, det(U Vᵀ)) Vᵀ``: a proper rotation
-    whatever the sign of ``det B``. The gap is ``(σ2 + d σ3) / (σ1 + σ2)``
-    with ``d = sign(det B)``: the relative gap ``(λ1 - λ2) / (λ1 - λ4)`` of
-    Davenport's (Horn's) 4x4 matrix, in [0, 1]; 0 when the rotation is not
-    unique. Where ``σ2`` ties with zero (all vectors on one line) the
-    minimal rotation from ``v1`` to ``u1`` is returned (:func:`two_vectors`),
-    and the identity for ``B = 0``. A non-finite ``B`` gives NaN.
-    """
-    zero = vm.elem(bs, 0.0)
-    one = vm.elem(bs, 1.0)
-    nan = vm.elem(bs, np.nan)
-    top = zero
-    total = zero
-    for k in range(9):
-        top = max(top, abs(bs[k, j]))
-        total += bs[k, j]
-    if not (top < vm.elem(bs, np.inf) and total == total):  # (max() drops a NaN)
-        return nan, nan, nan, nan, nan
-    if top == zero:  # nothing to fit: the identity
-        return one, zero, zero, zero, zero
+def more_sweeps(st, j):
+    """Matrix ``j``'s sweeps on from where :func:`lanes` left them, to rounding level (rare)."""
+    one = st[0, j] * 0 + 1
+    eps = vm.by_type(one, 2.0**-52, 2.0**-23)
     a, b, c = (st[0, j], st[1, j], st[2, j]), (st[3, j], st[4, j], st[5, j]), (st[6, j], st[7, j],
                                                                            st[8, j])  # fmt: skip
     pa, pb = (st[9, j], st[10, j], st[11, j]), (st[12, j], st[13, j], st[14, j])
     pc = (st[15, j], st[16, j], st[17, j])
-    eps = vm.by_type(one, 2.0**-52, 2.0**-23)
-    if st[18, j] != zero:  # the fixed sweeps did not reach rounding level: go on
-        for _ in range(MAX_SWEEPS):
-            a, b, c, pa, pb, pc, more = sweep(a, b, c, pa, pb, pc, eps * eps)
-            if not more:
-                break
-    sa = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    sb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    sc = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-    # the singular pairs in decreasing order (a, b, c)
-    if sb > sa:
-        a, b, sa, sb, pa, pb = b, a, sb, sa, pb, pa
-    if sc > sa:
-        a, c, sa, sc, pa, pc = c, a, sc, sa, pc, pa
-    if sc > sb:
-        b, c, sb, sc, pb, pc = c, b, sc, sb, pc, pb
-    ra = one / sa  # (one division, three products: this pass is scalar)
-    ux, uy, uz = a[0] * ra, a[1] * ra, a[2] * ra
-    if sb <= vm.elem(bs, TIE_EPS) * eps * sa:  # rank one: the minimal rotation v1 -> u1
-        w, x, y, z = two_vectors(pa[0], pa[1], pa[2], ux, uy, uz)
-        return w, x, y, z, zero
-    rb = one / sb
-    tx, ty, tz = b[0] * rb, b[1] * rb, b[2] * rb
-    # u3 = u1 × u2 and v3 = v1 × v2: U and V proper, d = sign(det B) on σ3
-    wx, wy, wz = uy * tz - uz * ty, uz * tx - ux * tz, ux * ty - uy * tx
-    p0, p1, p2 = pa
-    q0, q1, q2 = pb
-    r0, r1, r2 = p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0
-    d = one if c[0] * wx + c[1] * wy + c[2] * wz >= zero else -one
-    gap = max((sb + d * sc) / (sa + sb), zero)
-    w, x, y, z = matrix_quaternion(
-        ux * p0 + tx * q0 + wx * r0, ux * p1 + tx * q1 + wx * r1, ux * p2 + tx * q2 + wx * r2,
-        uy * p0 + ty * q0 + wy * r0, uy * p1 + ty * q1 + wy * r1, uy * p2 + ty * q2 + wy * r2,
-        uz * p0 + tz * q0 + wz * r0, uz * p1 + tz * q1 + wz * r1, uz * p2 + tz * q2 + wz * r2,
-    )  # fmt: skip
-    f = scalar.canonical_sign(w, x, y, z)
-    return f * w, f * x, f * y, f * z, gap
+    for _ in range(MAX_SWEEPS):
+        a, b, c, pa, pb, pc, more = sweep(a, b, c, pa, pb, pc, eps * eps)
+        if not more:
+            break
+    st[0, j], st[1, j], st[2, j] = a
+    st[3, j], st[4, j], st[5, j] = b
+    st[6, j], st[7, j], st[8, j] = c
+    st[9, j], st[10, j], st[11, j] = pa
+    st[12, j], st[13, j], st[14, j] = pb
+    st[15, j], st[16, j], st[17, j] = pc
+
+
+@inline
+def _either(cond, x, y):
+    """``x if cond else y`` for 3-tuples, component by component (selects)."""
+    return (x[0] if cond else y[0], x[1] if cond else y[1], x[2] if cond else y[2])
+
+
+@inline
+def finish(bs, st, qs, n):
+    """Per matrix ``j < n`` after :func:`lanes`: the quaternion and gap into ``qs[:, j]`` (5 rows).
+
+    ``R = u1 v1ᵀ + u2 v2ᵀ + (u1 × u2)(v1 × v2)ᵀ`` from the two largest
+    singular pairs, which is ``U diag(1, 1, det(U Vᵀ)) Vᵀ``: a proper rotation
+    whatever the sign of ``det B``; as a unit quaternion, ``w >= 0``. The gap
+    is ``(σ2 + d σ3) / (σ1 + σ2)`` with ``d = sign(det B)``: the relative gap
+    ``(λ1 - λ2) / (λ1 - λ4)`` of Davenport's (Horn's) 4x4 matrix, in [0, 1];
+    0 when the rotation is not unique. Where ``σ2`` ties with zero (all vectors
+    on one line) the minimal rotation from ``v1`` to ``u1`` is returned
+    (:func:`two_vectors`), and the identity for ``B = 0``; a non-finite ``B``
+    gives NaN. Matrices whose fixed sweeps did not reach rounding level get
+    :func:`more_sweeps` first; the rest is selects: the loop vectorizes.
+    """
+    zero = vm.elem(bs, 0.0)
+    one = vm.elem(bs, 1.0)
+    nan = vm.elem(bs, np.nan)
+    for j in range(n):
+        if st[18, j] != zero:
+            more_sweeps(st, j)
+    tie = vm.elem(bs, TIE_EPS) * vm.by_type(one, 2.0**-52, 2.0**-23)
+    for j in range(n):
+        top = max(max(max(abs(bs[0, j]), abs(bs[1, j])), max(abs(bs[2, j]), abs(bs[3, j]))),
+                  max(max(abs(bs[4, j]), abs(bs[5, j])), max(abs(bs[6, j]), abs(bs[7, j]))))
+        top = max(top, abs(bs[8, j]))
+        total = (bs[0, j] + bs[1, j] + bs[2, j] + bs[3, j] + bs[4, j] + bs[5, j] + bs[6, j]
+                 + bs[7, j] + bs[8, j])  # (max() drops a NaN; the sum keeps it)
+        finite = (top < vm.elem(bs, np.inf)) & (total == total)
+        a, b, c = (st[0, j], st[1, j], st[2, j]), (st[3, j], st[4, j], st[5, j]), (
+            st[6, j], st[7, j], st[8, j])  # fmt: skip
+        pa, pb = (st[9, j], st[10, j], st[11, j]), (st[12, j], st[13, j], st[14, j])
+        pc = (st[15, j], st[16, j], st[17, j])
+        sa = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        sb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+        sc = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        # the singular pairs in decreasing order (a, b, c), by selects
+        k = sb > sa
+        a, b, pa, pb, sa, sb = (_either(k, b, a), _either(k, a, b), _either(k, pb, pa),
+                                _either(k, pa, pb), sb if k else sa, sa if k else sb)  # fmt: skip
+        k = sc > sa
+        a, c, pa, pc, sa, sc = (_either(k, c, a), _either(k, a, c), _either(k, pc, pa),
+                                _either(k, pa, pc), sc if k else sa, sa if k else sc)  # fmt: skip
+        k = sc > sb
+        b, c, pb, pc, sb, sc = (_either(k, c, b), _either(k, b, c), _either(k, pc, pb),
+                                _either(k, pb, pc), sc if k else sb, sb if k else sc)  # fmt: skip
+        ra = one / sa  # (one division, three products)
+        ux, uy, uz = a[0] * ra, a[1] * ra, a[2] * ra
+        rank1 = sb <= tie * sa  # the minimal rotation v1 -> u1
+        lw, lx, ly, lz = two_vectors(pa[0], pa[1], pa[2], ux, uy, uz)
+        rb = one / sb
+        tx, ty, tz = b[0] * rb, b[1] * rb, b[2] * rb
+        # u3 = u1 × u2 and v3 = v1 × v2: U and V proper, d = sign(det B) on σ3
+        wx, wy, wz = uy * tz - uz * ty, uz * tx - ux * tz, ux * ty - uy * tx
+        p0, p1, p2 = pa
+        q0, q1, q2 = pb
+        r0, r1, r2 = p1 * q2 - p2 * q1, p2 * q0 - p0 * q2, p0 * q1 - p1 * q0
+        d = one if c[0] * wx + c[1] * wy + c[2] * wz >= zero else -one
+        gap = max((sb + d * sc) / (sa + sb), zero)
+        w, x, y, z = matrix_quaternion(
+            ux * p0 + tx * q0 + wx * r0, ux * p1 + tx * q1 + wx * r1, ux * p2 + tx * q2 + wx * r2,
+            uy * p0 + ty * q0 + wy * r0, uy * p1 + ty * q1 + wy * r1, uy * p2 + ty * q2 + wy * r2,
+            uz * p0 + tz * q0 + wz * r0, uz * p1 + tz * q1 + wz * r1, uz * p2 + tz * q2 + wz * r2,
+        )  # fmt: skip
+        f = scalar.canonical_sign(w, x, y, z)
+        w, x, y, z = f * w, f * x, f * y, f * z
+        w, x, y, z, gap = (lw if rank1 else w, lx if rank1 else x, ly if rank1 else y,
+                           lz if rank1 else z, zero if rank1 else gap)  # fmt: skip
+        empty = top == zero  # nothing to fit: the identity
+        w, x, y, z, gap = (one if empty else w, zero if empty else x, zero if empty else y,
+                           zero if empty else z, zero if empty else gap)  # fmt: skip
+        qs[0, j] = w if finite else nan
+        qs[1, j] = x if finite else nan
+        qs[2, j] = y if finite else nan
+        qs[3, j] = z if finite else nan
+        qs[4, j] = gap if finite else nan
