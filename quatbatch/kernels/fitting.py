@@ -8,9 +8,9 @@ sweeps (``svd3.lanes``) and their finish (``svd3.finish``, vectorized too); the 
 arrays are allocated once per call, not per row.
 
 The thread threshold's ``scale`` (``_jit.PARALLEL_THRESHOLD`` times it) follows
-each kernel's serial cost (measured, 1e6 rows): fit_rotation 160 ns a set of
-16 points and nearest_rotation 130 ns (1), from_two_vectors 9.5 and from_6d
-7.2 ns (8), to_6d 1.9 ns (32): about 200 µs of serial work before the threads.
+each kernel's serial cost (measured, float64, 1e5-1e6 rows): fit_rotation 90-115 ns
+a set of 16 points, fit_rigid 150 and nearest_rotation 63 ns (1), from_two_vectors 9.5
+and from_6d 7.2 ns (8), to_6d 1.9 ns (32): about 200 µs of serial work before the threads.
 
 Inputs are C-contiguous: sets ``(rows, M, 3)``, weights ``(rows, M)``,
 matrices ``(rows, 3, 3)``, vectors ``(rows, 3)``, 6D vectors ``(rows, 6)``. An
