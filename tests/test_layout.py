@@ -575,6 +575,6 @@ def test_the_layout_map_lists_every_module_once_in_dependency_order():
     doubles = sorted({m for m in listed if listed.count(m) > 1})
     assert not doubles, f"listed twice in docs/internals.md: {doubles}"
     assert sorted(set(graph) - set(listed)) == [], "modules missing from docs/internals.md's map"
-    assert sorted(set(listed) - set(graph)) == [], "docs/internals.md lists modules that do not exist"
+    assert sorted(set(listed) - set(graph)) == [], "docs/internals.md lists missing modules"
     found = out_of_order(listed, graph)
     assert not found, "docs/internals.md lists a module above one it imports:\n" + "\n".join(found)
