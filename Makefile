@@ -6,6 +6,7 @@
 #   make test-lowest  - the core tests (and the extras') on the lowest versions pyproject.toml
 #                       allows (LOWEST_VENV)
 #   make docs         - the documentation site into docs/_build/html (DOCS_VENV)
+#   make typecheck    - mypy --strict on quatbatch/ and tests/typing/usage.py (TEST_VENV)
 # Another Python: make test PYTHON=python3.13 TEST_VENV=.venv-test-3.13 (one venv per version).
 PYTHON ?= python3
 DEMO_VENV ?= .venv
@@ -34,7 +35,7 @@ GLTF_VALIDATOR ?= gltf-validator@2.0.0-dev.3.10
 # reader to decode, three.js (GLTFLoader + MeshoptDecoder) reads the files quatbatch writes.
 MESHOPT_PEERS ?= gltfpack@1.3.0 @gltf-transform/cli@4.5.1 three@0.188.0
 
-.PHONY: demo test test-core test-lowest docs lint clean clean-cache node-tools
+.PHONY: demo test test-core test-lowest docs lint typecheck clean clean-cache node-tools
 
 $(DEMO_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEMO_VENV)
@@ -108,6 +109,11 @@ docs: $(DOCS_VENV)/.installed
 
 lint: $(TEST_VENV)/.installed
 	$(TEST_VENV)/bin/ruff check .
+
+# pyproject.toml's [tool.mypy] (strict; the Numba kernels' override and why), on the package
+# and on the typed usage file whose assert_type calls pin the public signatures' results.
+typecheck: $(TEST_VENV)/.installed
+	$(TEST_VENV)/bin/python -m mypy quatbatch tests/typing/usage.py
 
 # Numba's cache checks only each kernel's own file: after editing a shared helper
 # (quatbatch/kernels/scalar.py), drop the cached machine code.

@@ -47,3 +47,4 @@ from .tracks import sample as sample
 from .tracks import sample_tracks as sample_tracks
 
 __version__: str
+__all__: list[str]

@@ -22,7 +22,8 @@ import importlib
 import inspect
 import sys
 from collections.abc import Callable
-from typing import Any, TypeVar
+from types import FunctionType
+from typing import Any, TypeVar, overload
 
 from numpy import ndarray
 
@@ -55,7 +56,15 @@ def implemented() -> set[Callable[..., Any]]:
     return set(_implementations)
 
 
-def dask_dispatch(func: F | None = None, *, public: Callable[..., Any] | None = None) -> Any:
+@overload
+def dask_dispatch(func: F, *, public: Callable[..., Any] | None = None) -> F: ...
+@overload
+def dask_dispatch(
+    func: None = None, *, public: Callable[..., Any] | None = None
+) -> Callable[[F], F]: ...
+def dask_dispatch(
+    func: F | None = None, *, public: Callable[..., Any] | None = None
+) -> F | Callable[[F], F]:
     """Decorate a public array function: Dask arguments go to its registered implementation.
 
     The wrapper has ``func``'s own parameter list (written out and compiled
@@ -99,10 +108,10 @@ def dask_dispatch(func: F | None = None, *, public: Callable[..., Any] | None = 
         f"                return _route(public or wrapper, ({', '.join(positional)},), {kwargs})\n"
         f"    return func({call})\n"
     )
-    namespace = {"_modules": _modules, "ndarray": ndarray, "_route": _route, "func": func,
-                 "public": public}  # fmt: skip
+    namespace: dict[str, Any] = {"_modules": _modules, "ndarray": ndarray, "_route": _route,
+                                 "func": func, "public": public}  # fmt: skip
     exec(source, namespace)  # (our own text, built from the parameter names)
-    wrapper = namespace["wrapper"]
+    wrapper: FunctionType = namespace["wrapper"]
     wrapper.__defaults__ = func.__defaults__
     wrapper.__kwdefaults__ = func.__kwdefaults__
     functools.update_wrapper(wrapper, func)
@@ -114,7 +123,7 @@ def dask_dispatch(func: F | None = None, *, public: Callable[..., Any] | None = 
     return wrapper
 
 
-def _route(public: Callable[..., Any], args: tuple, kwargs: dict) -> Any:
+def _route(public: Callable[..., Any], args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
     implementation = _implementations.get(public)
     if implementation is None:
         importlib.import_module(WING)  # registers every implementation

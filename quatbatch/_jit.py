@@ -20,12 +20,13 @@ import itertools
 import os
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from functools import partial
-from typing import Any
+from typing import Any, TypeVar, overload
 
 import numba
+from numba.core.dispatcher import Dispatcher
 
 from . import _shipped
 
@@ -42,14 +43,15 @@ def cache_folder() -> str | None:
     try:
         from numba.core import caching
 
-        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # (0.68 / older)
+        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]  # (0.68 / older)
         for locator_class in impl._locator_classes:
             try:
                 locator = locator_class.from_function(cache_folder, source)
             except OSError:
                 continue
             if locator is not None:
-                return locator.get_cache_path()
+                path: str = locator.get_cache_path()
+                return path
     except (ImportError, AttributeError, TypeError):  # another Numba: let it decide
         return os.path.join(os.path.dirname(source), "__pycache__")
     return None
@@ -87,7 +89,16 @@ OPTIONS: dict[str, Any] = {"cache": CACHE, "nogil": True, "error_model": "numpy"
 PARALLEL_THRESHOLD = 4_096
 
 
-def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+@overload
+def jit(func: F, **options: Any) -> Dispatcher[F]: ...
+@overload
+def jit(func: None = None, **options: Any) -> Callable[[F], Dispatcher[F]]: ...
+def jit(
+    func: F | None = None, **options: Any
+) -> Dispatcher[F] | Callable[[F], Dispatcher[F]]:
     """``numba.njit`` with :data:`OPTIONS`; its cache looks in the shipped kernels first.
 
     ``@jit`` or ``@jit(option=value)``. The wheel's precompiled kernels
@@ -95,19 +106,24 @@ def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
     """
     if func is None:
         return partial(jit, **options)
-    return _shipped.attach(numba.njit(func, **OPTIONS, **options))
+    dispatcher: Dispatcher[F] = _shipped.attach(numba.njit(func, **OPTIONS, **options))
+    return dispatcher
+
 
 #: For per-row helpers on the hot path: inlined into the caller's Numba IR, so
 #: that a loop over rows is one function LLVM can vectorize (a helper left as a
 #: call, which LLVM's inliner does not always undo for large bodies, stops it).
-inline = partial(numba.njit, inline="always", **OPTIONS)
+def inline(func: F) -> Dispatcher[F]:
+    """``numba.njit`` with :data:`OPTIONS` and ``inline="always"``."""
+    dispatcher: Dispatcher[F] = numba.njit(func, inline="always", **OPTIONS)
+    return dispatcher
 
 
 _local = threading.local()
 
 
 @contextmanager
-def serial_only():
+def serial_only() -> Iterator[None]:
     """Within this block, in this thread, every kernel runs its serial twin.
 
     For callers that are already parallel (Dask's threads and workers): the
@@ -226,7 +242,9 @@ class RowBlocks:
         if self.tasks:
             start, stop = args[-2], args[-1]
             edges = [start + (stop - start) * b // blocks for b in range(blocks + 1)]
-            jobs = [(*args[:-2], lo, hi) for lo, hi in itertools.pairwise(edges) if hi > lo]
+            jobs: list[Sequence[Any]] = [
+                (*args[:-2], lo, hi) for lo, hi in itertools.pairwise(edges) if hi > lo
+            ]
         else:
             rows = args[self.count].shape[0]
             edges = [rows * b // blocks for b in range(blocks + 1)]
@@ -263,7 +281,7 @@ class RowBlocks:
 
 def threads() -> int:
     """The threads :class:`RowBlocks` shares a batch among (``NUMBA_NUM_THREADS``)."""
-    return max(1, numba.config.NUMBA_NUM_THREADS)
+    return max(1, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # (set at run time)
 
 
 _executor: Any = None

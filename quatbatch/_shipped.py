@@ -89,8 +89,9 @@ def why_not(codegen: Any) -> str | None:
 
     if _switched_off():
         return "QUATBATCH_SHIPPED_KERNELS=0"
-    if numba.config.CPU_NAME is not None:
-        return f"NUMBA_CPU_NAME is set ({numba.config.CPU_NAME})"
+    cpu_name = numba.config.CPU_NAME  # type: ignore[attr-defined]  # (numba.config: set at run time)
+    if cpu_name is not None:
+        return f"NUMBA_CPU_NAME is set ({cpu_name})"
     tag = _tag()
     if tag is None:
         return "this install has no shipped kernels (an editable install, or built without them)"
@@ -111,7 +112,8 @@ def why_not(codegen: Any) -> str | None:
 
 def _tag() -> dict[str, Any] | None:
     try:
-        return json.loads((TIER / TAG).read_text())
+        tag: dict[str, Any] = json.loads((TIER / TAG).read_text())
+        return tag
     except (OSError, ValueError):
         return None
 
@@ -136,7 +138,7 @@ def _check(codegen: Any) -> _Tier | None:
     try:
         if why_not(codegen) is not None:
             return None
-        return _Tier(TIER, tuple(_tag()["magic"]))  # type: ignore[arg-type, index]
+        return _Tier(TIER, tuple(_tag()["magic"]))  # type: ignore[index]
     except Exception:  # a tier we cannot read is no tier
         return None
 
@@ -150,7 +152,7 @@ def _filename_base(py_func: Any) -> str:
     return f"{module}.{qualname}-{line}.py{major}{minor}{getattr(sys, 'abiflags', '')}"
 
 
-def _index_key(py_func: Any, sig: Any, magic: tuple[str, str, str]) -> tuple:
+def _index_key(py_func: Any, sig: Any, magic: tuple[str, str, str]) -> tuple[Any, ...]:
     """Numba's index key (``caching.Cache._index_key``) with the tier's magic tuple."""
     from numba.core.serialize import dumps
 

@@ -205,7 +205,11 @@ def broadcast_rows(
     return shape, flat
 
 
-def _broadcast_shapes(leads, operands, names) -> tuple[int, ...]:
+def _broadcast_shapes(
+    leads: Sequence[tuple[int, ...]],
+    operands: Sequence[tuple[np.ndarray, int]],
+    names: Sequence[str],
+) -> tuple[int, ...]:
     """NumPy's broadcasting rule on shape tuples (np.broadcast_shapes costs microseconds)."""
     ndim = max(len(lead) for lead in leads)
     shape = []
@@ -293,7 +297,7 @@ class IndexedMessage(NamedTuple):
     """
 
     head: str
-    index: tuple[int, ...] | None
+    index: tuple[int, ...] | None  # type: ignore[assignment]  # (the field hides tuple.index)
     tail: str
     name: str | None = None
     phrase: str = " at index"
@@ -334,7 +338,8 @@ def zero_norms(q: np.ndarray) -> np.ndarray:
     not zero (NaN rows give NaN results); an overflow to inf is not either.
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        return np.sum(q * q, axis=-1) == 0
+        zero: np.ndarray = np.sum(q * q, axis=-1) == 0
+    return zero
 
 
 def is_real(x: Any) -> bool:
@@ -500,7 +505,7 @@ def ready_rows(a: Any, b: Any = ALONE, core_b: int = 4, core_a: int = 4) -> int:
         return -1
     if not a.flags.carray:  # C-contiguous, aligned and writeable: one attribute
         return -1
-    shape = a.shape
+    shape: tuple[int, ...] = a.shape
     if len(shape) == 2:
         if shape[1] != core_a:
             return -1
@@ -540,7 +545,7 @@ def ready_lists(a: Any, b: Any = ALONE, core_b: int = 4, core_a: int = 4) -> tup
     return a, b, ready_rows(a, b, core_b, core_a)
 
 
-def _listed(x: list) -> Any:
+def _listed(x: list[Any]) -> Any:
     try:
         return np.asarray(x)
     except (ValueError, TypeError):

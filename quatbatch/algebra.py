@@ -7,7 +7,7 @@ input becomes float64) and never modifies its inputs.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
@@ -281,6 +281,8 @@ def multiply(
     if n < 0 and out is None:
         p, q, n = ready_lists(p, q)
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        if TYPE_CHECKING:  # ready_rows / ready_lists give n >= 0 for float ndarrays only
+            assert isinstance(p, np.ndarray) and isinstance(q, np.ndarray)
         dt = p.dtype
         out = np.empty(p.shape, dt)
         run = k.multiply.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
@@ -342,6 +344,8 @@ def rotate(
     if n < 0 and out is None:
         q, v, n = ready_lists(q, v, 3)
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        if TYPE_CHECKING:  # ready_rows / ready_lists give n >= 0 for float ndarrays only
+            assert isinstance(q, np.ndarray) and isinstance(v, np.ndarray)
         dt = v.dtype
         out = np.empty(v.shape, dt)
         run = k.rotate.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None

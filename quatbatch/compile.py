@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -91,7 +91,8 @@ qb = _Recording()
 
 def _unit(rows: int, dtype: np.dtype, seed: int = 0) -> np.ndarray:
     q = np.random.default_rng(seed).normal(size=(rows, 4))
-    return (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(dtype)
+    unit: np.ndarray = (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(dtype)
+    return unit
 
 
 def _algebra(rows: int, dtype: np.dtype) -> None:
@@ -389,7 +390,7 @@ def compile_all(
     return CompileReport(done, time.perf_counter() - start, folders, _cache_bytes(folders))
 
 
-def _bar(stream) -> Callable[[int, int, str], None]:
+def _bar(stream: TextIO) -> Callable[[int, int, str], None]:
     def draw(done: int, total: int, label: str) -> None:
         width = 30
         fill = width * done // total

@@ -13,7 +13,7 @@ the scalar-last world (scipy, glTF, Eigen's storage order).
 from __future__ import annotations
 
 from math import pi
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -86,6 +86,8 @@ def to_matrix(q: ArrayLike, *, out: NDArray[np.floating] | None = None) -> NDArr
     if n < 0 and out is None:
         q, _, n = ready_lists(q)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
+        if TYPE_CHECKING:  # ready_rows / ready_lists give n >= 0 for float ndarrays only
+            assert isinstance(q, np.ndarray)
         dt = q.dtype
         run = k.to_matrix.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.to_matrix(n, dt)

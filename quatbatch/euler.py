@@ -15,7 +15,7 @@ Quaternions are scalar first ``(w, x, y, z)``.
 from __future__ import annotations
 
 from math import pi
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -158,11 +158,13 @@ def from_euler(angles: ArrayLike, seq: str, *, degrees: bool = False) -> NDArray
     if n < 0:
         angles, _, n = ready_lists(angles, core_a=3)
     if n >= 0:  # nothing to coerce or reshape: straight to the kernel
+        if TYPE_CHECKING:  # ready_rows / ready_lists give n >= 0 for float ndarrays only
+            assert isinstance(angles, np.ndarray)
         dt = angles.dtype
         run = k.from_euler.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.from_euler(n, dt)
         if angles.ndim == 2:
-            out = np.empty((n, 4), dt)
+            out: np.ndarray = np.empty((n, 4), dt)
             big = run(angles, i0, i1, i2, extrinsic, scale, out)
         else:
             out = np.empty(4, dt)

@@ -10,7 +10,9 @@ unflip, mean) are in :mod:`quatbatch.sequences`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from math import prod
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,9 +50,13 @@ def _ready_t(t: np.ndarray, q0: np.ndarray, n: int) -> bool:
     )
 
 
-def _interp_operands(q0, q1, t):
+def _interp_operands(
+    q0: ArrayLike, q1: ArrayLike, t: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, ...], Sequence[np.ndarray]]:
     if ready_rows(q0, q1) < 0:  # else: nothing to coerce
         q0, q1 = same_dtype(float_array(q0, "q0"), float_array(q1, "q1"))
+    if TYPE_CHECKING:  # float ndarrays: ready as they were, or made so by float_array
+        assert isinstance(q0, np.ndarray) and isinstance(q1, np.ndarray)
     t = float_array(t, "t", (), dtype=q0.dtype)
     if t.ndim == 0:  # one t for every row: a 1-row operand (stride 0), no 3-way broadcast
         shape, (f0, f1) = broadcast_rows(((q0, 1), (q1, 1)), ("q0", "q1"))
@@ -143,16 +149,21 @@ def slerp(
     n = ready_rows(q0, q1) if scalar_t or type(t) is np.ndarray else -1
     if n < 0 and scalar_t:
         q0, q1, n = ready_lists(q0, q1)
-    if n >= 0 and not scalar_t and not _ready_t(t, q0, n):
-        n = -1
+    if n >= 0 and not scalar_t:
+        if TYPE_CHECKING:  # ready_rows gives n >= 0 for float ndarrays only; t is one
+            assert isinstance(q0, np.ndarray) and isinstance(t, np.ndarray)
+        if not _ready_t(t, q0, n):
+            n = -1
     if n >= 0:  # nothing to coerce or broadcast: straight to the kernel
+        if TYPE_CHECKING:  # ready_rows / ready_lists give n >= 0 for float ndarrays only
+            assert isinstance(q0, np.ndarray) and isinstance(q1, np.ndarray)
         # (a Python float t goes in as it is, with an empty t array: the kernel rounds it)
         dt = q0.dtype
         run = k.slerp.entries.get(dt) if n < _jit.PARALLEL_THRESHOLD else None
         run = run or k.slerp(n, dt)
         ft, t0 = (_NO_T[dt], t) if scalar_t else (t, 0.0)
         if q0.ndim == 2:
-            out = np.empty((n, 4), dt)
+            out: np.ndarray = np.empty((n, 4), dt)
             z0, z1, big = run(q0, q1, ft, t0, bool(shortest), out)
         else:
             out = np.empty(4, dt)

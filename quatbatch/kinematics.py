@@ -9,7 +9,7 @@ accepts any memory layout and never modifies its inputs.
 from __future__ import annotations
 
 from math import pi, prod
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -149,6 +149,22 @@ def unwrap_euler(
     return out.reshape(a.shape)
 
 
+@overload
+def forward_kinematics(
+    local_rotations: ArrayLike,
+    parents: ArrayLike,
+    *,
+    offsets: None = None,
+    root_positions: ArrayLike | None = None,
+) -> NDArray[np.floating]: ...
+@overload
+def forward_kinematics(
+    local_rotations: ArrayLike,
+    parents: ArrayLike,
+    *,
+    offsets: ArrayLike,
+    root_positions: ArrayLike | None = None,
+) -> tuple[NDArray[np.floating], NDArray[np.floating]]: ...
 def forward_kinematics(
     local_rotations: ArrayLike,
     parents: ArrayLike,

@@ -191,7 +191,10 @@ def sign_aligned_angle(values: np.ndarray, stored: np.ndarray) -> np.ndarray:
     q = stored.astype(np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     q = np.where(np.sum(p * q, axis=-1, keepdims=True) < 0.0, -q, q)
-    return 4.0 * np.arctan2(np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1))
+    angle: np.ndarray = 4.0 * np.arctan2(
+        np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1)
+    )
+    return angle
 
 
 def _angle_argument(value: Any, name: str, degrees: bool) -> float:

@@ -26,7 +26,7 @@ from .kernels import sequences as k
 __all__ = ["cumprod", "mean", "unflip"]
 
 
-def _scan_view(q: ArrayLike, axis, func: str):
+def _scan_view(q: ArrayLike, axis: int, func: str) -> tuple[np.ndarray, np.ndarray]:
     """``q`` as float array and its ``(A, K, B, 4)`` view around leading axis ``axis``."""
     q = float_array(q, "q")
     lead = q.shape[:-1]
@@ -42,7 +42,8 @@ def _scan_view(q: ArrayLike, axis, func: str):
 
 def _columns(view: np.ndarray) -> int:
     """The independent columns ``A * B`` of a ``(A, K, B, 4)`` view (the kernels' tasks)."""
-    return view.shape[0] * view.shape[2]
+    columns: int = view.shape[0] * view.shape[2]
+    return columns
 
 
 def _scan_rows(view: np.ndarray) -> int:

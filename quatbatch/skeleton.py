@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,11 +72,28 @@ class Skeleton:
     (3, [0, 1, 2], [[1], [2], []])
     """
 
-    parents: NDArray[np.int64]
-    translation: NDArray[np.float64] | None = None
-    rotation: NDArray[np.float64] | None = None
-    scale: NDArray[np.float64] | None = None
-    names: Sequence[str | None] | None = None
+    if TYPE_CHECKING:  # the arguments as given, and the attributes __post_init__ makes of them
+
+        def __init__(
+            self,
+            parents: ArrayLike,
+            translation: ArrayLike | None = None,
+            rotation: ArrayLike | None = None,
+            scale: ArrayLike | None = None,
+            names: Sequence[str | None] | None = None,
+        ) -> None: ...
+
+        parents: NDArray[np.int64]
+        translation: NDArray[np.float64]
+        rotation: NDArray[np.float64]
+        scale: NDArray[np.float64]
+        names: list[str | None]
+    else:
+        parents: NDArray[np.int64]
+        translation: NDArray[np.float64] | None = None
+        rotation: NDArray[np.float64] | None = None
+        scale: NDArray[np.float64] | None = None
+        names: Sequence[str | None] | None = None
 
     def __post_init__(self) -> None:
         arr = np.asarray(self.parents)

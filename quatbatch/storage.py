@@ -28,8 +28,12 @@ __all__ = [
 
 #: Every storage type, as the ``storage`` arguments name them.
 STORAGE = ("float64", "float32", "int16", "int8")
-#: Normalized integer types: their NumPy dtype and scale.
-QUANTIZED = {"int16": (np.dtype("<i2"), 32767.0), "int8": (np.dtype("i1"), 127.0)}
+#: Normalized integer types: their NumPy dtype and scale (keyed by what
+#: :func:`check_quantize` returns: None, no quantized type, is no key).
+QUANTIZED: dict[str | None, tuple[np.dtype[np.signedinteger], float]] = {
+    "int16": (np.dtype("<i2"), 32767.0),
+    "int8": (np.dtype("i1"), 127.0),
+}
 
 Quantize = Literal["int16", "int8"]
 
@@ -48,17 +52,21 @@ def check_quantize(quantize: Any, name: str = "quantize") -> Quantize | None:
     """
     if quantize is not None and quantize not in QUANTIZED:
         raise ValueError(f"`{name}` must be None, 'int16' or 'int8', got {quantize!r}.")
-    return quantize
+    checked: Quantize | None = quantize
+    return checked
 
 
 def _check_storage(storage: Any) -> str:
     if storage not in STORAGE:
         names = ", ".join(repr(s) for s in STORAGE)
         raise ValueError(f"`storage` must be one of {names}, got {storage!r}.")
-    return storage
+    checked: str = storage
+    return checked
 
 
-def encode_normalized(x: ArrayLike, quantize: Quantize, where: str = "`values`") -> NDArray:
+def encode_normalized(
+    x: ArrayLike, quantize: Quantize, where: str = "`values`"
+) -> NDArray[np.signedinteger]:
     """Normalized integers ``round(x * scale)`` for values in [-1, 1].
 
     Raises
@@ -81,7 +89,7 @@ def encode_normalized(x: ArrayLike, quantize: Quantize, where: str = "`values`")
     return np.round(a * scale).astype(dtype)
 
 
-def as_stored(x: ArrayLike, storage: str) -> NDArray:
+def as_stored(x: ArrayLike, storage: str) -> NDArray[np.floating]:
     """The values a reader decodes after `x` is stored as `storage`.
 
     ``"float64"`` returns float64 values unchanged, ``"float32"`` rounds to
@@ -104,7 +112,7 @@ def as_stored(x: ArrayLike, storage: str) -> NDArray:
     return decode_normalized(c, QUANTIZED[storage][1], signed=True)
 
 
-def decode_normalized(c: NDArray, scale: float, *, signed: bool) -> NDArray[np.float32]:
+def decode_normalized(c: NDArray[np.integer], scale: float, *, signed: bool) -> NDArray[np.float32]:
     """Float32 values of normalized integers: ``c / scale``, clamped at -1 when `signed`.
 
     The division is made in float64 and rounded once to float32.

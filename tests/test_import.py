@@ -31,7 +31,7 @@ def _stub_imports() -> dict[str, str]:
     tree = ast.parse(STUB.read_text(encoding="utf-8"))
     for node in tree.body[1:]:  # (the first is its docstring)
         if isinstance(node, ast.AnnAssign):
-            assert ast.unparse(node) == "__version__: str"
+            assert ast.unparse(node) in ("__version__: str", "__all__: list[str]")
             continue
         assert isinstance(node, ast.ImportFrom) and node.level == 1, ast.unparse(node)
         for alias in node.names:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import glob
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from quatbatch.cli._common import SUFFIXES, CliError, kind
 from quatbatch.cli._runner import PerFile, Result, Task, one_line
@@ -61,7 +62,7 @@ def plan(
     inputs: list[tuple[Path, Path | None] | Result],
     output: str,
     suffix_for: Callable[[Path, str | None], str],
-    options: dict,
+    options: dict[str, Any],
     force: bool,
 ) -> list[Task | Result]:
     """Pair each input with its output path (a Task of `work`); per-file problems become failed
@@ -69,7 +70,7 @@ def plan(
     files = [x for x in inputs if not isinstance(x, Result)]
     out = Path(output)
     if not files:  # nothing to write: only the failures to report
-        return list(inputs)
+        return [x for x in inputs if isinstance(x, Result)]
     single = len(inputs) == 1 and files[0][1] is None
     to_file = single and not out.is_dir() and out.suffix.lower() in SUFFIXES
     if not to_file and out.exists() and not out.is_dir():

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from typing import Any, Literal
 
 from quatbatch import _validate
 
@@ -176,7 +177,7 @@ def gltf_out() -> argparse.ArgumentParser:
 
 
 #: ``--meshopt`` choices and the writers' ``compression=`` for each.
-MESHOPT = {"ext": "meshopt", "khr": "meshopt-khr"}
+MESHOPT: dict[str, Literal["meshopt", "meshopt-khr"]] = {"ext": "meshopt", "khr": "meshopt-khr"}
 
 
 def meshopt() -> argparse.ArgumentParser:
@@ -194,7 +195,7 @@ def meshopt() -> argparse.ArgumentParser:
     return group
 
 
-def compression(opts: dict) -> str | None:
+def compression(opts: dict[str, Any]) -> Literal["meshopt", "meshopt-khr"] | None:
     """The writers' ``compression=`` for the parsed ``--meshopt`` (None without it)."""
     choice = opts.get("meshopt")
     return MESHOPT[choice] if choice is not None else None

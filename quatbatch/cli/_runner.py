@@ -24,7 +24,7 @@ _DASK_WORKERS = 2
 _CONNECT_TIMEOUT = 10
 
 #: A command's per-file function: ``(src, dst, options) -> report lines``.
-PerFile = Callable[[Path, Path | None, dict], list[str]]
+PerFile = Callable[[Path, Path | None, dict[str, Any]], list[str]]
 
 
 @dataclass
@@ -39,7 +39,7 @@ class Task:
     command: str
     src: str
     dst: str | None
-    options: dict
+    options: dict[str, Any]
     work: PerFile
 
 
@@ -128,7 +128,8 @@ def _distributed(option: str) -> Any:
 
 def _check_address(address: str) -> None:
     """A CliError for an address no scheduler can have (a Client built on one hangs at exit)."""
-    from distributed.comm import parse_address, registry
+    from distributed.comm import registry
+    from distributed.comm.addressing import parse_address
 
     try:
         scheme, loc = parse_address(address)
@@ -206,7 +207,9 @@ def _absolute(task: Task, cwd: str) -> tuple[Task, list[tuple[str, str]]]:
         back.append((full, p))
         paths.append(full)
     back.sort(key=lambda pair: -len(pair[0]))  # a path that contains another goes first
-    return Task(task.command, paths[0], paths[1], task.options, task.work), back
+    src, dst = paths
+    assert src is not None  # (task.src is a path)
+    return Task(task.command, src, dst, task.options, task.work), back
 
 
 def _relabel(res: Result, src: str, back: list[tuple[str, str]]) -> Result:

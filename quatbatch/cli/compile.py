@@ -35,4 +35,5 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compile every kernel (:func:`quatbatch.compile.run`); the exit status."""
-    return _library().run(args)
+    status: int = _library().run(args)
+    return status

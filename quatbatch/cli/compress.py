@@ -76,7 +76,7 @@ def report_path(dst: Path) -> Path:
     return dst.with_name(dst.stem + ".report.json")
 
 
-def compress_file(src: Path, dst: Path, opts: dict) -> list[str]:
+def compress_file(src: Path, dst: Path | None, opts: dict[str, Any]) -> list[str]:
     """Compress `src` into `dst` under ``opts["precision"]`` at ``opts["shell"]``; lines to print.
 
     `opts` holds the parsed options by ``dest`` name: ``precision``,
@@ -105,13 +105,16 @@ def compress_file(src: Path, dst: Path, opts: dict) -> list[str]:
     ...
     ValueError: Expected `precision` to be finite and > 0, got 0.0.
     """
+    assert dst is not None  # (write_each gives every file a destination)
     from quatbatch.compress import compress  # imported when the command runs
     from quatbatch.io._atomic import atomic_write
 
     given = {k: opts[k] for k in _PASSED if opts.get(k) is not None}
     if opts.get("meshopt") is not None:
         given["compression"] = _options.compression(opts)
-    r = compress(src, dst, precision=opts.get("precision"), shell=opts.get("shell"), **given)
+    precision: Any = opts.get("precision")  # (absent: None, which the library refuses)
+    shell: Any = opts.get("shell")
+    r = compress(src, dst, precision=precision, shell=shell, **given)
     lines = [_summary(src, dst, r)]
     if opts.get("report"):
         path = report_path(dst)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
     return write_each(args, convert_file, suffix_convert(args.to, args.order), inputs, output)
 
 
-def convert_file(src: Path, dst: Path, opts: dict) -> list[str]:
+def convert_file(src: Path, dst: Path | None, opts: dict[str, Any]) -> list[str]:
     """Convert one file; the report lines."""
+    assert dst is not None  # (write_each gives every file a destination)
     from quatbatch.io import bvh, gltf, skeleton
 
     a, b = kind(src), kind(dst)

@@ -518,6 +518,7 @@ def run(args: argparse.Namespace) -> int:
     d = Demo(Path(args.out), args.minutes, _scipy(not args.no_scipy))
     d.out_dir.mkdir(parents=True, exist_ok=True)
     built = BUILD.func(d)
+    assert built is not None  # (the build step always reports its row)
     _print_heading(d, args.no_scipy)
     report = _Report(d.scipy is not None)
     report.row(built)

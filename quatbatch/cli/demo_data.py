@@ -134,7 +134,9 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return qb.from_matrix(np.stack([right, up, back], axis=-1))
 
 
-def camera_keys(times: np.ndarray, hips: np.ndarray, euler: np.ndarray):
+def camera_keys(
+    times: np.ndarray, hips: np.ndarray, euler: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A follow camera keyed every CAMERA_KEY_EVERY seconds: key times, positions, rotations."""
     every = round(CAMERA_KEY_EVERY * FPS)
     idx = np.arange(0, times.shape[0], every)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     return describe_each(args, describe_file)
 
 
-def describe_file(src: Path, dst: Path | None, opts: dict) -> list[str]:
+def describe_file(src: Path, dst: Path | None, opts: dict[str, Any]) -> list[str]:
     """The report lines for one file (``dst`` is unused: info writes nothing)."""
     if kind(src) == "bvh":
         return _info_bvh(src)

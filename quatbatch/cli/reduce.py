@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from quatbatch.cli import _options
 from quatbatch.cli._batch import write_each
@@ -43,8 +44,9 @@ def run(args: argparse.Namespace) -> int:
     return write_each(args, reduce_file, suffix_reduce, args.inputs, args.output)
 
 
-def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
+def reduce_file(src: Path, dst: Path | None, opts: dict[str, Any]) -> list[str]:
     """Reduce the rotation keys of one file; the report lines."""
+    assert dst is not None  # (write_each gives every file a destination)
     from quatbatch.io import animation, bvh, gltf, skeleton
 
     tol = opts["tolerance"]  # checked by the parser (and by the library functions below)
@@ -68,16 +70,16 @@ def reduce_file(src: Path, dst: Path, opts: dict) -> list[str]:
     anims = gltf.load_animations(src, allow_outside_paths=outside)
     if not anims:
         raise CliError(f"{src}: the file has no animations")
-    out, st = animation.reduce_animations(anims, tol, quantize=quantize)
+    out, baked = animation.reduce_animations(anims, tol, quantize=quantize)
     gltf.save_animations(src, dst, out, quantize=quantize,
                          compression=_options.compression(opts),
                          allow_outside_paths=outside)  # fmt: skip
-    before, after = st.keys_before, st.keys_after
-    left = ", ".join(f"{v} {k}" for k, v in st.kinds.items())
+    before, after = baked.keys_before, baked.keys_after
+    left = ", ".join(f"{v} {k}" for k, v in baked.kinds.items())
     return [
         f"{src} -> {dst}: rotation keys {fmt_int(before)} -> {fmt_int(after)}"
         + (f" ({100.0 * after / before:.1f}%)" if before else "")
-        + f" in {st.changed} LINEAR rotation channel(s) at {fmt_num(tol)} deg; measured max error "
-        f"{st.error:.4g} deg (the kept keys resampled at every original key time)"
+        + f" in {baked.changed} LINEAR rotation channel(s) at {fmt_num(tol)} deg; measured max "
+        f"error {baked.error:.4g} deg (the kept keys resampled at every original key time)"
         + (f"; unchanged: {left} channel(s)" if left else "")
     ]

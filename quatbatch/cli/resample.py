@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from quatbatch.cli import _options
 from quatbatch.cli._batch import write_each
@@ -36,8 +37,9 @@ def run(args: argparse.Namespace) -> int:
     return write_each(args, resample_file, suffix_same, args.inputs, args.output)
 
 
-def resample_file(src: Path, dst: Path, opts: dict) -> list[str]:
+def resample_file(src: Path, dst: Path | None, opts: dict[str, Any]) -> list[str]:
     """Resample one file; the report lines."""
+    assert dst is not None  # (write_each gives every file a destination)
     from quatbatch.io import animation, bvh, gltf
 
     fps = opts["fps"]  # checked by the parser (and by the library functions below)

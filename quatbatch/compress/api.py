@@ -23,6 +23,7 @@ from .bitrate import choose_storage
 from .error import ShellEvaluator
 from .search import (
     SEGMENT_LIMIT,
+    Plan,
     candidate_pose,
     densify,
     keep_cheaper_sources,
@@ -40,7 +41,7 @@ RAW_BYTES_PER_JOINT_FRAME = 40
 @dataclass
 class _Clip:
     name: str | None
-    channels: list
+    channels: list[_gltf.Channel]
     frames: np.ndarray  # the times the bound is checked at
     source_frames: int  # frames at the source rate, for the raw baseline
     joints: int  # animated joints, for the raw baseline
@@ -73,7 +74,7 @@ def _bvh_source(src: Path, tmp: Path, dst: Path, scale: float, bones: bool) -> _
     return _Source(Skeleton.from_nodes(nodes), base, [clip], motion_bytes, keys)
 
 
-def _frames(channels: list) -> tuple[np.ndarray, int]:
+def _frames(channels: list[_gltf.Channel]) -> tuple[np.ndarray, int]:
     """The union of key times (and 3 points inside every CUBICSPLINE segment), and its key count."""
     keys = np.unique(np.concatenate([np.asarray(ch.times, dtype=np.float64) for ch in channels]))
     extra = [keys]
@@ -113,8 +114,8 @@ def _check_suffix(path: Path, name: str, allowed: tuple[str, ...]) -> None:
 
 
 def compress(
-    src: str | os.PathLike,
-    dst: str | os.PathLike,
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
     *,
     precision: float,
     shell: float,
@@ -228,11 +229,19 @@ def compress(
                          allow_outside_paths)  # fmt: skip
 
 
-def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, compression, outside
-              ) -> dict[str, Any]:  # fmt: skip
+def _compress(
+    source: _Source,
+    src: Path,
+    dst: Path,
+    prec: float,
+    d: float,
+    wtol: float,
+    compression: str | None,
+    outside: bool,
+) -> dict[str, Any]:
     sk = source.skeleton
-    planned = []
-    evaluators = []
+    planned: list[tuple[str | None, list[Plan], np.ndarray]] = []
+    evaluators: list[ShellEvaluator] = []
     for clip in source.clips:
         pose = local_pose(sk, clip.channels, clip.frames)
         ev = ShellEvaluator(sk, pose, d, clip.frames)
@@ -285,13 +294,21 @@ def _compress(source: _Source, src: Path, dst: Path, prec, d, wtol, compression,
     }
 
 
-def _measure(path, source, planned, evaluators, prec, wtol, outside) -> dict[str, Any]:
+def _measure(
+    path: Path,
+    source: _Source,
+    planned: list[tuple[str | None, list[Plan], np.ndarray]],
+    evaluators: list[ShellEvaluator],
+    prec: float,
+    wtol: float,
+    outside: bool,
+) -> dict[str, Any]:
     """Read the written file back and measure it against the source; ValueError if over."""
     anims = _gltf.load_animations(path, allow_outside_paths=outside)
     if len(anims) != len(source.clips):
         raise ValueError(f"{path}: {len(anims)} animations written, {len(source.clips)} expected")
     sk = source.skeleton
-    worst = (0.0, None)
+    worst: tuple[float, dict[str, Any] | None] = (0.0, None)
     errors = []
     for c, (clip, anim, ev) in enumerate(zip(source.clips, anims, evaluators, strict=True)):
         err = ev.summary(ev.errors(local_pose(sk, anim.channels, clip.frames)))
@@ -312,7 +329,7 @@ def _measure(path, source, planned, evaluators, prec, wtol, outside) -> dict[str
     return {"max_error": top, "p99_error": p99, "worst": worst[1]}
 
 
-def _check_weights(clip: _Clip, anim, wtol: float) -> None:
+def _check_weights(clip: _Clip, anim: _gltf.Animation, wtol: float) -> None:
     src = {(ch.node, ch.path): ch for ch in clip.channels if ch.path == "weights"}
     out = {(ch.node, ch.path): ch for ch in anim.channels if ch.path == "weights"}
     for key, ch in src.items():
@@ -322,7 +339,7 @@ def _check_weights(clip: _Clip, anim, wtol: float) -> None:
             raise ValueError(f"morph weights of node {key[0]} exceed `weights_tolerance`")
 
 
-def _check_segments(clip: _Clip, anim) -> None:
+def _check_segments(clip: _Clip, anim: _gltf.Animation) -> None:
     """No written rotation segment that skips source frames spans 120 degrees or more."""
     index = {float(np.float32(t)): i for i, t in enumerate(clip.frames)}
     for ch in anim.channels:

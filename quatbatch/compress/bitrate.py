@@ -27,6 +27,7 @@ the filters' encoders are the glTF writer's (:func:`~quatbatch.io.gltf.compressi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +36,10 @@ from numpy.typing import NDArray
 
 from ..io.gltf.compression import encode_filter, load_meshopt
 from ..storage import as_stored
-from .search import _distance, candidate_pose
+from .search import Plan, _distance, candidate_pose
+
+#: The (F, J) shell errors of a list of plans as a reader decodes them.
+ErrorsOf = Callable[[list[Plan]], NDArray[np.float64]]
 
 #: meshopt's bitstream versions: 0 for EXT_meshopt_compression, 1 for KHR (a v1 stream is
 #: valid only under the KHR extension).
@@ -69,7 +73,7 @@ class Level:
             return "int8"
         return "int16" if self.kind in ("quaternion", "int16") else "float32"
 
-    def filtered(self, values: NDArray[np.float64], path: str) -> NDArray:
+    def filtered(self, values: NDArray[np.float64], path: str) -> np.ndarray:
         """The rows the bufferView holds before the byte codec (file order: x, y, z, w)."""
         rows = _file_order(values, path)
         if self.kind in ("quaternion", "exponential"):
@@ -82,8 +86,10 @@ class Level:
     def encoded(self, values: NDArray[np.float64], path: str, version: int) -> bytes:
         """The bufferView's bytes: the filtered rows through meshopt's ATTRIBUTES codec."""
         rows = self.filtered(values, path)
-        return load_meshopt().encode_gltf_buffer(rows.reshape(rows.shape[0], -1), "ATTRIBUTES",
-                                                 version)  # fmt: skip
+        encoded: bytes = load_meshopt().encode_gltf_buffer(
+            rows.reshape(rows.shape[0], -1), "ATTRIBUTES", version
+        )
+        return encoded
 
     def cost(self, values: NDArray[np.float64], path: str, version: int) -> int:
         """Encoded bytes of `values` at this level."""
@@ -112,7 +118,7 @@ def _file_order(values: NDArray[np.float64], path: str) -> NDArray[np.float64]:
     return v[:, [1, 2, 3, 0]] if path == "rotation" else v
 
 
-def _scalar_first(values: NDArray, path: str) -> NDArray:
+def _scalar_first(values: NDArray[np.floating], path: str) -> NDArray[np.floating]:
     return values[:, [3, 0, 1, 2]] if path == "rotation" else values
 
 
@@ -183,11 +189,11 @@ def _options(plan: Any, version: int, distance: Any) -> _Choice:
 
 def choose_levels(
     skeleton: Any,
-    plans: list,
+    plans: list[Plan],
     precision: float,
     version: int,
     *,
-    errors_of: Any,
+    errors_of: ErrorsOf,
     distance: Any,
 ) -> NDArray[np.float64]:
     """Set ``plan.level`` on every keyed rotation, translation and scale plan: few encoded
@@ -236,7 +242,9 @@ def choose_levels(
     return errors
 
 
-def _climb(skeleton: Any, choices: list[_Choice], plans: list, limit: float, errors_of: Any):
+def _climb(
+    skeleton: Any, choices: list[_Choice], plans: list[Plan], limit: float, errors_of: ErrorsOf
+) -> NDArray[np.float64]:
     """Step 2 of :func:`choose_levels`: finer levels on the worst chain until the bound holds
     (or no finer level is left there); the errors."""
     by_joint: dict[int, list[_Choice]] = {}
@@ -276,14 +284,16 @@ def time_cost(times: NDArray[np.float64], version: int) -> int:
     return len(load_meshopt().encode_gltf_buffer(rows, "ATTRIBUTES", version))
 
 
-def _group_cost(members: list, keys: NDArray[np.intp], frames, version: int) -> int:
+def _group_cost(
+    members: list[Plan], keys: NDArray[np.intp], frames: NDArray[np.float64], version: int
+) -> int:
     """Bytes of `members` keyed at `keys` (each at its level) and their one time accessor."""
     values = sum(p.level.cost(p.values[keys], p.path, version) for p in members)
     return values + time_cost(frames[keys], version)
 
 
-def share_key_times(plans: list, frames: NDArray[np.float64], version: int, precision: float,
-                    *, errors_of: Any) -> int:
+def share_key_times(plans: list[Plan], frames: NDArray[np.float64], version: int, precision: float,
+                    *, errors_of: ErrorsOf) -> int:
     """Merge channels' key sets where one shared time accessor makes the file smaller.
 
     Channels with the same keys share a time accessor already; a group whose
@@ -295,11 +305,11 @@ def share_key_times(plans: list, frames: NDArray[np.float64], version: int, prec
     merge saves bytes. Returns the number of merges.
     """
     limit = precision * (1.0 - 1e-6)
-    groups: dict[bytes, list] = {}
+    groups: dict[bytes, list[Plan]] = {}
     for p in plans:
         if p.level is not None and p.keep.size > 1:
             groups.setdefault(p.keep.tobytes(), []).append(p)
-    sets = [[members[0].keep, members] for members in groups.values()]
+    sets = [(members[0].keep, members) for members in groups.values()]
     cost = [_group_cost(m, k, frames, version) for k, m in sets]
     refused: set[tuple[bytes, bytes]] = set()
     merges = 0
@@ -327,21 +337,22 @@ def share_key_times(plans: list, frames: NDArray[np.float64], version: int, prec
                 p.keep = k
             refused.add(pair)
             continue
-        sets[j] = [keys, members]
+        sets[j] = (keys, members)
         cost[j] = new
         del sets[i], cost[i]
         merges += 1
     return merges
 
 
-def choose_storage(skeleton: Any, plans: list, frames: NDArray[np.float64], evaluator: Any,
+def choose_storage(skeleton: Any, plans: list[Plan], frames: NDArray[np.float64], evaluator: Any,
                    precision: float, compression: str) -> NDArray[np.float64]:
     """Levels for every keyed channel, then shared key times, for a ``compression`` of
     :data:`CODEC_VERSION`; the final (F, J) shell errors (within `precision`)."""
     version = CODEC_VERSION[compression]
 
-    def errors_of(pl: list) -> NDArray[np.float64]:
-        return evaluator.errors(candidate_pose(skeleton, pl, frames))
+    def errors_of(pl: list[Plan]) -> NDArray[np.float64]:
+        errors: NDArray[np.float64] = evaluator.errors(candidate_pose(skeleton, pl, frames))
+        return errors
 
     choose_levels(skeleton, plans, precision, version, errors_of=errors_of, distance=_distance)
     share_key_times(plans, frames, version, precision, errors_of=errors_of)

@@ -83,7 +83,9 @@ class ShellEvaluator:
         The frames' times, for the report.
     """
 
-    def __init__(self, skeleton: Skeleton, original: Pose, shell: float, times=None):
+    def __init__(
+        self, skeleton: Skeleton, original: Pose, shell: float, times: ArrayLike | None = None
+    ) -> None:
         self.skeleton = skeleton
         self.shell = positive_number(shell, "shell")
         self.world = world_transforms(skeleton, original).reshape(original.t.shape[0], -1, 12)

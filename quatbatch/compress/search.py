@@ -62,7 +62,7 @@ class Plan:
     keep: NDArray[np.intp]
     storage: str = "float32"
     tolerance: float = 0.0
-    cache: tuple | None = None
+    cache: tuple[Any, ...] | None = None
     reach: float = 0.0
     source: Channel | None = None  # written unchanged (see keep_cheaper_sources)
     level: Any = None  # a meshopt storage level (bitrate.Level), set by choose_levels
@@ -92,8 +92,10 @@ def _distance(path: str, values: np.ndarray, stored: np.ndarray) -> np.ndarray:
         return sign_aligned_angle(values, np.broadcast_to(stored, values.shape))
     diff = values - np.asarray(stored, dtype=np.float64)
     if path == "weights":
-        return np.max(np.abs(diff), axis=-1)
-    return np.linalg.norm(diff, axis=-1)
+        largest: np.ndarray = np.max(np.abs(diff), axis=-1)
+        return largest
+    length: np.ndarray = np.linalg.norm(diff, axis=-1)
+    return length
 
 
 def _reduce_step(plan: Plan, storage: str) -> np.ndarray:
@@ -132,7 +134,9 @@ def _collapse(plan: Plan, rest: np.ndarray | None) -> None:
         plan.keep = np.zeros(1, dtype=np.intp)
 
 
-def _reach(skeleton: Skeleton, world: np.ndarray, shell: float):
+def _reach(
+    skeleton: Skeleton, world: np.ndarray, shell: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Per joint: the largest distance to a shell vertex of its subtree, and world scales."""
     lin = world[..., :3]  # (F, J, 3, 3)
     pos = world[..., 3]
@@ -241,7 +245,9 @@ def candidate_pose(skeleton: Skeleton, plans: list[Plan], frames: np.ndarray) ->
             continue
         key = ("source",) if p.source is not None else (p.storage, p.level, p.keep.tobytes())
         if p.cache is None or p.cache[0] != key:
-            p.cache = (key, p.channel(frames).sample(frames))
+            channel = p.channel(frames)
+            assert channel is not None  # (n_keys > 0: a channel with keys)
+            p.cache = (key, channel.sample(frames))
         target[p.path][:, p.node] = p.cache[1]
     return Pose(t, r, s)
 
@@ -336,10 +342,10 @@ def repair(
                     touched.setdefault(id(p), set()).update(rows.tolist())
         stuck = True
         for p in plans:
-            rows = touched.get(id(p))
-            if not rows:
+            touched_rows = touched.get(id(p))
+            if not touched_rows:
                 continue
-            new = np.union1d(p.keep, np.fromiter(rows, dtype=np.intp))
+            new = np.union1d(p.keep, np.fromiter(touched_rows, dtype=np.intp))
             if new.size > p.keep.size:
                 stuck = False
             p.keep = new.astype(np.intp)

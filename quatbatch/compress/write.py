@@ -29,7 +29,7 @@ __all__ = ["animation_bytes", "write_verified"]
 _COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 
 
-def animation_bytes(doc: dict) -> int:
+def animation_bytes(doc: dict[str, Any]) -> int:
     """Bytes of the accessors the animations of a glTF JSON refer to (each counted once).
 
     An accessor in a meshopt-compressed bufferView counts as its stream: the
@@ -95,7 +95,7 @@ def write_verified(
     *,
     compression: str | None = None,
     allow_outside_paths: bool = False,
-) -> tuple[Any, dict]:
+) -> tuple[Any, dict[str, Any]]:
     """Write `base` with `animations` as `dst` once ``check(written_path)`` has passed.
 
     The files are laid out and committed by the writer of
@@ -126,5 +126,5 @@ def write_verified(
     return result, written["json"]
 
 
-def _written_json(path: Path) -> dict:
+def _written_json(path: Path) -> dict[str, Any]:
     return _container.Document(path, allow_outside_paths=True).json

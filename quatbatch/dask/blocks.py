@@ -28,6 +28,7 @@ __all__ = [
     "check_meta",
     "in_block",
     "known_sizes",
+    "numpy_function",
     "one_chunk",
     "operand",
     "probe",
@@ -35,7 +36,15 @@ __all__ = [
 ]
 
 
-def bind(public: Callable, args: tuple, kwargs: dict) -> dict[str, Any]:
+def numpy_function(public: Callable[..., Any]) -> Callable[..., Any]:
+    """The NumPy function behind a public one: the ``__wrapped__`` that dask_dispatch sets."""
+    func: Callable[..., Any] = public.__wrapped__  # type: ignore[attr-defined]  # (set at run time)
+    return func
+
+
+def bind(
+    public: Callable[..., Any], args: tuple[Any, ...], kwargs: dict[str, Any]
+) -> dict[str, Any]:
     """The call's arguments by parameter name, defaults filled in."""
     bound = inspect.signature(public).bind(*args, **kwargs)
     bound.apply_defaults()

@@ -25,7 +25,17 @@ import numpy as np
 from .. import sequences
 from .._dispatch import register
 from .._validate import check_axis, float_array
-from .blocks import as_dask, bind, check_meta, in_block, known_sizes, one_chunk, operand, probe
+from .blocks import (
+    as_dask,
+    bind,
+    check_meta,
+    in_block,
+    known_sizes,
+    numpy_function,
+    one_chunk,
+    operand,
+    probe,
+)
 
 __all__ = ["mean"]
 
@@ -39,7 +49,7 @@ def mean(*args: Any, **kwargs: Any) -> Any:
     values = bind(public, args, kwargs)
     q, weights, axis = values["q"], values["weights"], values["axis"]
     if not isinstance(q, da.Array) and not isinstance(weights, da.Array):
-        return public.__wrapped__(q, weights, axis=axis)
+        return numpy_function(public)(q, weights, axis=axis)
     q = operand(q, "q")
     check_meta(q, "q", (4,))
     known_sizes(q, "q")
@@ -54,8 +64,8 @@ def mean(*args: Any, **kwargs: Any) -> Any:
         sequences.check_weights_shape(w.shape, lead)
     if prod(q.shape) == 0:  # no values: the NumPy function decides (an error, or an empty result)
         w_np = w if w is None or isinstance(w, np.ndarray) else np.ones(w.shape, w.dtype)
-        return da.from_array(public.__wrapped__(np.zeros(q.shape, q.dtype), w_np, axis=axis))
-    dtype = public.__wrapped__(probe((4,), q.dtype)).dtype
+        return da.from_array(numpy_function(public)(np.zeros(q.shape, q.dtype), w_np, axis=axis))
+    dtype = numpy_function(public)(probe((4,), q.dtype)).dtype
 
     q = one_chunk(as_dask(q), [nl])
     args_: list[Any] = [q]
@@ -82,14 +92,23 @@ def mean(*args: Any, **kwargs: Any) -> Any:
     )
 
 
-def _start(block_info: dict | None, ndim: int) -> tuple[int, ...] | None:
+def _start(
+    block_info: dict[int | None, dict[str, Any]] | None, ndim: int
+) -> tuple[int, ...] | None:
     """The first index of the block of the first argument, along its first ``ndim`` axes."""
     if not block_info or 0 not in block_info:
         return None
     return tuple(int(lo) for lo, _ in block_info[0]["array-location"][:ndim])
 
 
-def _sums(reduced, dtype, qb, wb=None, top=None, block_info=None):
+def _sums(
+    reduced: tuple[int, ...],
+    dtype: np.dtype[np.floating],
+    qb: np.ndarray,
+    wb: np.ndarray | None = None,
+    top: Any = None,
+    block_info: dict[int | None, dict[str, Any]] | None = None,
+) -> np.ndarray:
     """A chunk's sums per set, reduced axes kept with length 1, sums along a last axis of 17."""
     lead = qb.shape[:-1]
     with in_block(_start(block_info, len(lead)), ("q",)):
@@ -103,7 +122,11 @@ def _sums(reduced, dtype, qb, wb=None, top=None, block_info=None):
     return out.reshape((*(1 if i in reduced else s for i, s in enumerate(lead)), _SUMS))
 
 
-def _finish(dtype, total, block_info=None):
+def _finish(
+    dtype: np.dtype[np.floating],
+    total: np.ndarray,
+    block_info: dict[int | None, dict[str, Any]] | None = None,
+) -> np.ndarray:
     """The means of the summed sets of one block of the result."""
     with in_block(_start(block_info, total.ndim - 1)):
         return sequences.mean_of_sums(

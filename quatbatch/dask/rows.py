@@ -24,12 +24,22 @@ import numpy as np
 from .. import algebra, convert, euler, interp
 from .._dispatch import register
 from .._validate import broadcast_rows
-from .blocks import as_dask, bind, check_meta, in_block, one_chunk, operand, probe, stand_in
+from .blocks import (
+    as_dask,
+    bind,
+    check_meta,
+    in_block,
+    numpy_function,
+    one_chunk,
+    operand,
+    probe,
+    stand_in,
+)
 
 __all__ = ["CORES", "elementwise"]
 
 #: The element-wise functions and the core shape of each of their array parameters.
-CORES: dict[Callable, dict[str, tuple[int, ...]]] = {
+CORES: dict[Callable[..., Any], dict[str, tuple[int, ...]]] = {
     algebra.norm: {"q": (4,)},
     algebra.normalize: {"q": (4,)},
     algebra.conjugate: {"q": (4,)},
@@ -55,11 +65,11 @@ CORES: dict[Callable, dict[str, tuple[int, ...]]] = {
 
 
 def elementwise(
-    public: Callable, core: dict[str, tuple[int, ...]], *args: Any, **kwargs: Any
+    public: Callable[..., Any], core: dict[str, tuple[int, ...]], *args: Any, **kwargs: Any
 ) -> Any:
     """``public(*args, **kwargs)`` with Dask arguments: a lazy Dask array (or a tuple of them)."""
     values = bind(public, args, kwargs)
-    func = public.__wrapped__  # the NumPy function: blocks do not go through the dispatcher
+    func = numpy_function(public)  # the NumPy function: blocks do not go through the dispatcher
     if not any(isinstance(values[n], da.Array) for n in core):
         return func(**values)  # a Dask array in another parameter (`out=`): the NumPy answer
     if values.get("out") is not None:
@@ -108,7 +118,7 @@ def elementwise(
     )
 
 
-def _row_numbers(lead: tuple, operands: list, leads: dict) -> list:
+def _row_numbers(lead: tuple[Any, ...], operands: list[Any], leads: dict[str, Any]) -> list[Any]:
     """Per leading axis ``i``, the row numbers ``arange(lead[i])`` shaped to broadcast along ``i``.
 
     Chunked like the operand with the most chunks along the axis (blockwise
@@ -129,11 +139,17 @@ def _row_numbers(lead: tuple, operands: list, leads: dict) -> list:
     return rows
 
 
-def _block(public: Callable, names: tuple, statics: dict, whole: tuple, *blocks: np.ndarray):
+def _block(
+    public: Callable[..., Any],
+    names: tuple[Any, ...],
+    statics: dict[str, Any],
+    whole: tuple[Any, ...],
+    *blocks: np.ndarray,
+) -> Any:
     arrays, rows = blocks[: len(names)], blocks[len(names) :]
     start = tuple(int(r.flat[0]) if r.size else 0 for r in rows) if rows else None
     with in_block(start, whole):
-        return public.__wrapped__(**dict(zip(names, arrays)), **statics)
+        return numpy_function(public)(**dict(zip(names, arrays)), **statics)
 
 
 for _public, _core in CORES.items():

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import Any
+from typing import Any, overload
 
 import dask.array as da
 import numpy as np
@@ -30,16 +30,16 @@ import numpy as np
 from .. import _jit, algebra, sequences
 from .._dispatch import register
 from .._validate import check_axis, float_array
-from .blocks import bind, check_meta, known_sizes, one_chunk
+from .blocks import bind, check_meta, known_sizes, numpy_function, one_chunk
 
 __all__ = ["scan"]
 
 
-def scan(public: Callable, phases: tuple, *args: Any, **kwargs: Any) -> Any:
+def scan(public: Callable[..., Any], phases: tuple[Any, ...], *args: Any, **kwargs: Any) -> Any:
     """``public(q, axis)`` (``cumprod`` or ``unflip``) on a Dask ``q``: a lazy Dask array."""
     values = bind(public, args, kwargs)
     q, axis = values["q"], values["axis"]
-    func = public.__wrapped__  # (the blocks get `public`: it pickles by reference)
+    func = numpy_function(public)  # (the blocks get `public`: it pickles by reference)
     if not isinstance(q, da.Array):
         return func(q, axis=axis)
     check_meta(q, "q", (4,))
@@ -85,39 +85,50 @@ def scan(public: Callable, phases: tuple, *args: Any, **kwargs: Any) -> Any:
     return da.concatenate([head, rest], axis=ax)
 
 
-def _along(chunks: tuple, ax: int, new: tuple) -> tuple:
+def _along(chunks: tuple[Any, ...], ax: int, new: tuple[Any, ...]) -> tuple[Any, ...]:
     return tuple(new if d == ax else c for d, c in enumerate(chunks))
 
 
+@overload
+def _take(x: np.ndarray, ax: int, index: Any) -> np.ndarray: ...
+@overload
+def _take(x: da.Array, ax: int, index: Any) -> da.Array: ...
 def _take(x: Any, ax: int, index: Any) -> Any:
     """``x[..., index, ...]`` with ``index`` on axis ``ax``."""
     return x[(slice(None),) * ax + (index,)]
 
 
-def _scanned(public: Callable, ax: int, block: np.ndarray) -> np.ndarray:
+def _scanned(public: Callable[..., Any], ax: int, block: np.ndarray) -> np.ndarray:
     """The NumPy function on a block, with the serial kernels."""
     with _jit.serial_only():
-        return public.__wrapped__(block, axis=ax)
+        result: np.ndarray = numpy_function(public)(block, axis=ax)
+        return result
 
 
 # --------------------------------------------------------------------------- cumprod
 
 
-def _cumprod_total(public, ax, block):
+def _cumprod_total(public: Callable[..., Any], ax: int, block: np.ndarray) -> np.ndarray:
     """The float64 product of a chunk along ``ax`` (its last running product), keeping ``ax``."""
     running = _scanned(public, ax, float_array(block, "q").astype(np.float64))
     n = running.shape[ax]
     return _take(running, ax, slice(n - 1, n))
 
 
-def _cumprod_carry(public, ax, totals):
+def _cumprod_carry(public: Callable[..., Any], ax: int, totals: np.ndarray) -> np.ndarray:
     """Exclusive prefix products of the chunk totals: entry ``i`` is the product of chunks < i."""
     running = _scanned(public, ax, totals)
     # entry 0 is never used (the first chunk has nothing before it)
     return np.concatenate([_take(running, ax, slice(0, 1)), _take(running, ax, slice(0, -1))], ax)
 
 
-def _cumprod_resume(public, ax, dtype, block, prefix):
+def _cumprod_resume(
+    public: Callable[..., Any],
+    ax: int,
+    dtype: np.dtype[np.floating],
+    block: np.ndarray,
+    prefix: np.ndarray,
+) -> np.ndarray:
     """The running product of a chunk continued from ``prefix`` (float64), in ``dtype``."""
     x = float_array(block, "q").astype(np.float64)
     running = _scanned(public, ax, np.concatenate([prefix, x], axis=ax))
@@ -130,7 +141,8 @@ def _cumprod_resume(public, ax, dtype, block, prefix):
 def _valid(x: np.ndarray) -> np.ndarray:
     """The rows ``unflip`` takes as reference: ``|q|²`` (float64, as the kernel's) not 0 nor NaN."""
     n = algebra.norm(x.astype(np.float64, copy=False))  # the kernels' norm2, square-rooted
-    return (n != 0.0) & (n == n)
+    valid: np.ndarray = (n != 0.0) & (n == n)
+    return valid
 
 
 def _row(x: np.ndarray, ax: int, index: np.ndarray) -> np.ndarray:
@@ -138,7 +150,7 @@ def _row(x: np.ndarray, ax: int, index: np.ndarray) -> np.ndarray:
     return np.take_along_axis(x, index[..., None], axis=ax)
 
 
-def _unflip_summary(public, ax, block):
+def _unflip_summary(public: Callable[..., Any], ax: int, block: np.ndarray) -> np.ndarray:
     """Per column: the first valid row, and the last reference when it is kept and when flipped.
 
     Stacked along ``ax`` (3 rows); NaN rows for a column without a valid row.
@@ -147,7 +159,7 @@ def _unflip_summary(public, ax, block):
     """
     x = float_array(block, "q")
     valid = _valid(x)
-    has = valid.any(axis=ax, keepdims=True)
+    has: np.ndarray = np.any(valid, axis=ax, keepdims=True)
     k = x.shape[ax]
     first = np.argmax(valid, axis=ax, keepdims=True)
     last = k - 1 - np.argmax(np.flip(valid, axis=ax), axis=ax, keepdims=True)
@@ -158,7 +170,7 @@ def _unflip_summary(public, ax, block):
     return np.where(np.repeat(has, 3, axis=ax)[..., None], out, np.nan).astype(x.dtype)
 
 
-def _unflip_carry(public, ax, summ):
+def _unflip_carry(public: Callable[..., Any], ax: int, summ: np.ndarray) -> np.ndarray:
     """The reference carried into each chunk (NaN where none yet), a sequential pass over chunks."""
     nb = summ.shape[ax] // 3
     ref = np.full(_take(summ, ax, slice(0, 1)).shape, np.nan, dtype=summ.dtype)
@@ -174,7 +186,13 @@ def _unflip_carry(public, ax, summ):
     return np.concatenate(refs, axis=ax)
 
 
-def _unflip_resume(public, ax, dtype, block, ref):
+def _unflip_resume(
+    public: Callable[..., Any],
+    ax: int,
+    dtype: np.dtype[np.floating],
+    block: np.ndarray,
+    ref: np.ndarray,
+) -> np.ndarray:
     """``unflip`` of a chunk with the carried reference in front of it (then dropped)."""
     x = float_array(block, "q")
     out = _scanned(public, ax, np.concatenate([ref.astype(x.dtype), x], axis=ax))

@@ -125,7 +125,7 @@ def _sync_folder(folder: Path) -> None:
 
 @contextlib.contextmanager
 def _staged(target: Path, mode: str, like: Path | None, ready: Callable[[Path], Any] | None,
-            **kwargs: Any) -> Iterator[IO]:  # fmt: skip
+            **kwargs: Any) -> Iterator[IO[Any]]:  # fmt: skip
     """The temporary file of `target`: written by the block, synced, checked, then moved."""
     if mode not in ("wb", "w"):
         raise ValueError(f"Expected `mode` to be 'wb' or 'w', got {mode!r}.")
@@ -149,7 +149,7 @@ def _staged(target: Path, mode: str, like: Path | None, ready: Callable[[Path], 
 def atomic_open(
     path: str | os.PathLike[str], mode: str = "wb", *, like: str | os.PathLike[str] | None = None,
     **kwargs: Any,
-) -> Iterator[IO]:  # fmt: skip
+) -> Iterator[IO[Any]]:  # fmt: skip
     """Open a temporary file that replaces ``path`` when the ``with`` block ends without error.
 
     Parameters

@@ -224,7 +224,9 @@ class MotionInfo:
     notes: list[str] = field(default_factory=list)
 
 
-def _pick_animation(anims: list, which: str | int | None, src: Any) -> tuple[int, Any]:
+def _pick_animation(
+    anims: list[gltf.Animation], which: str | int | None, src: Any
+) -> tuple[int, gltf.Animation]:
     if not anims:
         raise ValueError(f"{src}: the file has no animations")
     if which is None:
@@ -241,7 +243,7 @@ def _pick_animation(anims: list, which: str | int | None, src: Any) -> tuple[int
     raise ValueError(f"{src}: no animation named {which!r} (the file has {names})")
 
 
-def fps_from_keys(channels: list) -> float:
+def fps_from_keys(channels: list[gltf.Channel]) -> float:
     """The key rate of the densest channel (30 for single keys), at most ``MAX_AUTO_FPS``.
 
     Evenly spaced keys give exactly ``(K - 1) / (t_last - t_first)``, so that
@@ -357,7 +359,7 @@ def _joints(nodes: list[gltf.Node], animated: list[int]) -> _Joints:
     return js
 
 
-def _frame_times(used: list, fps: float | None) -> tuple[np.ndarray, float]:
+def _frame_times(used: list[gltf.Channel], fps: float | None) -> tuple[np.ndarray, float]:
     """The frame times covering every used key, and the frame rate."""
     rate = fps or fps_from_keys(used)
     t0 = min(float(ch.times[0]) for ch in used)
@@ -383,8 +385,9 @@ def _end_sites(js: _Joints, nodes: list[gltf.Node]) -> tuple[list[int], list[np.
                 and nd.mesh is None
                 and (nd.camera is None)
             ):
+                assert nd.translation is not None  # (load_nodes sets every node's)
                 parents.append(k)
-                offsets.append(nd.translation)
+                offsets.append(np.asarray(nd.translation))
     return parents, offsets
 
 
@@ -401,7 +404,8 @@ def _bake_ancestors(
     m = np.eye(4)
     for a in reversed(js.skeleton.ancestors(int(js.skeleton.parents[js.order[k]]))):
         nd = nodes[a]  # the file's own values: the skeleton's rotations are normalized
-        m = m @ _trs(nd.translation, nd.rotation, nd.scale)
+        assert nd.translation is not None and nd.rotation is not None and nd.scale is not None
+        m = m @ _trs(np.asarray(nd.translation), np.asarray(nd.rotation), np.asarray(nd.scale))
     basis = m[:3, :3]
     s = np.linalg.norm(basis, axis=0)
     u, _, vt = np.linalg.svd(basis / s)
@@ -534,6 +538,7 @@ def scene_to_motion(
     for k, n in enumerate(order_):
         d = by_node.get(n, {})
         nd = nodes[n]
+        assert nd.rotation is not None  # (load_nodes sets every node's)
         rot[:, k] = d["rotation"].sample(times) if "rotation" in d else normalize(nd.rotation)
         pos[:, k] = d["translation"].sample(times) if "translation" in d else nd.translation
         s = d["scale"].sample(times) if "scale" in d else nd.scale

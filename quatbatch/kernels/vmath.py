@@ -56,6 +56,9 @@ from numba.extending import intrinsic, overload
 
 from .._jit import OPTIONS
 
+# (Numba's stub types ``overload``'s ``jit_options`` as a TypedDict without ``cache``,
+# which it takes: each ``@overload(..., jit_options=OPTIONS)`` ignores that arg-type error.)
+
 #: Largest |x| for which :func:`sincos` is within its bound; kernels send rows
 #: with larger (or non-finite) arguments to libm.
 FAST_MAX = 2.0**26
@@ -377,31 +380,31 @@ def needs_libm(x):
     raise NotImplementedError("compiled only")
 
 
-@overload(sincos, jit_options=OPTIONS)
+@overload(sincos, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_sincos(x):
     return _pick(_sincos32, _sincos64)(x)
 
 
-@overload(atan2, jit_options=OPTIONS)
+@overload(atan2, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_atan2(y, x):
     return _pick(_atan2_32, _atan2_64)(y, x)
 
 
-@overload(like, jit_options=OPTIONS)
+@overload(like, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_like(x, value):
     if x == types.float32:
         return lambda x, value: np.float32(value)
     return lambda x, value: np.float64(value)
 
 
-@overload(by_type, jit_options=OPTIONS)
+@overload(by_type, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_by_type(x, v64, v32):
     if x == types.float32:
         return lambda x, v64, v32: np.float32(v32)
     return lambda x, v64, v32: np.float64(v64)
 
 
-@overload(elem, jit_options=OPTIONS)
+@overload(elem, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_elem(a, value):
     if a.dtype == types.float32:
         return lambda a, value: np.float32(value)
@@ -428,7 +431,7 @@ def _inv_scale32(m):
     return _ONE32 if m == _ZERO32 else g
 
 
-@overload(inv_scale, jit_options=OPTIONS)
+@overload(inv_scale, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_inv_scale(m):
     return _pick(_inv_scale32, _inv_scale64)(m)
 
@@ -438,7 +441,7 @@ def libm_sincos(x):
     raise NotImplementedError("compiled only")
 
 
-@overload(libm_sincos, jit_options=OPTIONS)
+@overload(libm_sincos, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_libm_sincos(x):
     if x == types.float32:
         return lambda x: (np.float32(np.sin(np.float64(x))), np.float32(np.cos(np.float64(x))))
@@ -448,7 +451,7 @@ def _ov_libm_sincos(x):
 _FAST_MAX32 = _f32(FAST_MAX32)
 
 
-@overload(needs_libm, jit_options=OPTIONS)
+@overload(needs_libm, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_needs_libm(x):
     if x == types.float32:
         return lambda x: not abs(x) <= _FAST_MAX32
@@ -481,11 +484,11 @@ def acos(x):
     raise NotImplementedError("compiled only")
 
 
-@overload(asin, jit_options=OPTIONS)
+@overload(asin, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_asin(x):
     return _pick(_asin32, _asin64)(x)
 
 
-@overload(acos, jit_options=OPTIONS)
+@overload(acos, jit_options=OPTIONS)  # type: ignore[arg-type]  # (OPTIONS)
 def _ov_acos(x):
     return _pick(_acos32, _acos64)(x)

@@ -8,12 +8,13 @@ joints' angle slots and position axes, for the parser and the writer alike.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..._parents import parents_problem
 from ...algebra import rotate
@@ -196,8 +197,25 @@ class Motion:
     frame_time: float
     euler: NDArray[np.float64]
     positions: NDArray[np.float64]
-    end_site_parents: NDArray[np.int64] | None = None
-    end_site_offsets: NDArray[np.float64] | None = None
+    if TYPE_CHECKING:  # the arguments as given, and the attributes __post_init__ makes of them
+        end_site_parents: NDArray[np.int64]
+        end_site_offsets: NDArray[np.float64]
+
+        def __init__(
+            self,
+            names: Sequence[str],
+            parents: ArrayLike,
+            offsets: ArrayLike,
+            channels: Sequence[Sequence[str]],
+            frame_time: float,
+            euler: ArrayLike,
+            positions: ArrayLike,
+            end_site_parents: ArrayLike | None = None,
+            end_site_offsets: ArrayLike | None = None,
+        ) -> None: ...
+    else:
+        end_site_parents: NDArray[np.int64] | None = None
+        end_site_offsets: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -280,7 +298,7 @@ class Motion:
         return [rotation_order(c, f"`channels[{j}]`") for j, c in enumerate(self.channels)]
 
     @cached_property
-    def rotations(self) -> NDArray[np.float64]:
+    def rotations(self) -> NDArray[np.floating]:
         f, nj = self.euler.shape[:2]
         groups: dict[str, list[int]] = {}
         for j, o in enumerate(self.orders):
@@ -299,14 +317,14 @@ class Motion:
         roots = np.flatnonzero(self.parents < 0)
         return self.positions[:, int(roots[0])]
 
-    def global_rotations(self) -> NDArray[np.float64]:
+    def global_rotations(self) -> NDArray[np.floating]:
         """Global (joint-to-world) rotations, shape (F, J, 4).
 
         Same as ``quatbatch.forward_kinematics(m.rotations, m.parents)``.
         """
         return forward_kinematics(self.rotations, self.parents)
 
-    def global_positions(self) -> NDArray[np.float64]:
+    def global_positions(self) -> NDArray[np.floating]:
         """World positions of the joints, shape (F, J, 3).
 
         Same as ``quatbatch.forward_kinematics(m.rotations, m.parents,
@@ -315,7 +333,7 @@ class Motion:
         """
         return forward_kinematics(self.rotations, self.parents, offsets=self.positions)[1]
 
-    def end_site_positions(self) -> NDArray[np.float64]:
+    def end_site_positions(self) -> NDArray[np.floating]:
         """World positions of the end sites, shape (F, E, 3)."""
         rot, pos = forward_kinematics(self.rotations, self.parents, offsets=self.positions)
         p = self.end_site_parents
@@ -348,6 +366,7 @@ class Motion:
             j for j, (o, c) in enumerate(zip(self.orders, self.channels, strict=True))
             if o == seq and sum(ch.endswith("rotation") for ch in c) == 3
         ]  # fmt: skip
+        euler: NDArray[np.floating]
         if len(keep) == self.n_joints:
             euler = self.euler
         else:

@@ -79,7 +79,7 @@ def _check_finite(m: Motion) -> None:
 def _header(m: Motion) -> str:
     nj = m.n_joints
     children: list[list[int]] = [[] for _ in range(nj)]
-    roots = []
+    roots: list[int] = []
     for j, p in enumerate(m.parents.tolist()):
         (roots if p < 0 else children[p]).append(j)
     ends: list[list[int]] = [[] for _ in range(nj)]

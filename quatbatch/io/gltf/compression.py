@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -54,7 +55,7 @@ SUPPORTED_REQUIRED = frozenset(
 _MAX_DECODED_BYTES = 1 << 30
 
 
-def load_meshopt():
+def load_meshopt() -> ModuleType:
     """The ``meshopt`` module, or a one-line ImportError naming the extra."""
     try:
         import meshopt
@@ -63,7 +64,8 @@ def load_meshopt():
             "EXT_meshopt_compression / KHR_meshopt_compression need the meshopt package: "
             "pip install 'quatbatch[meshopt]'."
         ) from None
-    return meshopt
+    module: ModuleType = meshopt
+    return module
 
 
 def codec_available() -> bool:
@@ -74,7 +76,7 @@ def codec_available() -> bool:
         return False
 
 
-def unsupported_required(doc: dict) -> str | None:
+def unsupported_required(doc: dict[str, Any]) -> str | None:
     """The first extension of ``extensionsRequired`` that quatbatch cannot honour, or None.
 
     Examples
@@ -93,7 +95,7 @@ def unsupported_required(doc: dict) -> str | None:
     return None
 
 
-def meshopt_extension(view: dict) -> tuple[str, dict] | None:
+def meshopt_extension(view: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
     """(extension name, its object) of a compressed bufferView, None for a plain one."""
     extensions = view.get("extensions")
     if not isinstance(extensions, dict):
@@ -171,7 +173,8 @@ def decode_view(
 def encode_rows(rows: np.ndarray, version: int) -> bytes:
     """`rows` (count, stride bytes, a multiple of 4) as an ATTRIBUTES stream of codec `version`."""
     codec = load_meshopt()
-    return codec.encode_vertex_buffer_level(np.ascontiguousarray(rows), 2, version)
+    stream: bytes = codec.encode_vertex_buffer_level(np.ascontiguousarray(rows), 2, version)
+    return stream
 
 
 #: The meshopt filters a channel's storage may name, ``"<kind><bits>"`` (``"quaternion12"``,
@@ -207,8 +210,10 @@ def encode_filter(kind: str, bits: int, rows: np.ndarray) -> np.ndarray:
     codec = load_meshopt()
     values = np.ascontiguousarray(rows, dtype=np.float32)
     if kind == "quaternion":
-        return codec.encode_filter_quat(values, 8, bits)
-    return codec.encode_filter_exp(values, bits, "SharedComponent")
+        quaternions: np.ndarray = codec.encode_filter_quat(values, 8, bits)
+        return quaternions
+    exponentials: np.ndarray = codec.encode_filter_exp(values, bits, "SharedComponent")
+    return exponentials
 
 
 def check_compression(compression: Any) -> None:

@@ -17,7 +17,7 @@ import os
 import struct
 import urllib.parse
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, TypeGuard, overload
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from .compression import (
 )
 
 BYTE, UBYTE, SHORT, USHORT, UINT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
-_COMPONENT_DTYPES = {
+_COMPONENT_DTYPES: dict[int, np.dtype[np.number]] = {
     BYTE: np.dtype("i1"),
     UBYTE: np.dtype("u1"),
     SHORT: np.dtype("<i2"),
@@ -96,7 +96,7 @@ class Document:
                              "cannot decode")  # fmt: skip
 
     @classmethod
-    def new(cls, doc: dict, path: Path, bin_chunk: bytes | None) -> Document:
+    def new(cls, doc: dict[str, Any], path: Path, bin_chunk: bytes | None) -> Document:
         """An in-memory document (for writing a new file): a GLB iff `path` ends in .glb."""
         self = cls.__new__(cls)
         self.path = path
@@ -145,13 +145,13 @@ class Document:
 
     # -- strict typed access to the JSON
 
-    def array(self, key: str) -> list:
+    def array(self, key: str) -> list[Any]:
         value = self.json.get(key, [])
         if not isinstance(value, list):
             raise self.error(f"`{key}` must be an array")
         return value
 
-    def item(self, key: str, index: Any, where: str) -> dict:
+    def item(self, key: str, index: Any, where: str) -> dict[str, Any]:
         items = self.array(key)
         if not is_int(index) or not 0 <= index < len(items):
             raise self.error(f"{where} refers to {key}[{index!r}], but the file has {len(items)}")
@@ -160,7 +160,9 @@ class Document:
             raise self.error(f"{key}[{index}] must be an object")
         return obj
 
-    def typed(self, obj: dict, key: str, kind: str, where: str, default: Any = None) -> Any:
+    def typed(
+        self, obj: dict[str, Any], key: str, kind: str, where: str, default: Any = None
+    ) -> Any:
         """``obj[key]`` checked to be of `kind` ("int>=0", "int>=1", "str", "bool", ...)."""
         if key not in obj:
             if default is REQUIRED:
@@ -215,6 +217,19 @@ class Document:
                 )
         return file
 
+    @overload
+    def file_bytes(
+        self,
+        file: Path,
+        length: int | None,
+        what: str,
+        where: str,
+        missing_ok: Literal[False] = False,
+    ) -> bytes: ...
+    @overload
+    def file_bytes(
+        self, file: Path, length: int | None, what: str, where: str, missing_ok: bool
+    ) -> bytes | None: ...
     def file_bytes(
         self, file: Path, length: int | None, what: str, where: str, missing_ok: bool = False
     ) -> bytes | None:
@@ -288,7 +303,7 @@ class Document:
 
     def accessor(
         self, index: Any, where: str, kind: str, path: str = ""
-    ) -> tuple[dict, np.ndarray]:
+    ) -> tuple[dict[str, Any], np.ndarray]:
         """Decode accessor `index` to float32 of shape (count, width), checked for its role.
 
         `kind` is "input" (SCALAR float times) or "output" of channel `path`.
@@ -373,7 +388,16 @@ class Document:
             self._decoded[view_index] = memoryview(decode_view(name, ext, length, stream, error))
         return self._decoded[view_index]
 
-    def _strided(self, view_index, offset, count, width, dtype, where, packed=False):
+    def _strided(
+        self,
+        view_index: int,
+        offset: int,
+        count: int,
+        width: int,
+        dtype: np.dtype[np.number],
+        where: str,
+        packed: bool = False,
+    ) -> np.ndarray:
         data, stride = self._view(view_index, where)
         elem = width * dtype.itemsize
         step = elem if (stride is None or packed) else stride
@@ -392,7 +416,7 @@ class Document:
         )
         return arr.copy()
 
-    def _apply_sparse(self, raw: np.ndarray, sparse: dict, where: str) -> None:
+    def _apply_sparse(self, raw: np.ndarray, sparse: dict[str, Any], where: str) -> None:
         here = f"{where}.sparse"
         n = self.typed(sparse, "count", "int>=1", here, REQUIRED)
         if n > raw.shape[0]:
@@ -467,7 +491,7 @@ def _shown(path: Path) -> str:
     return text if len(text) <= 160 else f"{text[:100]}...{text[-50:]}"
 
 
-def is_int(x: Any) -> bool:
+def is_int(x: Any) -> TypeGuard[int]:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
@@ -476,7 +500,9 @@ def short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def glb_bytes(doc: dict, bin_chunk: bytes | None, extra: list[tuple[int, bytes]]) -> bytes:
+def glb_bytes(
+    doc: dict[str, Any], bin_chunk: bytes | None, extra: list[tuple[int, bytes]]
+) -> bytes:
     text = json.dumps(doc, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
     chunks = [(CHUNK_JSON, text + b" " * (-len(text) % 4))]
     if bin_chunk is not None:

@@ -46,7 +46,7 @@ def _component(storage: str) -> tuple[int, bool]:
 class Blob:
     """Accumulates new accessors' bytes (4-byte aligned) in one bufferView."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.parts: list[bytes] = []
         self.size = 0
 
@@ -178,7 +178,7 @@ def _stored_keys(
             )
         return t32, encode_filter(*filtered, rows)
     k = times.shape[0]
-    keys = [values] if a is None else [a, values, b]
+    keys = [values] if a is None or b is None else [a, values, b]  # (tangents: both or none)
     if ch.path == "rotation":
         keys = [to_xyzw(x) for x in keys]
     out = np.stack(keys, axis=1).reshape(k * len(keys), -1)  # (K*3, C): a_k, v_k, b_k per key
@@ -208,7 +208,7 @@ def with_animations(
     *,
     share_times: bool = False,
     compression: str | None = None,
-) -> tuple[dict, bytes, Layout]:
+) -> tuple[dict[str, Any], bytes, Layout]:
     """`doc`'s JSON with `animations` in place of its own, the new bytes, and the layout.
 
     ``storages[a][c]`` is the storage of ``animations[a].channels[c]``. The
@@ -236,7 +236,7 @@ def with_animations(
             samplers.append({"input": inp, "output": layout.output(out, ch.path, storages[a][c]),
                              "interpolation": ch.interpolation})  # fmt: skip
             channels.append({"sampler": c, "target": {"node": int(ch.node), "path": ch.path}})
-        entry = {"channels": channels, "samplers": samplers}
+        entry: dict[str, Any] = {"channels": channels, "samplers": samplers}
         if anim.name is not None:
             entry = {"name": str(anim.name), **entry}
         anims.append(entry)
@@ -249,7 +249,7 @@ def with_animations(
     return new, layout.blob.bytes(), layout
 
 
-def place_streams(new: dict, layout: Layout, compression: str | None) -> dict:
+def place_streams(new: dict[str, Any], layout: Layout, compression: str | None) -> dict[str, Any]:
     """`new` (laid out by the container) with each compressed accessor in its own bufferView.
 
     The container placed the streams as the bufferView the first new accessor

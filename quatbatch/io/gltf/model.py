@@ -8,6 +8,7 @@ in the file. A channel samples itself with glTF's interpolation rules through
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -144,13 +145,15 @@ class Node:
     translation: ArrayLike | None = None
     rotation: ArrayLike | None = None
     scale: ArrayLike | None = None
-    camera: dict | None = None
-    extras: dict | None = None
+    camera: dict[str, Any] | None = None
+    extras: dict[str, Any] | None = None
     mesh: int | None = None
     skin: list[int] | None = None
 
 
-def checked_channel(ch: Channel, where: str, *, stored: bool = True):
+def checked_channel(
+    ch: Channel, where: str, *, stored: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Validate a channel's fields; return (times, values, in_tangents, out_tangents).
 
     With `stored` (for writing) also the rule of a file's keys, on the float32
@@ -238,7 +241,7 @@ def check_keys(
     )
 
 
-def real_array(x, what):
+def real_array(x: ArrayLike, what: str) -> NDArray[np.floating]:
     arr = np.asarray(x)
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{what} must be a real array, got dtype {arr.dtype}.")

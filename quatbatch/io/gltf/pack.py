@@ -16,6 +16,7 @@ import hashlib
 import json
 import re
 import urllib.parse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -63,18 +64,18 @@ def old_sidecars(dst: Path) -> list[Path]:
     return found
 
 
-def json_bytes(doc: dict) -> bytes:
+def json_bytes(doc: dict[str, Any]) -> bytes:
     return json.dumps(doc, indent=2, ensure_ascii=False).encode("utf-8")
 
 
-def _new_view(new: dict, buffer: int, offset: int, length: int) -> None:
+def _new_view(new: dict[str, Any], buffer: int, offset: int, length: int) -> None:
     new["bufferViews"] = [
         *new.get("bufferViews", []),
         {"buffer": buffer, "byteOffset": offset, "byteLength": length},
     ]
 
 
-def as_data_uri(new: dict, data: bytes) -> dict:
+def as_data_uri(new: dict[str, Any], data: bytes) -> dict[str, Any]:
     """``.gltf`` to ``.gltf``: the new bytes in one more buffer, a base64 data URI."""
     if data:
         uri = DATA_URI_HEADER + base64.b64encode(data).decode("ascii")
@@ -93,7 +94,9 @@ def _bin_is_buffer0(doc: Document) -> bool:
     )
 
 
-def appended_to_bin(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]:
+def appended_to_bin(
+    doc: Document, new: dict[str, Any], data: bytes
+) -> tuple[dict[str, Any], bytes | None]:
     """``.glb`` to ``.glb``: the new bytes at the end of the BIN chunk (or a data URI)."""
     bin_chunk = doc.bin_chunk
     if not data:
@@ -127,7 +130,9 @@ def _image_type(data: bytes) -> tuple[str, str] | None:
     return None
 
 
-def embedded(doc: Document, new: dict, data: bytes) -> tuple[dict, bytes | None]:
+def embedded(
+    doc: Document, new: dict[str, Any], data: bytes
+) -> tuple[dict[str, Any], bytes | None]:
     """``.gltf`` to ``.glb``: every buffer, image and the new bytes in one BIN chunk."""
     parts: list[bytes] = []
     size = 0
@@ -188,7 +193,9 @@ def _is_empty_fallback(buffer: Any) -> bool:
     return is_fallback(buffer) and "uri" not in buffer
 
 
-def _stream_moved(view: dict, where_now) -> dict:
+def _stream_moved(
+    view: dict[str, Any], where_now: Callable[[int], tuple[int, int]]
+) -> dict[str, Any]:
     """`view` with its meshopt stream's buffer and offset moved: ``where_now(buffer)``."""
     found = meshopt_extension(view)
     if found is None or not isinstance(found[1], dict) or not is_int(found[1].get("buffer")):
@@ -221,8 +228,8 @@ def _image_bytes(doc: Document, uri: str, where: str) -> bytes | None:
 
 
 def externalized(
-    doc: Document, new: dict, data: bytes, dst: Path, files: dict[Path, bytes]
-) -> dict:
+    doc: Document, new: dict[str, Any], data: bytes, dst: Path, files: dict[Path, bytes]
+) -> dict[str, Any]:
     """``.glb`` to ``.gltf``: embedded images as files, the BIN chunk (and new bytes) as a .bin.
 
     An image's bytes leave the ``.bin`` when nothing else refers to its
@@ -247,7 +254,7 @@ def externalized(
             dropped.add(v)
     if images:
         new["images"] = images
-    if dropped:
+    if dropped and bin_chunk is not None:  # (a view is dropped only from a BIN chunk)
         bin_chunk = _without_views(new, bin_chunk, dropped, cuts)
     if bin_chunk is not None or data:
         if bin_chunk is None:
@@ -281,7 +288,9 @@ def _view_refs(obj: Any, counts: dict[int, int]) -> None:
             _view_refs(v, counts)
 
 
-def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> bytes:
+def _without_views(
+    new: dict[str, Any], bin_chunk: bytes, views: set[int], cuts: list[tuple[int, int]]
+) -> bytes:
     """`bin_chunk` without `views` (bufferViews of buffer 0 that only an image used).
 
     A view is removed when nothing else refers to it (references are found
@@ -310,17 +319,23 @@ def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> 
         out.append(bin_chunk[pos:start])
         pos = start + length
     out.append(bin_chunk[pos:])
-    number, kept = {}, []
+    number: dict[int, int] = {}
+    kept: list[dict[str, Any]] = []
     for u, view in enumerate(table):
         if u in gone:
             continue
         number[u] = len(kept)
-        if spans[u] is not None:
-            shift = sum(n for start, n in cuts if start + n <= spans[u][0])  # type: ignore[index]
-            view = {**view, "byteOffset": spans[u][0] - shift}  # type: ignore[index]
-        if streams[u] is not None:
-            lost = sum(n for start, n in cuts if start + n <= streams[u][0])  # type: ignore[index]
-            view = _stream_moved(view, lambda b, lost=lost: (b, -lost))
+        span, stream = spans[u], streams[u]
+        if span is not None:
+            shift = sum(n for start, n in cuts if start + n <= span[0])
+            view = {**view, "byteOffset": span[0] - shift}
+        if stream is not None:
+            lost = sum(n for start, n in cuts if start + n <= stream[0])
+
+            def moved_back(b: int, lost: int = lost) -> tuple[int, int]:
+                return b, -lost
+
+            view = _stream_moved(view, moved_back)
         kept.append(view)
     number[len(table)] = len(kept)  # the view of the new keys, appended next
     new.update(_renumbered({k: v for k, v in new.items() if k != "bufferViews"}, number))
@@ -328,12 +343,12 @@ def _without_views(new: dict, bin_chunk: bytes, views: set[int], cuts: list) -> 
     return b"".join(out)
 
 
-def _span(view: dict) -> tuple[int, int]:
+def _span(view: dict[str, Any]) -> tuple[int, int]:
     start = view.get("byteOffset", 0)
     return start, start + view.get("byteLength", 0)
 
 
-def _stream_span(view: dict) -> tuple[int, int] | None:
+def _stream_span(view: dict[str, Any]) -> tuple[int, int] | None:
     """The bytes of buffer 0 that a bufferView's meshopt stream holds, None if none."""
     found = meshopt_extension(view)
     ext = found[1] if found is not None else None

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..._parents import parents_problem
 from ..._validate import time_order_problem
@@ -15,7 +16,7 @@ from .container import REQUIRED, Document, is_int, short
 from .model import INTERPOLATIONS, PATHS, Animation, Channel, Node, check_keys
 
 
-def _read_channel(doc: Document, anim: dict, a: int, c: int) -> Channel | None:
+def _read_channel(doc: Document, anim: dict[str, Any], a: int, c: int) -> Channel | None:
     where = f"animations[{a}].channels[{c}]"
     ch = doc.typed(anim, "channels", "list", f"animations[{a}]", REQUIRED)[c]
     if not isinstance(ch, dict):
@@ -50,10 +51,10 @@ def _read_channel(doc: Document, anim: dict, a: int, c: int) -> Channel | None:
     k = doc.typed(in_acc, "count", "int>=1", f"accessors[{inp}]", REQUIRED)
     n_out = doc.typed(out_acc, "count", "int>=1", f"accessors[{out}]", REQUIRED)
     per_key = 3 if interp == "CUBICSPLINE" else 1
+    m = 0  # morph targets: a weights channel's only
     if path == "weights":
-        m = _morph_target_count(doc, node_obj)
-        if m is None:
-            m = n_out // (k * per_key)
+        found = _morph_target_count(doc, node_obj)
+        m = n_out // (k * per_key) if found is None else found
         if m < 1 or n_out != k * per_key * m:
             raise doc.error(
                 f"{swhere}: count mismatch: input has {k} keys, the weights output "
@@ -90,7 +91,7 @@ def _read_channel(doc: Document, anim: dict, a: int, c: int) -> Channel | None:
     return Channel(node, name, path, interp, times, vals, a_tan, b_tan)
 
 
-def _morph_target_count(doc: Document, node_obj: dict) -> int | None:
+def _morph_target_count(doc: Document, node_obj: dict[str, Any]) -> int | None:
     """Number of morph targets of the node's mesh, when the file says."""
     mesh_index = node_obj.get("mesh")
     if not is_int(mesh_index):
@@ -107,7 +108,7 @@ def _morph_target_count(doc: Document, node_obj: dict) -> int | None:
 
 
 def load_animations(
-    path: str | os.PathLike, *, allow_outside_paths: bool = False
+    path: str | os.PathLike[str], *, allow_outside_paths: bool = False
 ) -> list[Animation]:
     """Read every animation of a glTF 2.0 file.
 
@@ -175,7 +176,7 @@ def _decompose(matrix: Any, where: str) -> tuple[np.ndarray, np.ndarray, np.ndar
     return t, from_matrix(u @ vt), s
 
 
-def load_nodes(path: str | os.PathLike, *, allow_outside_paths: bool = False) -> list[Node]:
+def load_nodes(path: str | os.PathLike[str], *, allow_outside_paths: bool = False) -> list[Node]:
     """Read the node hierarchy of a glTF 2.0 file: names, parents, rest transforms.
 
     Parameters
@@ -281,7 +282,9 @@ def node_parents(doc: Document) -> list[int]:
     return parents
 
 
-def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list | None, where: str):
+def _json_vector(
+    doc: Document, obj: dict[str, Any], key: str, n: int, default: list[Any] | None, where: str
+) -> NDArray[np.float64]:
     """``obj[key]``: `n` finite numbers (JSON's NaN, Infinity and 1e400 are refused)."""
     value = obj.get(key, default)
     if (
@@ -301,6 +304,6 @@ def _json_vector(doc: Document, obj: dict, key: str, n: int, default: list | Non
     return arr
 
 
-def _of_node(obj: dict) -> str:
+def _of_node(obj: dict[str, Any]) -> str:
     name = obj.get("name")
     return f" (node {name!r})" if isinstance(name, str) else ""

@@ -43,7 +43,7 @@ def _bones(b: np.ndarray) -> np.ndarray:
 
 def _bone_meshes(
     nodes: list[Node], translations: list[np.ndarray | None]
-) -> tuple[dict[int, int], list[dict], list[dict], list[dict], bytes]:
+) -> tuple[dict[int, int], list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]], bytes]:
     """Stick-figure meshes, a bone from each node towards each child: JSON parts and bytes.
 
     One pass over the nodes finds every bone (a child with a non-zero
@@ -59,9 +59,9 @@ def _bone_meshes(
                 owners.append(p)
                 tips.append(t)
     blob = Blob()
-    meshes: list[dict] = []
-    accessors: list[dict] = []
-    views: list[dict] = []
+    meshes: list[dict[str, Any]] = []
+    accessors: list[dict[str, Any]] = []
+    views: list[dict[str, Any]] = []
     node_mesh: dict[int, int] = {}
     if not owners:
         return node_mesh, meshes, accessors, views, blob.bytes()
@@ -111,7 +111,7 @@ def _bone_meshes(
             "material": 0,
             "mode": 4,
         }
-        mesh = {"primitives": [prim]}
+        mesh: dict[str, Any] = {"primitives": [prim]}
         if nodes[i].name is not None:
             mesh = {"name": f"{nodes[i].name} bones", **mesh}
         node_mesh[i] = len(meshes)
@@ -140,7 +140,7 @@ def _vector(x: Any, n: int, where: str) -> np.ndarray | None:
 
 
 def save_scene(
-    path: str | os.PathLike,
+    path: str | os.PathLike[str],
     nodes: Sequence[Node],
     animations: Sequence[Animation] = (),
     *,
@@ -216,8 +216,8 @@ def save_scene(
     if isinstance(nodes, (str, bytes)) or not hasattr(nodes, "__iter__"):
         raise TypeError("`nodes` must be a sequence of Node.")
     nodes = list(nodes)
-    out_nodes: list[dict] = []
-    cameras: list[dict] = []
+    out_nodes: list[dict[str, Any]] = []
+    cameras: list[dict[str, Any]] = []
     translations: list[np.ndarray | None] = []
     for j, node in enumerate(nodes):
         if not isinstance(node, Node):

@@ -16,7 +16,8 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Literal, TypeVar
+from types import ModuleType
+from typing import Any, Literal, TypeVar
 
 from ...storage import check_quantize
 from .._atomic import commit_files
@@ -38,17 +39,18 @@ from .read import node_parents
 T = TypeVar("T")
 
 
-def load_pygltflib():
+def load_pygltflib() -> ModuleType:
     try:
         import pygltflib
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("Saving glTF needs pygltflib: pip install 'quatbatch[gltf]'.") from exc
-    return pygltflib
+    module: ModuleType = pygltflib
+    return module
 
 
 def save_animations(
-    src: str | os.PathLike,
-    dst: str | os.PathLike,
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
     animations: Sequence[Animation],
     *,
     quantize: Literal["int16", "int8"] | None = None,
@@ -189,10 +191,10 @@ def write_document(
 def commit_document(
     doc: Document,
     dst: Path,
-    new: dict,
+    new: dict[str, Any],
     data: bytes,
     check: Callable[[Path], T] | None = None,
-    place: Callable[[dict], dict] = lambda laid: laid,
+    place: Callable[[dict[str, Any]], dict[str, Any]] = lambda laid: laid,
 ) -> T | None:
     """Write the JSON `new` (with the new bytes `data`) of `doc`'s copy as `dst`, with its files.
 
