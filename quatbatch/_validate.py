@@ -552,7 +552,9 @@ def _listed(x: list[Any]) -> Any:
         return x
 
 
-def point_sets(src: Any, dst: Any, weights: Any) -> tuple[np.dtype, tuple[int, ...], list]:
+def point_sets(
+    src: Any, dst: Any, weights: Any
+) -> tuple[np.dtype[Any], tuple[int, ...], list[np.ndarray[Any, Any]]]:
     """Corresponding sets ``(..., M, 3)`` and their weights ``(..., M)`` as kernel operands.
 
     Returns the dtype, the broadcast leading shape and the flat operands

@@ -16,6 +16,8 @@ nothing.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -169,7 +171,7 @@ def fit_rigid(
     return (q, t, c, rssd, gap) if full else (q, t, c)
 
 
-def _raise_bad_weight(weights: ArrayLike, dtype: np.dtype) -> None:
+def _raise_bad_weight(weights: ArrayLike | None, dtype: np.dtype[Any]) -> None:
     """The error for the first negative or infinite weight (the kernel counted some)."""
     w = float_array(weights, "weights", (), dtype=dtype)
     index = first_index((w < 0) | np.isinf(w))

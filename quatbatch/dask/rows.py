@@ -16,7 +16,7 @@ A block also receives the row numbers of its rows along each leading axis
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import dask.array as da
@@ -72,7 +72,8 @@ CORES: dict[Callable[..., Any], dict[str, tuple[int | str, ...]]] = {
 
 
 def elementwise(
-    public: Callable[..., Any], core: dict[str, tuple[int | str, ...]], *args: Any, **kwargs: Any
+    public: Callable[..., Any], core: Mapping[str, tuple[int | str, ...]], *args: Any,
+    **kwargs: Any,
 ) -> Any:
     """``public(*args, **kwargs)`` with Dask arguments: a lazy Dask array (or a tuple of them)."""
     values = bind(public, args, kwargs)
@@ -84,7 +85,8 @@ def elementwise(
             "`out=` takes a NumPy array; with Dask input the result is a new Dask array."
         )
 
-    arrays, cores = {}, {}
+    arrays: dict[str, Any] = {}
+    cores: dict[str, tuple[int, ...]] = {}
     for name, shape in core.items():
         if values[name] is None:  # an optional operand left out (weights): passes as it is
             continue
@@ -107,7 +109,7 @@ def elementwise(
         stand_ins = [(stand_in(x), len(core[n])) for n, x in arrays.items()]
         broadcast_rows(stand_ins, list(arrays))  # raises the NumPy path's message
         raise
-    result = func(**{n: probe(core[n], x.dtype) for n, x in arrays.items()}, **statics)
+    result = func(**{n: probe(cores[n], x.dtype) for n, x in arrays.items()}, **statics)
     outs = result if isinstance(result, tuple) else (result,)
 
     operands, signature = [], []
