@@ -412,9 +412,9 @@ def camera_found(d: Demo) -> str:
     lin = np.degrees(qb.angle_between(d.cam[1:], d.cam[:-1])) * FPS
     smooth = np.degrees(qb.angle_between(d.cam_squad[1:], d.cam_squad[:-1])) * FPS
     return (
-        f"camera angular speed: slerp {lin.min():.1f}..{lin.max():.1f} deg/s, constant within "
+        f"camera angular speed: slerp {np.min(lin):.1f}..{np.max(lin):.1f} deg/s, constant within "
         f"each key interval and jumping by up to {np.abs(np.diff(lin)).max():.2f} deg/s at a key; "
-        f"squad {smooth.min():.1f}..{smooth.max():.1f} deg/s, changing by at most "
+        f"squad {np.min(smooth):.1f}..{np.max(smooth):.1f} deg/s, changing by at most "
         f"{np.abs(np.diff(smooth)).max():.2f} deg/s from one frame to the next"
     )
 

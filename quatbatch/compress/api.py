@@ -252,7 +252,7 @@ def _compress(
         if plans and not any(p.keep.size for p in plans):  # glTF needs a channel: one key
             plans[0].keep = np.zeros(1, dtype=np.intp)
         swapped = keep_cheaper_sources(plans, clip.channels)
-        if swapped and not ev.errors(candidate_pose(sk, plans, clip.frames)).max() <= prec:
+        if swapped and not np.max(ev.errors(candidate_pose(sk, plans, clip.frames))) <= prec:
             for p in swapped:  # (a source equals itself: this is a safeguard)
                 p.source = None
         if compression is not None:  # a meshopt level per channel, then shared key times
@@ -319,7 +319,7 @@ def _measure(
         _check_weights(clip, anim, wtol)
         _check_segments(clip, anim)
     every = np.concatenate(errors) if errors else np.zeros(0)
-    top = float(every.max()) if every.size else 0.0
+    top = float(np.max(every)) if every.size else 0.0
     if not top <= prec:
         raise ValueError(
             f"the written file's shell error {top:.6g} exceeds the precision {prec:.6g} "

@@ -225,7 +225,7 @@ def choose_levels(
         fits = [i for i, d in enumerate(c.distances) if d <= c.plan.tolerance]
         c.set(fits[0] if fits else len(c.levels) - 1)
     errors = _climb(skeleton, choices, plans, limit, errors_of)
-    if errors.size and errors.max() > limit:
+    if errors.size and np.max(errors) > limit:
         for c, i in zip(choices, own, strict=True):
             c.set(i)
         errors = errors_of(plans)
@@ -234,7 +234,7 @@ def choose_levels(
         for i in range(was):  # cheapest first: the first that keeps the bound
             c.set(i)
             trial = errors_of(plans)
-            if trial.max() <= limit:
+            if np.max(trial) <= limit:
                 errors = trial
                 break
         else:
@@ -253,7 +253,7 @@ def _climb(
     errors = errors_of(plans)
     for _ in range(4 * sum(len(c.levels) for c in choices)):
         worst = errors.max(axis=0) if errors.size else np.zeros(0)
-        if not worst.size or worst.max() <= limit:
+        if not worst.size or np.max(worst) <= limit:
             break
         j = int(np.argmax(worst))
         best = None
@@ -265,7 +265,7 @@ def _climb(
                 c.set(was + 1)
                 trial = errors_of(plans)
                 c.set(was)
-                rate = (worst[j] - trial[:, j].max()) / max(c.costs[was + 1] - c.costs[was], 1)
+                rate = (worst[j] - np.max(trial[:, j])) / max(c.costs[was + 1] - c.costs[was], 1)
                 if best is None or rate > best[0]:
                     best = (rate, c, trial)
         if best is None or best[0] <= 0.0:
@@ -332,7 +332,7 @@ def share_key_times(plans: list[Plan], frames: NDArray[np.float64], version: int
         old = [p.keep for p in members]
         for p in members:
             p.keep = keys
-        if errors_of(plans).max() > limit:
+        if np.max(errors_of(plans)) > limit:
             for p, k in zip(members, old, strict=True):
                 p.keep = k
             refused.add(pair)

@@ -446,7 +446,7 @@ class Document:
             f"{here}.values",
             packed=True,
         )
-        if indices.max() >= raw.shape[0] or np.any(np.diff(indices) <= 0):
+        if np.max(indices) >= raw.shape[0] or np.any(np.diff(indices) <= 0):
             raise self.error(f"{here}.indices must be strictly increasing and below {raw.shape[0]}")
         raw[indices] = values
 
